@@ -1,0 +1,5 @@
+# X: plain BenchMARL, observations untouched.
+defaults:
+  - c
+  - _self_
+layout: none

@@ -1,0 +1,1 @@
+"""BenchMARL experiments with COLLAB: the task wrapper, naming, and building from Hydra."""

@@ -1,0 +1,97 @@
+"""A BenchMARL VMAS task whose envs carry the COLLAB transform."""
+
+from __future__ import annotations
+
+from functools import cache
+from importlib import resources
+from typing import Any
+
+import yaml
+from benchmarl.environments import VmasClass, task_config_registry
+from torchrl.envs import EnvBase, Transform
+
+from collabmarl.errors import CollabError
+from collabmarl.labeling import CoalitionConfig, CoalitionLabel, resolve_labels
+
+__all__ = ["CollabVmasTask", "default_layout", "make_task", "n_agents_per_group"]
+
+
+@cache
+def _task_coalitions() -> dict[str, dict[str, str]]:
+    text = resources.files("collabmarl").joinpath("conf/task_coalitions.yaml").read_text()
+    return yaml.safe_load(text)
+
+
+def default_layout(task_name: str) -> tuple[str, str]:
+    """The default ``(layout, reason)`` for ``task_name`` such as ``vmas/balance``."""
+    entry = _task_coalitions().get(task_name, _task_coalitions()["fallback"])
+    return entry["layout"], entry["reason"]
+
+
+class CollabVmasTask(VmasClass):
+    """BenchMARL's VMAS task, plus one :class:`CoalitionLabel` per agent group.
+
+    BenchMARL wraps every env it builds (training and evaluation) in
+    ``Compose(*task.get_env_transforms(env))`` and reads the observation specs of the
+    transformed env, so the policy, centralised critics and mixers all see the labels.
+    The coalition config is an attribute, so it is pickled into ``config.pkl`` with the task.
+    """
+
+    def __init__(self, name: str, config: dict[str, Any], coalition: CoalitionConfig):
+        super().__init__(name=name, config=config)
+        self.coalition = coalition
+
+    def get_env_transforms(self, env: EnvBase) -> list[Transform]:
+        transforms = list(super().get_env_transforms(env))
+        if not self.coalition.enabled:
+            return transforms
+        for group, agents in self.group_map(env).items():
+            labels = resolve_labels(self.coalition.parsed_layout, len(agents), group=group)
+            transforms.append(
+                CoalitionLabel(
+                    labels,
+                    group=group,
+                    encoding=self.coalition.encoding,
+                    label=self.coalition.label,
+                    aggregate=self.coalition.aggregate,
+                )
+            )
+        return transforms
+
+    def __eq__(self, other: object) -> bool:
+        return super().__eq__(other) and self.coalition == other.coalition  # type: ignore[attr-defined]
+
+
+def n_agents_per_group(task_name: str, config: dict[str, Any]) -> dict[str, int]:
+    """Agents per group, read from the config where it says, else from a 1-env probe."""
+    if task_name == "vmas/football":
+        return {"agent_blue": int(config["n_blue_agents"])}
+    if "n_agents" in config:
+        return {"agents": int(config["n_agents"])}
+    probe = task_config_registry[task_name].get_task(config)
+    env = probe.get_env_fun(num_envs=1, continuous_actions=True, seed=0, device="cpu")()
+    try:
+        return {group: len(agents) for group, agents in probe.group_map(env).items()}
+    finally:
+        env.close()
+
+
+def make_task(task_name: str, config: dict[str, Any], coalition: CoalitionConfig) -> CollabVmasTask:
+    """Build the task, resolving ``layout=auto`` and checking labels before any training env.
+
+    Raises:
+        CollabError: for a non-VMAS task or a layout that does not fit the task's groups.
+    """
+    if task_name not in task_config_registry:
+        raise CollabError(
+            f"task={task_name!r} is not a BenchMARL task; use e.g. vmas/balance, vmas/discovery."
+        )
+    base = task_config_registry[task_name].get_task(config)
+    if not isinstance(base, VmasClass):
+        raise CollabError(f"task={task_name!r} is not a VMAS task; COLLAB supports vmas/* tasks.")
+    if coalition.layout == "auto":
+        coalition = coalition.with_layout(default_layout(task_name)[0])
+    if coalition.enabled:
+        for group, n in n_agents_per_group(task_name, config).items():
+            resolve_labels(coalition.parsed_layout, n, group=group)
+    return CollabVmasTask(name=base.name, config=base.config, coalition=coalition)

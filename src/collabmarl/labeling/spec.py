@@ -1,0 +1,143 @@
+"""Coalition layouts: from a spec string or list to one integer label per agent.
+
+The paper (eq. 3.1) gives agent j of coalition C_i the label i. It never says how agents are
+split, so a layout names the split:
+
+======================  ==============================================  ======================
+layout                  labels for n = 5                                 meaning
+======================  ==============================================  ======================
+``[0, 0, 1, 1, 2]``     as written                                       explicit
+``contiguous:K``        ``contiguous:2`` -> ``[0, 0, 0, 1, 1]``          K blocks of neighbours
+``roundrobin:K``        ``roundrobin:2`` -> ``[0, 1, 0, 1, 0]``          agent j in j mod K
+``single``              ``[0, 0, 0, 0, 0]``                              one coalition
+``individual``          ``[0, 1, 2, 3, 4]``                              one per agent
+``none``                no labels                                        COLLAB off
+======================  ==============================================  ======================
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+
+import numpy as np
+
+from collabmarl.errors import CollabError
+
+__all__ = ["LAYOUT_NAMES", "Layout", "parse_layout", "resolve_labels"]
+
+LAYOUT_NAMES = ("contiguous:K", "roundrobin:K", "single", "individual", "none", "[l0, l1, ...]")
+_VALID = "a list of non-negative integers such as [0,0,1,1], " + ", ".join(
+    repr(name) for name in LAYOUT_NAMES[:-1]
+)
+
+Layout = tuple[str, int | tuple[int, ...] | None]
+"""A parsed layout: ``(kind, arg)``, with kind one of explicit, contiguous, roundrobin, single,
+individual, none; arg is K, the explicit labels, or None."""
+
+
+def parse_layout(layout: object) -> Layout:
+    """Parse a layout spec without knowing the number of agents.
+
+    Catches every error that needs no env: unknown names, bad K, negative or non-integer labels.
+
+    >>> parse_layout("contiguous:2")
+    ('contiguous', 2)
+    >>> parse_layout([0, 0, 1, 1])
+    ('explicit', (0, 0, 1, 1))
+    >>> parse_layout("[1, 0]")
+    ('explicit', (1, 0))
+    """
+    where = f"coalition.layout={layout!r}"
+    if isinstance(layout, str):
+        text = layout.strip()
+        if text.startswith("["):
+            items = [s.strip() for s in text.strip("[]").split(",") if s.strip()]
+            return parse_layout([_parse_int(s, where) for s in items])
+        if text in ("single", "individual", "none"):
+            return (text, None)
+        match = re.fullmatch(r"(contiguous|roundrobin):(-?\w+)", text)
+        if match is None:
+            raise CollabError(f"{where} is not a known layout; use {_VALID}.")
+        k = _parse_int(match.group(2), where)
+        if k < 1:
+            raise CollabError(f"{where} asks for K={k} coalitions; K must be at least 1.")
+        return (match.group(1), k)
+    if isinstance(layout, Sequence) and not isinstance(layout, bytes):
+        if len(layout) == 0:
+            raise CollabError(f"{where} is an empty list; give one label per agent.")
+        labels = []
+        for value in layout:
+            if isinstance(value, bool) or not isinstance(value, int | np.integer):
+                if isinstance(value, float) and value.is_integer():
+                    value = int(value)
+                else:
+                    raise CollabError(
+                        f"{where} holds the label {value!r}, which is not an integer; "
+                        "labels are coalition indices 0, 1, 2, ..."
+                    )
+            if value < 0:
+                raise CollabError(
+                    f"{where} holds the negative label {value}; labels are coalition indices "
+                    "0, 1, 2, ..."
+                )
+            labels.append(int(value))
+        return ("explicit", tuple(labels))
+    raise CollabError(f"{where} has type {type(layout).__name__}; use {_VALID}.")
+
+
+def resolve_labels(layout: Layout, n_agents: int, *, group: str = "agents") -> np.ndarray | None:
+    """Labels ``[n_agents]`` (int64) for a parsed layout, or None for ``none``.
+
+    Explicit labels are kept as given (0-based, eq. 3.1 of the paper); gaps such as ``[0, 2]``
+    are allowed, and the one-hot width is then ``max(label) + 1``.
+
+    >>> resolve_labels(("contiguous", 2), 5).tolist()
+    [0, 0, 0, 1, 1]
+    >>> resolve_labels(("roundrobin", 2), 5).tolist()
+    [0, 1, 0, 1, 0]
+    """
+    kind, arg = layout
+    if kind == "none":
+        return None
+    where = f"coalition.layout={_show(layout)}"
+    if kind == "explicit":
+        assert isinstance(arg, tuple)
+        if len(arg) != n_agents:
+            raise CollabError(
+                f"{where} has {len(arg)} labels but group '{group}' has {n_agents} agents; "
+                f"give exactly {n_agents} labels."
+            )
+        return np.asarray(arg, dtype=np.int64)
+    if kind == "single":
+        return np.zeros(n_agents, dtype=np.int64)
+    if kind == "individual":
+        return np.arange(n_agents, dtype=np.int64)
+    assert isinstance(arg, int)
+    if arg > n_agents:
+        raise CollabError(
+            f"{where} asks for {arg} coalitions but group '{group}' has only {n_agents} agents; "
+            f"use K between 1 and {n_agents}."
+        )
+    if kind == "contiguous":
+        blocks = np.array_split(np.arange(n_agents), arg)
+        return np.concatenate([np.full(len(b), i) for i, b in enumerate(blocks)]).astype(np.int64)
+    if kind == "roundrobin":
+        return (np.arange(n_agents) % arg).astype(np.int64)
+    raise AssertionError(f"unreachable layout kind {kind}")
+
+
+def _parse_int(text: str, where: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise CollabError(
+            f"{where}: {text!r} is not an integer; labels and K are integers."
+        ) from None
+
+
+def _show(layout: Layout) -> str:
+    kind, arg = layout
+    if kind == "explicit":
+        return "[" + ",".join(str(a) for a in arg) + "]"  # type: ignore[union-attr]
+    return kind if arg is None else f"{kind}:{arg}"
