@@ -1,2 +1,85 @@
-def main() -> None:
-    pass
+"""The ``collab`` command. Each subcommand parses its arguments and calls one library function."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+
+from collabmarl.errors import CollabError
+
+USAGE = """usage: collab <command> [args]
+
+commands:
+  train     train one BenchMARL experiment with COLLAB (Hydra overrides; --help for options)
+  demo      train MAPPO and C-MAPPO on balance with the cpu preset and plot both
+  entropy   structural entropy of a run, a random policy or a trajectory file
+"""
+
+TRAIN_HELP = """usage: collab train algorithm=ALGO task=vmas/TASK [override ...]
+
+Trains one BenchMARL experiment. Overrides use BenchMARL's Hydra syntax and config groups.
+
+BenchMARL groups and keys:
+  algorithm=   ippo mappo maddpg iddpg vdn qmix masac (and iql isac)
+  task=        vmas/balance vmas/discovery vmas/passage vmas/wheel vmas/football, any vmas/*
+  experiment=  a preset (below), then experiment.<key>=... e.g. experiment.max_n_frames=60000
+  model=, model.<key>=, critic_model=, seed=
+  experiment.save_folder=DIR      write the run folder under DIR
+  experiment.restore_file=CKPT    resume RUN/checkpoints/checkpoint_<frames>.pt
+
+experiment presets:
+  paper   BenchMARL defaults, 3M frames (hours on a CPU)
+  cpu     learns in minutes on 2 CPU cores: 60 envs, 6000 frames a batch, 180k frames
+  smoke   one tiny iteration, seconds; for tests
+  base_experiment   BenchMARL's own defaults
+
+coalition (COLLAB) group:
+  coalition=c|a|ca|id|none        variant: label (default), aggregate, both, one-hot agent ID, off
+  coalition.layout=               [0,0,1,1] | contiguous:K | roundrobin:K | single | individual
+                                  | none | auto (the task's default, conf/task_coalitions.yaml)
+  coalition.encoding=             scalar (the paper's raw label) | onehot
+  coalition.label=                true | false   append the label
+  coalition.aggregate=            true | false   append the coalition's mean observation
+  coalition.name=                 algorithm name in outputs (default: c-mappo, a-mappo, ...)
+
+other:
+  threads=N                       torch threads for this run (default 1: runs share cores)
+
+example:
+  collab train algorithm=mappo task=vmas/balance coalition.layout=contiguous:2 experiment=cpu
+"""
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help"):
+        print(USAGE)
+        return 0 if args else 2
+    command, rest = args[0], args[1:]
+    try:
+        if command == "train":
+            if any(a in ("-h", "--help") for a in rest):
+                print(TRAIN_HELP)
+                return 0
+            from collabmarl.experiment.build import train
+
+            experiment = train(rest)
+            print(f"run folder: {experiment.folder_name}")
+            return 0
+        if command == "demo":
+            from collabmarl.demo import main as demo_main
+
+            return demo_main(rest)
+        if command == "entropy":
+            from collabmarl.entropy.cli import main as entropy_main
+
+            return entropy_main(rest)
+    except CollabError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(f"error: unknown command {command!r}\n\n{USAGE}", file=sys.stderr)
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -153,18 +153,32 @@ def check_tree(tree: Tree, n: int, *, name: str = "tree") -> Tree:
 
 
 def _canon(tree: Tree, name: str) -> Tree:
-    if isinstance(tree, bool):
-        raise CollabError(f"{name} has a leaf {tree!r}; leaves must be agent indices (int)")
-    if isinstance(tree, int | np.integer):
-        return int(tree)
-    if isinstance(tree, tuple | list):
-        if len(tree) == 0:
-            raise CollabError(f"{name} holds an empty node (); every node needs a child")
-        return tuple(_canon(c, name) for c in tree)
-    raise CollabError(
-        f"{name} holds {tree!r} of type {type(tree).__name__}; use nested tuples of agent "
-        "indices, e.g. ((0, 2), (1, 3))"
-    )
+    """Plain-int leaves and tuples, iteratively (greedy trees can be deeper than the stack)."""
+    if not isinstance(tree, tuple | list):
+        return _leaf(tree, name)
+    done: dict[int, Tree] = {}
+    stack: list[tuple[Any, bool]] = [(tree, False)]
+    while stack:
+        node, expanded = stack.pop()
+        if not isinstance(node, tuple | list):
+            done[id(node)] = _leaf(node, name)
+        elif expanded:
+            done[id(node)] = tuple(done[id(c)] for c in node)
+        else:
+            if len(node) == 0:
+                raise CollabError(f"{name} holds an empty node (); every node needs a child")
+            stack.append((node, True))
+            stack.extend((c, False) for c in node)
+    return done[id(tree)]
+
+
+def _leaf(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise CollabError(
+            f"{name} holds {value!r} of type {type(value).__name__}; use nested tuples of agent "
+            "indices, e.g. ((0, 2), (1, 3))"
+        )
+    return int(value)
 
 
 def tree_leaves(tree: Tree) -> Iterator[int]:
@@ -173,11 +187,13 @@ def tree_leaves(tree: Tree) -> Iterator[int]:
     >>> list(tree_leaves(((0, 2), 1)))
     [0, 2, 1]
     """
-    if isinstance(tree, int | np.integer):
-        yield int(tree)
-    else:
-        for child in tree:
-            yield from tree_leaves(child)
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, tuple | list):
+            stack.extend(reversed(node))
+        else:
+            yield int(node)
 
 
 def tree_height(tree: Tree) -> int:
@@ -186,6 +202,12 @@ def tree_height(tree: Tree) -> int:
     >>> tree_height((0, 1, 2)), tree_height(((0, 1), 2)), tree_height(0)
     (1, 2, 0)
     """
-    if isinstance(tree, int | np.integer):
-        return 0
-    return 1 + max(tree_height(c) for c in tree)
+    best = 0
+    stack = [(tree, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, tuple | list):
+            stack.extend((c, depth + 1) for c in node)
+        else:
+            best = max(best, depth)
+    return best

@@ -50,16 +50,12 @@ def compose_config(overrides: Sequence[str]) -> TrainSpec:
         try:
             cfg = compose(config_name="config", overrides=list(overrides), return_hydra_config=True)
         except Exception as err:  # Hydra's own errors name the override; keep them whole.
-            raise CollabError(f"collab train: {err}") from err
+            message = str(err).split("\nConfig search path")[0].strip()
+            raise CollabError(f"collab train: {message}") from err
     choices = cfg.hydra.runtime.choices
-    task_name, algorithm = choices.get("task"), choices.get("algorithm")
+    task_name, algorithm = str(choices["task"]), str(choices["algorithm"])
     with open_dict(cfg):
         del cfg["hydra"]
-    if task_name in (None, "???") or algorithm in (None, "???"):
-        raise CollabError(
-            "collab train needs algorithm=... and task=..., e.g. "
-            "`collab train algorithm=mappo task=vmas/balance experiment=cpu`."
-        )
     return TrainSpec(cfg=cfg, task_name=task_name, algorithm=algorithm, overrides=overrides)
 
 

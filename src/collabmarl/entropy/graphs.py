@@ -1,0 +1,318 @@
+"""Interaction graphs between agents from their dynamics (paper eq. 3.5 and 3.6).
+
+``gaussian`` (3.5) uses squared norms and ``inverse`` (3.6) plain norms, as printed; edges are
+kept where W > tau, strictly; the diagonal is zero (ERRATA 2). Missing velocities and
+accelerations are central finite differences with the given ``dt``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from collabmarl.errors import CollabError
+
+__all__ = ["GraphConfig", "interaction_graph", "proximity_graph", "finite_difference"]
+
+Kernel = Literal["gaussian", "inverse"]
+
+
+@dataclass(frozen=True)
+class GraphConfig:
+    """How to turn agents' dynamics into weights. The paper gives no values; these defaults keep
+    each factor on a similar scale for VMAS units (positions ~1, velocities ~1, accelerations ~10).
+    """
+
+    kernel: Kernel = "gaussian"
+    """``gaussian`` (eq. 3.5) or ``inverse`` (eq. 3.6)."""
+    alpha: float = 1.0
+    """Overall scale in the exponent of eq. 3.5 (unused by ``inverse``)."""
+    beta: float = 1.0
+    """Weight of the velocity difference."""
+    gamma: float = 0.01
+    """Weight of the acceleration difference."""
+    eps: float = 1e-3
+    """Added to the denominator of eq. 3.6; must be > 0."""
+    tau: float = 0.0
+    """Edge threshold: keep W > tau (strict)."""
+    window: int = 1
+    """Aggregate the graphs of the last ``window`` frames (1: no aggregation)."""
+    reduce: Literal["mean", "sum"] = "mean"
+    """How the window aggregates: ``mean`` (over the frames available) or ``sum``."""
+
+    def __post_init__(self) -> None:
+        if self.kernel not in ("gaussian", "inverse"):
+            raise CollabError(f"kernel={self.kernel!r} is unknown; use 'gaussian' or 'inverse'")
+        for name in ("alpha", "beta", "gamma", "eps", "tau"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+                raise CollabError(f"{name}={value!r} must be a real number")
+            if not np.isfinite(value) or value < 0:
+                raise CollabError(f"{name}={value} must be finite and >= 0")
+        if self.kernel == "inverse" and self.eps <= 0:
+            raise CollabError(
+                f"eps={self.eps} must be > 0 for the inverse kernel, or coincident agents get "
+                "infinite weight"
+            )
+        if isinstance(self.window, bool) or not isinstance(self.window, int) or self.window < 1:
+            raise CollabError(f"window={self.window!r} must be an int >= 1 (1: no window)")
+        if self.reduce not in ("mean", "sum"):
+            raise CollabError(f"reduce={self.reduce!r} is unknown; use 'mean' or 'sum'")
+
+    @property
+    def needs_velocity(self) -> bool:
+        return self.beta > 0
+
+    @property
+    def needs_acceleration(self) -> bool:
+        return self.gamma > 0
+
+
+def interaction_graph(
+    positions: Any,
+    velocities: Any = None,
+    accelerations: Any = None,
+    *,
+    dt: float | None = None,
+    **config: Any,
+) -> np.ndarray:
+    r"""Per-frame weight matrices between agents, shape [T, n, n], zero diagonal, W > tau kept.
+
+    .. math::
+
+        W_{ij} = e^{-\alpha (\|x_i - x_j\|^2 + \beta \|\dot x_i - \dot x_j\|^2
+                 + \gamma \|\ddot x_i - \ddot x_j\|^2)} \quad \text{(3.5, gaussian)}
+
+        W_{ij} = \frac{1}{\|x_i - x_j\| + \beta \|\dot x_i - \dot x_j\|
+                 + \gamma \|\ddot x_i - \ddot x_j\| + \epsilon} \quad \text{(3.6, inverse)}
+
+    Parameters
+    ----------
+    positions : array_like, shape [T, n, d], d in {2, 3}
+    velocities, accelerations : array_like [T, n, d], optional
+        When missing (and their weight beta/gamma > 0) they are central finite differences of
+        positions/velocities with ``dt``; VMAS stores no accelerations (ERRATA 2).
+    dt : float, optional
+        Time between frames, needed only for finite differences.
+    **config
+        Fields of :class:`GraphConfig`: kernel, alpha, beta, gamma, eps, tau, window, reduce.
+        With ``window > 1`` frame t aggregates the thresholded graphs of frames t-window+1..t.
+
+    Returns
+    -------
+    numpy.ndarray, shape [T, n, n]
+
+    Examples
+    --------
+    >>> x = np.array([[[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]]])
+    >>> W = interaction_graph(x, beta=0, gamma=0, tau=1e-3)
+    >>> W.shape, round(float(W[0, 0, 1]), 4), float(W[0, 0, 2])
+    ((1, 3, 3), 0.3679, 0.0)
+    """
+    cfg = GraphConfig(**config)
+    pos = _check_frames(positions, "positions")
+    need_v_for_a = cfg.needs_acceleration and accelerations is None
+    vel = _derived(
+        velocities, pos, "velocities", "positions", dt, cfg.needs_velocity or need_v_for_a
+    )
+    acc = None
+    if cfg.needs_acceleration:
+        acc = _derived(accelerations, pos, "accelerations", "velocities", dt, True, source=vel)
+    dv2 = _sq_dist(vel) if cfg.needs_velocity else None
+    w = _kernel(cfg, _sq_dist(pos), dv2, _sq_dist(acc))
+    n = pos.shape[1]
+    w[:, np.arange(n), np.arange(n)] = 0.0
+    w[~(w > cfg.tau)] = 0.0
+    if cfg.window > 1:
+        w = _windowed(w, cfg.window, cfg.reduce)
+    return w
+
+
+def finite_difference(values: np.ndarray, dt: float) -> np.ndarray:
+    """Central differences along axis 0 (one-sided at the ends), as :func:`numpy.gradient`.
+
+    >>> finite_difference(np.array([0.0, 1.0, 4.0]), 1.0).tolist()
+    [1.0, 2.0, 3.0]
+    """
+    return np.gradient(values, dt, axis=0)
+
+
+def proximity_graph(
+    positions: Any,
+    velocities: Any = None,
+    accelerations: Any = None,
+    *,
+    radius: float | None = None,
+    k: int | None = None,
+    **config: Any,
+) -> sp.csr_array:
+    """One frame's interaction graph as a sparse matrix, never building a dense n x n array.
+
+    Candidate pairs are agents within ``radius`` of each other and/or each agent's ``k`` nearest
+    neighbours (scipy.spatial.cKDTree); they are weighted by the kernel of
+    :func:`interaction_graph` and kept where W > tau.
+
+    Parameters
+    ----------
+    positions : array_like [n, d]
+    velocities, accelerations : array_like [n, d], optional
+        Required when beta (gamma) > 0: one frame has no finite differences.
+    radius : float, optional
+    k : int, optional
+    **config
+        Kernel fields of :class:`GraphConfig` (window is not used).
+
+    Examples
+    --------
+    >>> x = np.array([[0.0, 0.0], [0.5, 0.0], [3.0, 0.0]])
+    >>> proximity_graph(x, radius=1.0, beta=0, gamma=0).nnz
+    2
+    """
+    cfg = GraphConfig(**config)
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] not in (2, 3):
+        raise CollabError(f"positions must be [n, d] with d = 2 or 3, got shape {pos.shape}")
+    _finite(pos, "positions")
+    if radius is None and k is None:
+        raise CollabError("proximity_graph needs radius=... or k=... to choose candidate pairs")
+    n = pos.shape[0]
+    tree = cKDTree(pos)
+    pairs = [np.empty((0, 2), dtype=np.int64)]
+    if radius is not None:
+        if not np.isfinite(radius) or radius <= 0:
+            raise CollabError(f"radius={radius} must be finite and > 0")
+        pairs.append(tree.query_pairs(radius, output_type="ndarray").astype(np.int64))
+    if k is not None:
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise CollabError(f"k={k!r} must be an int >= 1")
+        kk = min(k + 1, n)
+        _, idx = tree.query(pos, k=kk)
+        idx = np.asarray(idx).reshape(n, kk)
+        src = np.repeat(np.arange(n), kk)
+        dst = idx.ravel()
+        keep = src != dst
+        pairs.append(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1))
+    pair = np.unique(np.concatenate(pairs), axis=0)
+    i, j = pair[:, 0], pair[:, 1]
+    parts = []
+    for name, arr, needed in (
+        ("velocities", velocities, cfg.needs_velocity),
+        ("accelerations", accelerations, cfg.needs_acceleration),
+    ):
+        if not needed:
+            parts.append(None)
+            continue
+        if arr is None:
+            weight = "beta" if name == "velocities" else "gamma"
+            raise CollabError(
+                f"{name} are needed for {weight}={getattr(cfg, weight)} > 0 on a single frame; "
+                f"pass them or set {weight}=0"
+            )
+        a = np.asarray(arr, dtype=np.float64)
+        if a.shape != pos.shape:
+            raise CollabError(f"{name} has shape {a.shape} but positions has {pos.shape}")
+        _finite(a, name)
+        parts.append(np.sum((a[i] - a[j]) ** 2, axis=1))
+    weights = _kernel(cfg, np.sum((pos[i] - pos[j]) ** 2, axis=1), parts[0], parts[1])
+    keep = weights > cfg.tau
+    i, j, weights = i[keep], j[keep], weights[keep]
+    w = sp.coo_array((np.r_[weights, weights], (np.r_[i, j], np.r_[j, i])), shape=(n, n))
+    return sp.csr_array(w)
+
+
+def _kernel(
+    cfg: GraphConfig, dx2: np.ndarray, dv2: np.ndarray | None, da2: np.ndarray | None
+) -> np.ndarray:
+    if cfg.kernel == "gaussian":
+        expo = dx2.copy()
+        if dv2 is not None:
+            expo += cfg.beta * dv2
+        if da2 is not None:
+            expo += cfg.gamma * da2
+        return np.exp(-cfg.alpha * expo)
+    denom = np.sqrt(dx2) + cfg.eps
+    if dv2 is not None:
+        denom += cfg.beta * np.sqrt(dv2)
+    if da2 is not None:
+        denom += cfg.gamma * np.sqrt(da2)
+    return 1.0 / denom
+
+
+def _sq_dist(x: np.ndarray | None) -> np.ndarray | None:
+    if x is None:
+        return None
+    out = np.zeros((x.shape[0], x.shape[1], x.shape[1]))
+    for k in range(x.shape[2]):
+        diff = x[:, :, None, k] - x[:, None, :, k]
+        out += diff * diff
+    return out
+
+
+def _check_frames(values: Any, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(values, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise CollabError(f"{name} must be a numeric array [T, n, d]: {exc}") from exc
+    if arr.ndim != 3 or arr.shape[2] not in (2, 3) or arr.shape[0] < 1 or arr.shape[1] < 1:
+        raise CollabError(
+            f"{name} must have shape [T, n, d] with d = 2 or 3, got {arr.shape}; add a frame "
+            "axis for a single frame (x[None])"
+        )
+    _finite(arr, name)
+    return arr
+
+
+def _finite(arr: np.ndarray, name: str) -> None:
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        where = tuple(int(v) for v in np.argwhere(bad)[0])
+        raise CollabError(f"{name}{list(where)} = {arr[where]} is not finite; clean the input")
+
+
+def _derived(
+    given: Any,
+    pos: np.ndarray,
+    name: str,
+    source_name: str,
+    dt: float | None,
+    needed: bool,
+    *,
+    source: np.ndarray | None = None,
+) -> np.ndarray | None:
+    if given is not None:
+        arr = _check_frames(given, name)
+        if arr.shape != pos.shape:
+            raise CollabError(f"{name} has shape {arr.shape} but positions has {pos.shape}")
+        return arr
+    if not needed:
+        return None
+    if dt is None or isinstance(dt, bool) or not np.isfinite(dt) or dt <= 0:
+        raise CollabError(
+            f"dt={dt!r}: {name} were not given, so they are finite differences of {source_name} "
+            "and need a time step dt > 0 (or set their weight to 0)"
+        )
+    if pos.shape[0] < 2:
+        raise CollabError(
+            f"{name} were not given and one frame has no finite differences; pass {name} or "
+            "set their weight to 0"
+        )
+    return finite_difference(source if source is not None else pos, float(dt))
+
+
+def _windowed(w: np.ndarray, window: int, reduce: str) -> np.ndarray:
+    csum = np.cumsum(w, axis=0)
+    out = csum.copy()
+    out[window:] -= csum[:-window]
+    if reduce == "mean":
+        counts = np.minimum(np.arange(1, w.shape[0] + 1), window).astype(np.float64)
+        out /= counts[:, None, None]
+    return out
+
+
+def config_dict(cfg: GraphConfig) -> dict[str, Any]:
+    """The config as plain data (for the timeline's metadata)."""
+    return asdict(cfg)

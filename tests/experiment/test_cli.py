@@ -1,0 +1,56 @@
+import pytest
+
+from collabmarl.cli import main
+
+SMOKE = ["algorithm=mappo", "task=vmas/balance", "experiment=smoke"]
+
+
+def test_train_help_lists_coalition_options_and_presets(capsys):
+    assert main(["train", "--help"]) == 0
+    text = capsys.readouterr().out
+    for word in ["coalition.layout=", "coalition.encoding=", "coalition.label=",
+                 "coalition.aggregate=", "contiguous:K", "roundrobin:K", "paper", "cpu", "smoke",
+                 "threads="]:  # fmt: skip
+        assert word in text
+
+
+@pytest.mark.parametrize(
+    ("override", "task", "match"),
+    [
+        ("coalition.layout=[0,0,1]", "vmas/balance", "has 3 labels but group 'agents' has 4"),
+        ("coalition.layout=[0,0,1]", "vmas/passage", "has 3 labels but group 'agents' has 5"),
+        ("coalition.layout=[0,0,1,1]", "vmas/football", "group 'agent_blue' has 3 agents"),
+        ("coalition.layout=[0,-1,1,1]", "vmas/balance", "negative label -1"),
+        ("coalition.layout=[0,1.5,1,1]", "vmas/balance", "label 1.5, which is not an integer"),
+        ("coalition.layout=contiguous:0", "vmas/balance", "K must be at least 1"),
+        ("coalition.layout=contiguous:5", "vmas/balance", "asks for 5 coalitions"),
+        ("coalition.layout=roundrobin:6", "vmas/discovery", "has only 5 agents"),
+        ("coalition.layout=clusters:2", "vmas/balance", "'clusters:2' is not a known layout"),
+        ("coalition.encoding=binary", "vmas/balance", "coalition.encoding='binary' is unknown"),
+        ("coalition.colour=red", "vmas/balance", "Could not override 'coalition.colour'"),
+        ("threads=0", "vmas/balance", "threads=0 must be a positive integer"),
+    ],
+)
+def test_bad_specs_fail_clearly_and_write_nothing(tmp_path, capsys, override, task, match):
+    out = tmp_path / "out"
+    args = ["train", "algorithm=mappo", f"task={task}", "experiment=smoke", override,
+            f"experiment.save_folder={out}"]  # fmt: skip
+    assert main(args) == 2
+    assert match in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_missing_algorithm_is_explained(capsys):
+    assert main(["train", "task=vmas/balance"]) == 2
+    assert "You must specify 'algorithm'" in capsys.readouterr().err
+
+
+def test_unknown_algorithm_lists_options(capsys):
+    assert main(["train", "algorithm=mapo", "task=vmas/balance"]) == 2
+    err = capsys.readouterr().err
+    assert "Could not find 'algorithm/mapo'" in err and "mappo" in err
+
+
+def test_unknown_command(capsys):
+    assert main(["fly"]) == 2
+    assert "unknown command 'fly'" in capsys.readouterr().err

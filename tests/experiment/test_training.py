@@ -1,0 +1,121 @@
+"""Real BenchMARL training under the smoke preset: every algorithm, every paper task."""
+
+import json
+
+import numpy as np
+import pytest
+from benchmarl.algorithms import MappoConfig
+from benchmarl.environments import VmasTask
+from benchmarl.experiment import Experiment
+from benchmarl.hydra_config import load_experiment_config_from_hydra, load_model_config_from_hydra
+
+from collabmarl.experiment.build import compose_config, train
+from collabmarl.runs import find_runs, read_scalar
+
+ALGORITHMS = ["ippo", "mappo", "maddpg", "iddpg", "vdn", "qmix", "masac"]
+TASKS = ["balance", "discovery", "passage", "wheel"]
+
+
+def linear_inputs(experiment) -> set[int]:
+    """Input widths of every weight matrix in the losses (actors, critics, mixers)."""
+    return {
+        p.shape[-1]
+        for loss in experiment.losses.values()
+        for name, p in loss.named_parameters()
+        if name.endswith("weight") and p.dim() >= 2
+    }
+
+
+@pytest.mark.parametrize("task", TASKS)
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_c_variant_trains_one_iteration(tmp_path, algorithm, task):
+    experiment = train(
+        [f"algorithm={algorithm}", f"task=vmas/{task}", "experiment=smoke",
+         f"experiment.save_folder={tmp_path}"]  # fmt: skip
+    )
+    assert experiment.n_iters_performed == 1
+    assert experiment.algorithm_name == f"c-{algorithm}"
+    (run,) = find_runs(tmp_path)
+    assert run.name.startswith(f"c-{algorithm}_{task}_mlp")
+    data = json.loads((run / f"{run.name}.json").read_text())
+    assert list(data["vmas"][task]) == [f"c-{algorithm}"]
+    _, returns = read_scalar(run, "collection_reward_episode_reward_mean")
+    assert len(returns) == 1 and np.isfinite(returns).all()
+    assert (run / "checkpoints").is_dir()
+
+
+def test_labels_reach_actor_critics_and_mixers(tmp_path):
+    """On balance (obs 16, 4 agents, 2 actions) no layer may see the unlabeled width."""
+    for algorithm, labeled, unlabeled in [
+        ("mappo", {17, 68}, {16, 64}),  # actor, centralised critic 4 x 17
+        ("qmix", {17, 68}, {16, 64}),  # agent Q-net, hypernetworks on the stacked obs
+        ("maddpg", {17, 76}, {16, 72}),  # actor, critic 4 x (17 + 2)
+        ("masac", {17, 76}, {16, 72}),
+        ("iddpg", {17, 19}, {16, 18}),  # decentralised critic 17 + 2
+    ]:
+        experiment = train(
+            [f"algorithm={algorithm}", "task=vmas/balance", "experiment=smoke",
+             "coalition.layout=[0,0,1,1]", f"experiment.save_folder={tmp_path / algorithm}"]
+        )  # fmt: skip
+        widths = linear_inputs(experiment)
+        assert labeled <= widths, (algorithm, widths)
+        assert not (unlabeled & widths), (algorithm, widths)
+
+
+def test_football_trains_the_blue_team(tmp_path):
+    experiment = train(
+        ["algorithm=mappo", "task=vmas/football", "experiment=smoke",
+         f"experiment.save_folder={tmp_path}"]  # fmt: skip
+    )
+    assert list(experiment.group_map) == ["agent_blue"]
+    assert experiment.observation_spec["agent_blue", "observation"].shape == (3, 57)
+
+
+def _scalars(run):
+    names = [p.stem for p in (run / run.name / "scalars").glob("*.csv")]
+    return {n: read_scalar(run, n)[1] for n in names if not n.startswith("timers")}
+
+
+def test_layout_none_equals_plain_benchmarl(tmp_path):
+    """Same seed and config: the first iteration's rewards and losses are identical."""
+    overrides = ["algorithm=mappo", "task=vmas/balance", "experiment=smoke", "seed=7"]
+    spec = compose_config(overrides)
+    plain_config = load_experiment_config_from_hydra(spec.cfg.experiment)
+    plain_config.save_folder = str(tmp_path / "plain")
+    (tmp_path / "plain").mkdir()
+    plain = Experiment(
+        task=VmasTask.BALANCE.get_from_yaml(),
+        algorithm_config=MappoConfig.get_from_yaml(),
+        model_config=load_model_config_from_hydra(spec.cfg.model),
+        critic_model_config=load_model_config_from_hydra(spec.cfg.critic_model),
+        seed=7,
+        config=plain_config,
+    )
+    plain.run()
+    ours = train([*overrides, "coalition.layout=none", f"experiment.save_folder={tmp_path / 'ours'}"])
+    assert ours.algorithm_name == "mappo"
+    a, b = _scalars(find_runs(tmp_path / "plain")[0]), _scalars(find_runs(tmp_path / "ours")[0])
+    assert a.keys() == b.keys()
+    for key in ["collection_reward_episode_reward_mean", "train_agents_loss_objective",
+                "train_agents_loss_critic", "eval_reward_episode_reward_mean"]:  # fmt: skip
+        assert key in a
+    for key in a:
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_restore_resumes_from_checkpoint(tmp_path):
+    first = train(
+        ["algorithm=mappo", "task=vmas/balance", "experiment=smoke",
+         f"experiment.save_folder={tmp_path}"]  # fmt: skip
+    )
+    (checkpoint,) = (first.folder_name / "checkpoints").glob("*.pt")
+    resumed = train(
+        ["algorithm=mappo", "task=vmas/balance", f"experiment.restore_file={checkpoint}",
+         "experiment.max_n_iters=2"]  # fmt: skip
+    )
+    assert resumed.folder_name == first.folder_name
+    assert resumed.algorithm_name == "c-mappo"
+    assert resumed.n_iters_performed == 2
+    assert resumed.total_frames == 400
+    iterations, _ = read_scalar(first.folder_name, "collection_reward_episode_reward_mean")
+    assert iterations.tolist() == [0, 1]
