@@ -1,14 +1,63 @@
-"""Structural-entropy toolkit: interaction graphs, exact and greedy optimal encoding trees."""
+"""Structural-entropy toolkit (paper section 3.3): interaction graphs, exact and greedy optimal
+encoding trees, communities over time, and the ``collab entropy`` command.
 
+Modules, bottom up: ``validation`` (input checks), ``tree`` (H^T of a given tree), ``exact``
+(subset DPs), ``counting`` (a(n), enumeration), ``brute`` (brute-force twins), ``greedy`` (large
+swarms), ``graphs`` (eq. 3.5/3.6), ``communities`` (H^2 partition, NMI/ARI), ``trajectory``
+(files, VMAS rollouts), ``timeline``, ``figure``, ``cli``.
+
+References: Li & Pan (2016), IEEE Trans. Inf. Theory 62(6). doi:10.1109/TIT.2016.2555904
+"""
+
+from collabmarl.entropy.brute import brute_force_minimum, exhaustive_minimum
+from collabmarl.entropy.communities import communities, community_ari, community_nmi
+from collabmarl.entropy.counting import (
+    count_encoding_trees,
+    encoding_trees_asymptotic,
+    enumerate_trees,
+)
 from collabmarl.entropy.exact import EXACT_MAX_AGENTS, minimum_entropy, optimal_tree
+from collabmarl.entropy.graphs import GraphConfig, interaction_graph, proximity_graph
+from collabmarl.entropy.greedy import greedy_tree
+from collabmarl.entropy.timeline import entropy_timeline, timeline_json
+from collabmarl.entropy.trajectory import (
+    Trajectory,
+    load_run_rollout,
+    load_trajectory,
+    random_rollout,
+    record_rollout,
+    save_trajectory,
+)
 from collabmarl.entropy.tree import EncodingTree, canonical_tree, one_dim_entropy, tree_entropy
+from collabmarl.entropy.validation import tree_height
 
 __all__ = [
     "EXACT_MAX_AGENTS",
     "EncodingTree",
+    "GraphConfig",
+    "Trajectory",
+    "brute_force_minimum",
     "canonical_tree",
+    "communities",
+    "community_ari",
+    "community_nmi",
+    "count_encoding_trees",
+    "encoding_trees_asymptotic",
+    "entropy_timeline",
+    "enumerate_trees",
+    "exhaustive_minimum",
+    "greedy_tree",
+    "interaction_graph",
+    "load_run_rollout",
+    "load_trajectory",
     "minimum_entropy",
     "one_dim_entropy",
     "optimal_tree",
+    "proximity_graph",
+    "random_rollout",
+    "record_rollout",
+    "save_trajectory",
+    "timeline_json",
     "tree_entropy",
+    "tree_height",
 ]

@@ -58,7 +58,9 @@ def subset_stats(w: np.ndarray, vol_total: float) -> tuple[np.ndarray, ...]:  # 
 
 
 @njit(cache=True)
-def binary_dp(big_g: np.ndarray, big_l: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+def binary_dp(
+    big_g: np.ndarray, big_l: np.ndarray, c: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
     """H^inf DP: f[S] = min over splits S = A | B (A holds the lowest agent) of the two terms
     and f[A] + f[B]. Returns f and the chosen A per S."""
     size = big_g.shape[0]
@@ -89,7 +91,9 @@ def binary_dp(big_g: np.ndarray, big_l: np.ndarray, c: np.ndarray) -> tuple[np.n
 
 
 @njit(cache=True)
-def flat_cost(big_l: np.ndarray, sum_g: np.ndarray, sum_c: np.ndarray) -> np.ndarray:  # pragma: no cover
+def flat_cost(
+    big_l: np.ndarray, sum_g: np.ndarray, sum_c: np.ndarray
+) -> np.ndarray:  # pragma: no cover
     """F_1[S]: cost below S when every agent of S is a direct child of S."""
     return sum_g * big_l + sum_c
 

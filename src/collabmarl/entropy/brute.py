@@ -42,6 +42,7 @@ def brute_force_minimum(
     Li & Pan (2016), IEEE Trans. Inf. Theory 62(6). doi:10.1109/TIT.2016.2555904
 
     >>> import numpy as np
+    >>> from collabmarl.entropy import optimal_tree
     >>> W = np.array([[0, 2, 0], [2, 0, 1], [0, 1, 0]])
     >>> brute_force_minimum(W).entropy == optimal_tree(W).entropy
     True
@@ -110,6 +111,7 @@ def exhaustive_minimum(weights: Any, *, allow_self_loops: bool = False) -> tuple
     validate and to benchmark, and :func:`optimal_tree` otherwise.
 
     >>> import numpy as np
+    >>> from collabmarl.entropy import optimal_tree
     >>> W = np.ones((4, 4)) - np.eye(4)
     >>> best, count = exhaustive_minimum(W)
     >>> count, round(best.entropy, 6) == round(optimal_tree(W).entropy, 6)

@@ -78,7 +78,9 @@ def _run(args: argparse.Namespace) -> None:
     )  # fmt: skip
     labels = _parse_labels(args.labels)
     trajs, origin = _inputs(args, labels)
-    table = entropy_timeline(trajs, graph=graph, labels=labels, progress=not args.no_progress and None)
+    table = entropy_timeline(
+        trajs, graph=graph, labels=labels, progress=not args.no_progress and None
+    )
     fig = plot_timeline(table, trajs[0], graph=graph, title=f"{origin}: structural entropy")
     meta = {"source": origin, "graph": asdict(graph), "episodes": len(trajs),
             "frames": int(len(table)), "n_agents": trajs[0].n_agents}  # fmt: skip

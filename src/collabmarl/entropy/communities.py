@@ -23,7 +23,9 @@ __all__ = ["communities", "community_nmi", "community_ari"]
 Method = Literal["exact", "greedy", "auto"]
 
 
-def communities(weights: Any, *, method: Method = "exact", allow_self_loops: bool = False) -> np.ndarray:
+def communities(
+    weights: Any, *, method: Method = "exact", allow_self_loops: bool = False
+) -> np.ndarray:
     r"""Community label per agent: the children of the root of the optimal height-2 tree.
 
     .. math:: \mathcal{P}^* = \arg\min_{\mathcal{P}} H^{\mathcal{P}}(G), \qquad
@@ -95,6 +97,7 @@ def _pair(labels: Any, truth: Any) -> tuple[np.ndarray, np.ndarray]:
     b = np.asarray(truth).ravel()
     if a.shape != b.shape:
         raise CollabError(
-            f"labels has {a.size} entries but truth has {b.size}; give one coalition label per agent"
+            f"labels has {a.size} entries but truth has {b.size}; give one coalition label per "
+            "agent"
         )
     return a, b

@@ -70,7 +70,9 @@ def encoding_trees_asymptotic(n: int) -> float:
     0.956
     """
     _check_n(n, "n")
-    log_a = (n - 1) * math.log(n) - 0.5 * math.log(2) - n - (n - 0.5) * math.log(2 * math.log(2) - 1)
+    log_a = (
+        (n - 1) * math.log(n) - 0.5 * math.log(2) - n - (n - 0.5) * math.log(2 * math.log(2) - 1)
+    )
     return math.exp(log_a)
 
 

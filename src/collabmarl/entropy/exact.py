@@ -31,7 +31,9 @@ __all__ = ["optimal_tree", "minimum_entropy", "EXACT_MAX_AGENTS"]
 EXACT_MAX_AGENTS: dict[int | str | None, int] = {None: 20, 2: 20, "k": 14}
 
 
-def optimal_tree(weights: Any, height: int | None = None, *, allow_self_loops: bool = False) -> EncodingTree:
+def optimal_tree(
+    weights: Any, height: int | None = None, *, allow_self_loops: bool = False
+) -> EncodingTree:
     r"""Encoding tree of minimum structural entropy among trees of height <= ``height``.
 
     .. math:: H^k(G) = \min_{T:\ \mathrm{height}(T) \le k} H^T(G), \qquad
@@ -73,21 +75,22 @@ def optimal_tree(weights: Any, height: int | None = None, *, allow_self_loops: b
     >>> W[1, 2] = W[2, 1] = 0.1
     >>> t = optimal_tree(W, height=2)
     >>> t.as_tuple(), round(t.entropy, 4)
-    (((0, 1), (2, 3)), 1.2069)
+    (((0, 1), (2, 3)), 1.046)
     >>> optimal_tree(W).entropy <= t.entropy <= optimal_tree(W, height=1).entropy
     True
     """
     height = _check_height(height)
-    w = check_weights(weights, allow_self_loops=allow_self_loops)
-    if sp.issparse(w):
-        w = w.toarray()
+    checked = check_weights(weights, allow_self_loops=allow_self_loops)
+    w = checked.toarray() if isinstance(checked, sp.csr_array) else checked
     return _optimal_unchecked(np.ascontiguousarray(w), height)
 
 
-def minimum_entropy(weights: Any, height: int | None = None, *, allow_self_loops: bool = False) -> float:
+def minimum_entropy(
+    weights: Any, height: int | None = None, *, allow_self_loops: bool = False
+) -> float:
     """Shorthand for ``optimal_tree(weights, height).entropy``.
 
-    >>> minimum_entropy(np.ones((3, 3)) - np.eye(3), height=1) == np.log2(3)
+    >>> bool(minimum_entropy(np.ones((3, 3)) - np.eye(3), height=1) == np.log2(3))
     True
     """
     return optimal_tree(weights, height, allow_self_loops=allow_self_loops).entropy

@@ -15,7 +15,8 @@ from collabmarl.errors import CollabError
 
 __all__ = ["plot_timeline"]
 
-_LINES = (("H1", "$H^1$ (flat)", "#7f7f7f", "-", 2.0), ("H2", "$H^2$ (communities)", "#1f77b4", "-", 2.6),
+_LINES = (("H1", "$H^1$ (flat)", "#7f7f7f", "-", 2.0),
+          ("H2", "$H^2$ (communities)", "#1f77b4", "-", 2.6),
           ("Hinf", "$H^\\infty$ (optimal tree)", "#d62728", "--", 1.6))  # fmt: skip
 
 
@@ -75,7 +76,7 @@ def plot_timeline(
     top.tick_params(labelsize=10)
     top.set_xlim(0, max(t_max, 1))
     top.grid(alpha=0.3)
-    top.legend(loc="upper right", fontsize=10, framealpha=0.9)
+    top.legend(loc="best", fontsize=10, framealpha=0.9)
     top.set_title(title or "Structural entropy of the interaction graph", fontsize=13)
 
     xy = trajectory.positions[:, :, :2]
@@ -110,8 +111,16 @@ def plot_timeline(
         ax.set_ylabel("y", fontsize=10)
         ax.tick_params(labelsize=8)
         handles = [
-            Line2D([], [], marker="o", ls="", color=cmap(c % 10), markeredgecolor="black",
-                   markersize=8, label=f"community {c}")  # fmt: skip
+            Line2D(
+                [],
+                [],
+                marker="o",
+                ls="",
+                color=cmap(c % 10),
+                markeredgecolor="black",
+                markersize=8,
+                label=f"community {c}",
+            )  # fmt: skip
             for c in np.unique(comm)[:10]
         ]
         ax.legend(handles=handles, fontsize=8, loc="best", framealpha=0.8)

@@ -123,7 +123,7 @@ def interaction_graph(
     if cfg.needs_acceleration:
         acc = _derived(accelerations, pos, "accelerations", "velocities", dt, True, source=vel)
     dv2 = _sq_dist(vel) if cfg.needs_velocity else None
-    w = _kernel(cfg, _sq_dist(pos), dv2, _sq_dist(acc))
+    w = _kernel(cfg, _pair_sq(pos), dv2, _sq_dist(acc))
     n = pos.shape[1]
     w[:, np.arange(n), np.arange(n)] = 0.0
     w[~(w > cfg.tau)] = 0.0
@@ -198,7 +198,7 @@ def proximity_graph(
         pairs.append(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1))
     pair = np.unique(np.concatenate(pairs), axis=0)
     i, j = pair[:, 0], pair[:, 1]
-    parts = []
+    parts: list[np.ndarray | None] = []
     for name, arr, needed in (
         ("velocities", velocities, cfg.needs_velocity),
         ("accelerations", accelerations, cfg.needs_acceleration),
@@ -243,8 +243,11 @@ def _kernel(
 
 
 def _sq_dist(x: np.ndarray | None) -> np.ndarray | None:
-    if x is None:
-        return None
+    return None if x is None else _pair_sq(x)
+
+
+def _pair_sq(x: np.ndarray) -> np.ndarray:
+    """Squared distances between agents per frame: [T, n, d] -> [T, n, n]."""
     out = np.zeros((x.shape[0], x.shape[1], x.shape[1]))
     for k in range(x.shape[2]):
         diff = x[:, :, None, k] - x[:, None, :, k]

@@ -31,13 +31,18 @@ __all__ = ["greedy_tree"]
 _STOP = 1e-12
 
 
-def greedy_tree(weights: Any, height: int | None = 2, *, allow_self_loops: bool = False) -> EncodingTree:
+def greedy_tree(
+    weights: Any, height: int | None = 2, *, allow_self_loops: bool = False
+) -> EncodingTree:
     r"""A low-entropy encoding tree by greedy merging of adjacent communities (not exact).
 
     ``height=2`` starts from singletons and repeatedly merges the adjacent pair of communities
     whose merge lowers
 
-    .. math:: H^2 = \sum_X \left[ \frac{g_X}{\mathrm{vol}\,G}\log_2\frac{\mathrm{vol}\,G}{\mathrm{vol}\,X}
+    .. math::
+
+        H^2 = \sum_X \left[ \frac{g_X}{\mathrm{vol}\,G}
+              \log_2\frac{\mathrm{vol}\,G}{\mathrm{vol}\,X}
               + \sum_{i \in X} \frac{d_i}{\mathrm{vol}\,G}\log_2\frac{\mathrm{vol}\,X}{d_i}\right]
 
     the most, until no merge lowers it. ``height=None`` builds a binary hierarchy by merging the
@@ -90,7 +95,10 @@ def greedy_tree(weights: Any, height: int | None = 2, *, allow_self_loops: bool 
 
 def _adjacency(w: sp.csr_array) -> list[dict[int, float]]:
     ip, ix, data = w.indptr, w.indices.tolist(), w.data.tolist()
-    return [dict(zip(ix[ip[i] : ip[i + 1]], data[ip[i] : ip[i + 1]], strict=True)) for i in range(w.shape[0])]
+    return [
+        dict(zip(ix[ip[i] : ip[i + 1]], data[ip[i] : ip[i + 1]], strict=True))
+        for i in range(w.shape[0])
+    ]
 
 
 def _merge_two(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree, float]:

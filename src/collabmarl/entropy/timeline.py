@@ -23,8 +23,8 @@ from collabmarl.entropy.communities import community_ari, community_nmi
 from collabmarl.entropy.exact import EXACT_MAX_AGENTS, _optimal_unchecked
 from collabmarl.entropy.graphs import GraphConfig, interaction_graph
 from collabmarl.entropy.greedy import greedy_tree
-from collabmarl.entropy.tree import _one_dim_unchecked
 from collabmarl.entropy.trajectory import Trajectory
+from collabmarl.entropy.tree import _one_dim_unchecked
 from collabmarl.errors import CollabError
 
 __all__ = ["entropy_timeline", "timeline_json", "TIMELINE_COLUMNS"]

@@ -246,7 +246,11 @@ def record_rollout(
         td = env.reset()
         snap()
         env.rollout(
-            n_steps, policy, callback=lambda *_: snap(), auto_reset=False, tensordict=td,
+            n_steps,
+            policy,
+            callback=lambda *_: snap(),
+            auto_reset=False,
+            tensordict=td,
             break_when_any_done=False,
         )
     else:
@@ -261,9 +265,7 @@ def record_rollout(
     vel = np.stack(frames_vel)
     dt = float(base.scenario.world.dt)
     lab = None if labels is None else np.asarray(labels)
-    return [
-        Trajectory(pos[:, e], vel[:, e], None, dt, lab, episode=e) for e in range(pos.shape[1])
-    ]
+    return [Trajectory(pos[:, e], vel[:, e], None, dt, lab, episode=e) for e in range(pos.shape[1])]
 
 
 def _random_actions(base: Any, gen: Any) -> list[Any]:
@@ -300,7 +302,11 @@ def random_rollout(
         raise CollabError(f"n_episodes={n_episodes!r} must be an int >= 1")
     try:
         env = vmas.make_env(
-            name, num_envs=n_episodes, device="cpu", continuous_actions=True, seed=seed,
+            name,
+            num_envs=n_episodes,
+            device="cpu",
+            continuous_actions=True,
+            seed=seed,
             **scenario_kwargs,
         )
     except (ModuleNotFoundError, ImportError, FileNotFoundError) as exc:
@@ -311,7 +317,9 @@ def random_rollout(
     return record_rollout(env, n_steps=n_steps, seed=seed, labels=labels)
 
 
-def load_run_rollout(run_dir: str | Path, *, n_episodes: int = 1, n_steps: int = 100, seed: int = 0) -> list[Trajectory]:
+def load_run_rollout(
+    run_dir: str | Path, *, n_episodes: int = 1, n_steps: int = 100, seed: int = 0
+) -> list[Trajectory]:
     """Roll out the trained policy of a ``collab train`` run folder (hook, not implemented yet).
 
     The training side implements it with :func:`record_rollout` on the run's env and policy.

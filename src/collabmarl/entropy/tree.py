@@ -20,7 +20,7 @@ __all__ = ["EncodingTree", "tree_entropy", "one_dim_entropy", "canonical_tree"]
 
 
 def tree_entropy(weights: Any, tree: Tree, *, allow_self_loops: bool = False) -> float:
-    r"""Structural entropy :math:`H^T(G)` of graph ``weights`` under encoding tree ``tree``, in bits.
+    r"""Structural entropy :math:`H^T(G)` of ``weights`` under encoding tree ``tree``, in bits.
 
     .. math::
 
@@ -60,9 +60,9 @@ def tree_entropy(weights: Any, tree: Tree, *, allow_self_loops: bool = False) ->
     >>> for i, j in [(0, 1), (0, 2), (1, 2), (3, 4), (3, 5), (4, 5), (2, 3)]:
     ...     W[i, j] = W[j, i] = 1.0
     >>> round(tree_entropy(W, ((0, 1, 2), (3, 4, 5))), 6)
-    1.858766
+    1.699514
     >>> round(tree_entropy(W, (0, 1, 2, 3, 4, 5)), 6)  # H^1: Shannon entropy of d / vol
-    2.558519
+    2.556657
     """
     w = check_weights(weights, allow_self_loops=allow_self_loops)
     n = w.shape[0]
@@ -95,9 +95,9 @@ def _tree_entropy_unchecked(w: np.ndarray | sp.csr_array, tree: Tree) -> float:
     vol = m @ deg
     inner = np.asarray((sp.csr_array(m @ w)).multiply(m).sum(axis=1)).ravel()
     g = np.maximum(vol - inner, 0.0)
-    par = np.array(parent)
-    child = np.flatnonzero(par >= 0)
-    gc, vc, vp = g[child], vol[child], vol[par[child]]
+    parents = np.array(parent)
+    child = np.flatnonzero(parents >= 0)
+    gc, vc, vp = g[child], vol[child], vol[parents[child]]
     live = gc > 0
     return float(-np.sum(gc[live] / vol_g * np.log2(vc[live] / vp[live])))
 
@@ -130,11 +130,16 @@ def canonical_tree(tree: Tree) -> Tree:
     >>> canonical_tree(((3, (2,)), (1, 0)))
     ((0, 1), (2, 3))
     """
+    top = _canonical(tree)
+    return (top,) if isinstance(top, int) else top
+
+
+def _canonical(tree: Tree) -> Tree:
     if isinstance(tree, int | np.integer):
         return int(tree)
-    kids = [canonical_tree(c) for c in tree]
+    kids = [_canonical(c) for c in tree]
     if len(kids) == 1:
-        return kids[0] if not isinstance(kids[0], int) else (kids[0],)
+        return kids[0]
     return tuple(sorted(kids, key=_min_leaf))
 
 
