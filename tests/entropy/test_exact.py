@@ -1,0 +1,200 @@
+"""Exact solvers against brute force over all a(n) trees, plus invariants."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from collabmarl.entropy import (
+    EXACT_MAX_AGENTS,
+    brute_force_minimum,
+    count_encoding_trees,
+    exhaustive_minimum,
+    optimal_tree,
+    tree_entropy,
+    tree_height,
+)
+from collabmarl.errors import CollabError
+
+HEIGHTS = [1, 2, 3, None]
+KINDS = ["dense", "sparse", "disconnected", "empty", "integer", "kernel", "inverse"]
+
+
+def _cases(n_per: dict[int, int]) -> list[tuple[int, str, int]]:
+    return [(n, kind, s) for n, k in n_per.items() for kind in KINDS for s in range(k)]
+
+
+# 7 families x (12 + 12 + 10 + 8 + 6 + 4) = 364 graphs, each checked at 4 heights.
+@pytest.mark.parametrize("n,kind,seed", _cases({2: 12, 3: 12, 4: 10, 5: 8, 6: 6, 7: 4}))
+def test_optimal_equals_brute_force(n: int, kind: str, seed: int, make_graph) -> None:  # type: ignore[no-untyped-def]
+    w = make_graph(np.random.default_rng([n, seed, KINDS.index(kind)]), n, kind)
+    for height in HEIGHTS:
+        fast = optimal_tree(w, height=height)
+        slow = brute_force_minimum(w, height=height)
+        assert fast.entropy == pytest.approx(slow.entropy, abs=1e-9), (height, w)
+        assert tree_entropy(w, fast.as_tuple()) == pytest.approx(fast.entropy, abs=1e-9)
+        if height is not None:
+            assert tree_height(fast.as_tuple()) <= height
+        assert sorted(np.ravel([*_leaves(fast.as_tuple())])) == list(range(n))
+
+
+def _leaves(tree):  # type: ignore[no-untyped-def]
+    if isinstance(tree, int):
+        yield tree
+    else:
+        for c in tree:
+            yield from _leaves(c)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_general_height_dp_at_heights_4_and_5(seed: int, make_graph) -> None:  # type: ignore[no-untyped-def]
+    w = make_graph(np.random.default_rng(seed), 7, "dense" if seed % 2 else "sparse")
+    for height in (4, 5):
+        assert optimal_tree(w, height).entropy == pytest.approx(
+            brute_force_minimum(w, height).entropy, abs=1e-9
+        )
+
+
+@pytest.mark.parametrize("n", [2, 5, 8])
+def test_exhaustive_enumerator_scores_every_tree_and_agrees(n: int, make_graph) -> None:  # type: ignore[no-untyped-def]
+    w = make_graph(np.random.default_rng(n), n, "dense")
+    best, count = exhaustive_minimum(w)
+    assert count == count_encoding_trees(n)
+    assert best.entropy == pytest.approx(optimal_tree(w).entropy, abs=1e-9)
+    assert tree_entropy(w, best.as_tuple()) == pytest.approx(best.entropy, abs=1e-9)
+
+
+def test_hand_computed_two_triangles() -> None:
+    w = np.zeros((6, 6))
+    for i, j in [(0, 1), (0, 2), (1, 2), (3, 4), (3, 5), (4, 5), (2, 3)]:
+        w[i, j] = w[j, i] = 1.0
+    d = w.sum(1)
+    vol = d.sum()
+    h2 = 2 * (1 / vol) * np.log2(vol / 7) + np.sum(d / vol * np.log2(7 / d))
+    best = optimal_tree(w, height=2)
+    assert best.as_tuple() == ((0, 1, 2), (3, 4, 5))
+    assert best.entropy == pytest.approx(h2, abs=1e-12)
+    assert optimal_tree(w, 1).entropy == pytest.approx(-np.sum(d / vol * np.log2(d / vol)))
+
+
+def test_empty_graph_and_isolated_agents_hang_under_the_root() -> None:
+    assert optimal_tree(np.zeros((4, 4))).entropy == 0.0
+    assert optimal_tree(np.zeros((4, 4))).as_tuple() == (0, 1, 2, 3)
+    w = np.zeros((5, 5))
+    w[1, 3] = w[3, 1] = 2.0
+    for h in HEIGHTS:  # one edge: the two leaves each cost (1/2) log2 2; isolated agents cost 0
+        t = optimal_tree(w, height=h)
+        assert t.entropy == pytest.approx(1.0)
+        assert {0, 2, 4} <= set(t.as_tuple())
+    assert optimal_tree(np.zeros((1, 1))).as_tuple() == (0,)
+
+
+def test_ties_are_broken_deterministically() -> None:
+    w = np.ones((6, 6)) - np.eye(6)
+    first = [optimal_tree(w, h).as_tuple() for h in HEIGHTS]
+    assert first == [optimal_tree(w.copy(), h).as_tuple() for h in HEIGHTS]
+
+
+def test_exact_range_error_names_greedy() -> None:
+    n = EXACT_MAX_AGENTS[None] + 1
+    w = np.ones((n, n)) - np.eye(n)
+    with pytest.raises(CollabError, match=r"exact only up to 20 .* has 21; use .*greedy_tree"):
+        optimal_tree(w)
+    m = EXACT_MAX_AGENTS["k"] + 1
+    with pytest.raises(CollabError, match=r"height=3\) is exact only up to 14 .*greedy_tree"):
+        optimal_tree(np.ones((m, m)) - np.eye(m), height=3)
+    # Isolated agents do not count against the range.
+    big = np.zeros((30, 30))
+    big[:4, :4] = 1.0 - np.eye(4)
+    assert optimal_tree(big).entropy == pytest.approx(optimal_tree(big[:4, :4]).entropy)
+
+
+@pytest.mark.parametrize(
+    "bad,match",
+    [
+        (np.array([[0.0, 1.0], [2.0, 0.0]]), r"not symmetric: W\[0, 1\] = 1.0 but W\[1, 0\] = 2.0"),
+        (np.array([[0.0, -1.0], [-1.0, 0.0]]), r"W\[0, 1\] = -1.0 is negative"),
+        (np.array([[0.0, np.nan], [np.nan, 0.0]]), r"W\[0, 1\] = nan is not finite"),
+        (np.array([[0.0, np.inf], [np.inf, 0.0]]), r"W\[0, 1\] = inf is not finite"),
+        (np.array([[1.0, 1.0], [1.0, 0.0]]), r"W\[0, 0\] = 1.0 is a self-loop"),
+        (np.ones(3), r"must be a square matrix \[n, n\], got shape \(3,\)"),
+        (np.zeros((2, 3)), r"got shape \(2, 3\)"),
+    ],
+)
+def test_bad_weights_raise_naming_the_value(bad: np.ndarray, match: str) -> None:
+    with pytest.raises(CollabError, match=match):
+        optimal_tree(bad)
+    with pytest.raises(CollabError, match=match):
+        tree_entropy(bad, (0, 1))
+
+
+def test_self_loops_can_be_dropped() -> None:
+    w = np.array([[5.0, 1.0, 0.0], [1.0, 0.0, 2.0], [0.0, 2.0, 3.0]])
+    clean = w - np.diag(np.diag(w))
+    got = optimal_tree(w, allow_self_loops=True).entropy
+    assert got == optimal_tree(clean).entropy
+
+
+@pytest.mark.parametrize(
+    "tree,match",
+    [
+        (((0, 1), 1), r"holds agent 1 more than once"),
+        ((0, 1), r"misses agent 2"),
+        ((0, 1, 5), r"leaf 5 outside 0..2"),
+        ((0, (), (1, 2)), r"empty node"),
+        ((0, "a", 2), r"holds 'a' of type str"),
+    ],
+)
+def test_bad_trees_raise(tree: object, match: str) -> None:
+    with pytest.raises(CollabError, match=match):
+        tree_entropy(np.ones((3, 3)) - np.eye(3), tree)
+
+
+@pytest.mark.parametrize("height", [0, -1, 2.5, True, "2"])
+def test_bad_height_raises(height: object) -> None:
+    with pytest.raises(CollabError, match=r"height=.* is not a tree height"):
+        optimal_tree(np.zeros((2, 2)), height=height)  # type: ignore[arg-type]
+
+
+_weights = st.integers(2, 7).flatmap(
+    lambda n: arrays(np.float64, (n, n), elements=st.floats(0, 10, allow_subnormal=False))
+)
+
+
+def _sym(a: np.ndarray) -> np.ndarray:
+    w = np.triu(a, 1)
+    return w + w.T
+
+
+@settings(max_examples=40, deadline=None)
+@given(_weights, st.randoms(use_true_random=False))
+def test_permutation_invariance(a: np.ndarray, rnd) -> None:  # type: ignore[no-untyped-def]
+    w = _sym(a)
+    perm = np.array(rnd.sample(range(len(w)), len(w)))
+    for h in HEIGHTS:
+        assert optimal_tree(w[np.ix_(perm, perm)], h).entropy == pytest.approx(
+            optimal_tree(w, h).entropy, abs=1e-9
+        )
+
+
+@settings(max_examples=40, deadline=None)
+@given(_weights, st.floats(1e-3, 1e3))
+def test_scaling_invariance(a: np.ndarray, scale: float) -> None:
+    w = _sym(a)
+    for h in HEIGHTS:
+        assert optimal_tree(w * scale, h).entropy == pytest.approx(
+            optimal_tree(w, h).entropy, abs=1e-9
+        )
+
+
+@settings(max_examples=60, deadline=None)
+@given(_weights)
+def test_monotone_in_height(a: np.ndarray) -> None:
+    w = _sym(a)
+    h = {k: optimal_tree(w, k).entropy for k in (1, 2, 3, 4, None)}
+    tol = 1e-9
+    assert h[None] <= h[4] + tol <= h[3] + 2 * tol <= h[2] + 3 * tol <= h[1] + 4 * tol
+    assert h[None] >= -tol
