@@ -34,8 +34,6 @@ def random_graph(rng: np.random.Generator, n: int, kind: str) -> np.ndarray:
     return w + w.T
 
 
-
-
 @pytest.fixture
 def make_graph():  # type: ignore[no-untyped-def]
     """``make_graph(rng, n, kind)``; kinds: dense, sparse, disconnected, empty, integer, kernel,

@@ -141,7 +141,7 @@ def _load_csv(p: Path, dt: float | None) -> Trajectory:
             raise CollabError(f"column {col!r} must hold finite numbers")
     if df.duplicated(["t", "agent"]).any():
         row = df[df.duplicated(["t", "agent"])].iloc[0]
-        raise CollabError(f"agent {row['agent']!r} appears twice at t={row['t']}")
+        raise CollabError(f"agent {row['agent']} appears twice at t={row['t']}")
     times = np.sort(df["t"].unique())
     agents = sorted(df["agent"].unique(), key=lambda a: (str(type(a)), a))
     if len(df) != len(times) * len(agents):
@@ -160,7 +160,7 @@ def _load_csv(p: Path, dt: float | None) -> Trajectory:
     if "label" in df.columns:
         per_agent = df.groupby("agent", sort=False)["label"].nunique()
         if (per_agent > 1).any():
-            raise CollabError(f"agent {per_agent.idxmax()!r} has more than one label")
+            raise CollabError(f"agent {per_agent.idxmax()} has more than one label")
         labels = df.iloc[: len(agents)]["label"].to_numpy()
     if dt is None and len(times) > 1:
         steps = np.diff(times)
@@ -300,20 +300,19 @@ def random_rollout(
     name = task.split("/", 1)[1] if task.lower().startswith("vmas/") else task
     if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
         raise CollabError(f"n_episodes={n_episodes!r} must be an int >= 1")
-    try:
-        env = vmas.make_env(
-            name,
-            num_envs=n_episodes,
-            device="cpu",
-            continuous_actions=True,
-            seed=seed,
-            **scenario_kwargs,
-        )
-    except (ModuleNotFoundError, ImportError, FileNotFoundError) as exc:
+    import importlib
+
+    # vmas.scenarios as an attribute is a list of names; the package itself holds the files.
+    folder = Path(str(importlib.import_module("vmas.scenarios").__file__)).parent
+    if not any(folder.rglob(f"{name}.py")):
         raise CollabError(
             f"task={task!r}: no VMAS scenario named {name!r}; try vmas/balance, vmas/discovery, "
             "vmas/passage or vmas/wheel"
-        ) from exc
+        )
+    env = vmas.make_env(
+        name, num_envs=n_episodes, device="cpu", continuous_actions=True, seed=seed,
+        **scenario_kwargs,
+    )  # fmt: skip
     return record_rollout(env, n_steps=n_steps, seed=seed, labels=labels)
 
 
