@@ -29,8 +29,10 @@ def linear_inputs(experiment) -> set[int]:
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_c_variant_trains_one_iteration(tmp_path, algorithm, task):
+    # Passage steps cost ~40 ms even with 2 envs and its episodes last 500 steps: shorten them.
+    short = ["task.max_steps=25"] if task == "passage" else []
     experiment = train(
-        [f"algorithm={algorithm}", f"task=vmas/{task}", "experiment=smoke",
+        [f"algorithm={algorithm}", f"task=vmas/{task}", "experiment=smoke", *short,
          f"experiment.save_folder={tmp_path}"]  # fmt: skip
     )
     assert experiment.n_iters_performed == 1
@@ -39,8 +41,8 @@ def test_c_variant_trains_one_iteration(tmp_path, algorithm, task):
     assert run.name.startswith(f"c-{algorithm}_{task}_mlp")
     data = json.loads((run / f"{run.name}.json").read_text())
     assert list(data["vmas"][task]) == [f"c-{algorithm}"]
-    _, returns = read_scalar(run, "collection_reward_episode_reward_mean")
-    assert len(returns) == 1 and np.isfinite(returns).all()
+    _, rewards = read_scalar(run, "collection_reward_reward_mean")
+    assert len(rewards) == 1 and np.isfinite(rewards).all()
     assert (run / "checkpoints").is_dir()
 
 
