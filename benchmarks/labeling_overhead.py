@@ -24,9 +24,15 @@ VARIANTS = {"none": "coalition=none", "label": "coalition=c", "onehot+aggr": "co
 
 def make_collector(task: str, variant: str, folder: str):
     spec = compose_config(
-        ["algorithm=mappo", f"task=vmas/{task}", "experiment=cpu", variant,
-         "experiment.checkpoint_at_end=false", "experiment.evaluation=false",
-         f"experiment.save_folder={folder}"]  # fmt: skip
+        [
+            "algorithm=mappo",
+            f"task=vmas/{task}",
+            "experiment=cpu",
+            variant,
+            "experiment.checkpoint_at_end=false",
+            "experiment.evaluation=false",
+            f"experiment.save_folder={folder}",
+        ]
     )
     experiment = build_experiment(spec)
     return iter(experiment.collector), experiment.config.on_policy_collected_frames_per_batch

@@ -66,11 +66,19 @@ def main(argv: list[str] | None = None) -> int:
     procs = {}
     for name, variant in VARIANTS.items():
         cmd = [
-            sys.executable, "-m", "collabmarl.cli", "train", "algorithm=mappo",
-            "task=vmas/balance", "experiment=cpu", variant, f"seed={args.seed}", "threads=1",
+            sys.executable,
+            "-m",
+            "collabmarl.cli",
+            "train",
+            "algorithm=mappo",
+            "task=vmas/balance",
+            "experiment=cpu",
+            variant,
+            f"seed={args.seed}",
+            "threads=1",
             f"experiment.max_n_frames={args.frames}",
             f"experiment.save_folder={runs_dir / name}",
-        ]  # fmt: skip
+        ]
         log = open(runs_dir / f"{name}.log", "w")  # noqa: SIM115 (closed below)
         procs[name] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT), log)
 
@@ -143,8 +151,15 @@ def _plot(curves: dict[str, dict[str, np.ndarray]], random_return: float, path: 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=150)
     for (name, c), colour in zip(curves.items(), ("tab:blue", "tab:orange"), strict=False):
         ax.plot(c["frames"], c["return"], color=colour, label=f"{name} (collection)")
-        ax.plot(c["eval_frames"], c["eval_return"], "o--", color=colour, ms=4, lw=1,
-                label=f"{name} (evaluation)")  # fmt: skip
+        ax.plot(
+            c["eval_frames"],
+            c["eval_return"],
+            "o--",
+            color=colour,
+            ms=4,
+            lw=1,
+            label=f"{name} (evaluation)",
+        )
     ax.axhline(random_return, color="grey", ls=":", label="random policy")
     ax.set_xlabel("frames")
     ax.set_ylabel("mean episode return")

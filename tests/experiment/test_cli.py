@@ -8,9 +8,18 @@ SMOKE = ["algorithm=mappo", "task=vmas/balance", "experiment=smoke"]
 def test_train_help_lists_coalition_options_and_presets(capsys):
     assert main(["train", "--help"]) == 0
     text = capsys.readouterr().out
-    for word in ["coalition.layout=", "coalition.encoding=", "coalition.label=",
-                 "coalition.aggregate=", "contiguous:K", "roundrobin:K", "paper", "cpu", "smoke",
-                 "threads="]:  # fmt: skip
+    for word in [
+        "coalition.layout=",
+        "coalition.encoding=",
+        "coalition.label=",
+        "coalition.aggregate=",
+        "contiguous:K",
+        "roundrobin:K",
+        "paper",
+        "cpu",
+        "smoke",
+        "threads=",
+    ]:
         assert word in text
 
 
@@ -33,8 +42,14 @@ def test_train_help_lists_coalition_options_and_presets(capsys):
 )
 def test_bad_specs_fail_clearly_and_write_nothing(tmp_path, capsys, override, task, match):
     out = tmp_path / "out"
-    args = ["train", "algorithm=mappo", f"task={task}", "experiment=smoke", override,
-            f"experiment.save_folder={out}"]  # fmt: skip
+    args = [
+        "train",
+        "algorithm=mappo",
+        f"task={task}",
+        "experiment=smoke",
+        override,
+        f"experiment.save_folder={out}",
+    ]
     assert main(args) == 2
     assert match in capsys.readouterr().err
     assert not out.exists()

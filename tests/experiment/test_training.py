@@ -32,8 +32,13 @@ def test_c_variant_trains_one_iteration(tmp_path, algorithm, task):
     # Passage steps cost ~40 ms even with 2 envs and its episodes last 500 steps: shorten them.
     short = ["task.max_steps=25"] if task == "passage" else []
     experiment = train(
-        [f"algorithm={algorithm}", f"task=vmas/{task}", "experiment=smoke", *short,
-         f"experiment.save_folder={tmp_path}"]  # fmt: skip
+        [
+            f"algorithm={algorithm}",
+            f"task=vmas/{task}",
+            "experiment=smoke",
+            *short,
+            f"experiment.save_folder={tmp_path}",
+        ]
     )
     assert experiment.n_iters_performed == 1
     assert experiment.algorithm_name == f"c-{algorithm}"
@@ -56,9 +61,14 @@ def test_labels_reach_actor_critics_and_mixers(tmp_path):
         ("iddpg", {17, 19}, {16, 18}),  # decentralised critic 17 + 2
     ]:
         experiment = train(
-            [f"algorithm={algorithm}", "task=vmas/balance", "experiment=smoke",
-             "coalition.layout=[0,0,1,1]", f"experiment.save_folder={tmp_path / algorithm}"]
-        )  # fmt: skip
+            [
+                f"algorithm={algorithm}",
+                "task=vmas/balance",
+                "experiment=smoke",
+                "coalition.layout=[0,0,1,1]",
+                f"experiment.save_folder={tmp_path / algorithm}",
+            ]
+        )
         widths = linear_inputs(experiment)
         assert labeled <= widths, (algorithm, widths)
         assert not (unlabeled & widths), (algorithm, widths)
@@ -66,8 +76,12 @@ def test_labels_reach_actor_critics_and_mixers(tmp_path):
 
 def test_football_trains_the_blue_team(tmp_path):
     experiment = train(
-        ["algorithm=mappo", "task=vmas/football", "experiment=smoke",
-         f"experiment.save_folder={tmp_path}"]  # fmt: skip
+        [
+            "algorithm=mappo",
+            "task=vmas/football",
+            "experiment=smoke",
+            f"experiment.save_folder={tmp_path}",
+        ]
     )
     assert list(experiment.group_map) == ["agent_blue"]
     assert experiment.observation_spec["agent_blue", "observation"].shape == (3, 57)
@@ -94,12 +108,18 @@ def test_layout_none_equals_plain_benchmarl(tmp_path):
         config=plain_config,
     )
     plain.run()
-    ours = train([*overrides, "coalition.layout=none", f"experiment.save_folder={tmp_path / 'ours'}"])
+    ours = train(
+        [*overrides, "coalition.layout=none", f"experiment.save_folder={tmp_path / 'ours'}"]
+    )
     assert ours.algorithm_name == "mappo"
     a, b = _scalars(find_runs(tmp_path / "plain")[0]), _scalars(find_runs(tmp_path / "ours")[0])
     assert a.keys() == b.keys()
-    for key in ["collection_reward_episode_reward_mean", "train_agents_loss_objective",
-                "train_agents_loss_critic", "eval_reward_episode_reward_mean"]:  # fmt: skip
+    for key in [
+        "collection_reward_episode_reward_mean",
+        "train_agents_loss_objective",
+        "train_agents_loss_critic",
+        "eval_reward_episode_reward_mean",
+    ]:
         assert key in a
     for key in a:
         np.testing.assert_array_equal(a[key], b[key], err_msg=key)
@@ -107,13 +127,21 @@ def test_layout_none_equals_plain_benchmarl(tmp_path):
 
 def test_restore_resumes_from_checkpoint(tmp_path):
     first = train(
-        ["algorithm=mappo", "task=vmas/balance", "experiment=smoke",
-         f"experiment.save_folder={tmp_path}"]  # fmt: skip
+        [
+            "algorithm=mappo",
+            "task=vmas/balance",
+            "experiment=smoke",
+            f"experiment.save_folder={tmp_path}",
+        ]
     )
     (checkpoint,) = (first.folder_name / "checkpoints").glob("*.pt")
     resumed = train(
-        ["algorithm=mappo", "task=vmas/balance", f"experiment.restore_file={checkpoint}",
-         "experiment.max_n_iters=2"]  # fmt: skip
+        [
+            "algorithm=mappo",
+            "task=vmas/balance",
+            f"experiment.restore_file={checkpoint}",
+            "experiment.max_n_iters=2",
+        ]
     )
     assert resumed.folder_name == first.folder_name
     assert resumed.algorithm_name == "c-mappo"

@@ -32,7 +32,9 @@ def test_scalar_label_appends_one_column_equal_to_the_labels():
 
 def test_onehot_label_appends_one_column_per_coalition():
     obs, td = hand_made()
-    out = CoalitionLabel(LABELS, group="agents", encoding="onehot")._call(td)["agents", "observation"]
+    out = CoalitionLabel(LABELS, group="agents", encoding="onehot")._call(td)[
+        "agents", "observation"
+    ]
     assert out.shape == (3, 4, 18)
     expected = torch.tensor([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]])
     for b in range(3):
@@ -97,4 +99,4 @@ def test_env_specs_are_widened(balance_env, kwargs, width):
 
 def test_wrong_number_of_agents_in_env(balance_env):
     with pytest.raises(CollabError, match=r"observes 4 agents but the coalition labels cover 3"):
-        TransformedEnv(balance_env, CoalitionLabel([0, 0, 1], group="agents")).observation_spec
+        _ = TransformedEnv(balance_env, CoalitionLabel([0, 0, 1], group="agents")).observation_spec

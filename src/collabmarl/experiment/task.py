@@ -47,6 +47,7 @@ class CollabVmasTask(VmasClass):
             return transforms
         for group, agents in self.group_map(env).items():
             labels = resolve_labels(self.coalition.parsed_layout, len(agents), group=group)
+            assert labels is not None  # enabled excludes layout none
             transforms.append(
                 CoalitionLabel(
                     labels,

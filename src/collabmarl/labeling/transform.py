@@ -109,8 +109,8 @@ class CoalitionLabel(Transform):
             )
         if new.min() < 0 or new.max() >= self.n_coalitions:
             raise CollabError(
-                f"labels {new.tolist()} must lie in 0..{self.n_coalitions - 1}, the coalitions this "
-                "transform was built for."
+                f"labels {new.tolist()} must lie in 0..{self.n_coalitions - 1}, the coalitions "
+                "this transform was built for."
             )
         self.labels.copy_(new)
         self.rows.copy_(encode_labels(new, self.encoding, self.n_coalitions))
@@ -124,7 +124,9 @@ class CoalitionLabel(Transform):
             parts.append(torch.matmul(self.means.to(obs.dtype), obs))
         return torch.cat(parts, dim=-1)
 
-    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+    def _reset(
+        self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
         return self._call(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: TensorSpec) -> TensorSpec:
