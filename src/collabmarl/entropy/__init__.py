@@ -22,7 +22,6 @@ from collabmarl.entropy.greedy import greedy_tree
 from collabmarl.entropy.timeline import entropy_timeline, timeline_json
 from collabmarl.entropy.trajectory import (
     Trajectory,
-    load_run_rollout,
     load_trajectory,
     random_rollout,
     record_rollout,
@@ -48,7 +47,6 @@ __all__ = [
     "exhaustive_minimum",
     "greedy_tree",
     "interaction_graph",
-    "load_run_rollout",
     "load_trajectory",
     "minimum_entropy",
     "one_dim_entropy",

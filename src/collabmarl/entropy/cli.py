@@ -13,6 +13,7 @@ import os
 import shutil
 import sys
 import tempfile
+from typing import Any
 from dataclasses import asdict
 from pathlib import Path
 
@@ -21,7 +22,6 @@ from collabmarl.entropy.graphs import GraphConfig
 from collabmarl.entropy.timeline import entropy_timeline, timeline_json, write_table
 from collabmarl.entropy.trajectory import (
     Trajectory,
-    load_run_rollout,
     load_trajectory,
     random_rollout,
     save_trajectory,
@@ -107,17 +107,31 @@ def _inputs(args: argparse.Namespace, labels: list[int] | None) -> tuple[list[Tr
     if args.random:
         if args.source is not None:
             raise CollabError(f"give either --random or a source, not both (source={args.source})")
-        extra = {} if args.n_agents is None else {"n_agents": args.n_agents}
+        extra = _task_config(args.task)
+        if args.n_agents is not None:
+            extra["n_agents"] = args.n_agents
         trajs = random_rollout(args.task, n_episodes=args.episodes, n_steps=args.steps,
                                seed=args.seed, labels=labels, **extra)  # fmt: skip
         return trajs, f"{args.task} (random policy)"
     if args.source is None:
         raise CollabError("nothing to read: pass a trajectory file, a run folder, or --random")
     src = Path(args.source)
-    if src.is_dir():
-        runs = load_run_rollout(src, n_episodes=args.episodes, n_steps=args.steps, seed=args.seed)
-        return runs, str(src)
+    if src.is_dir() or src.suffix == ".pt":
+        # A trained run: the CLI is the top layer, so it may reach up to the experiment side.
+        from collabmarl.experiment.rollout import policy_rollout
+
+        runs = policy_rollout(src, n_episodes=args.episodes, n_steps=args.steps, seed=args.seed)
+        return runs, f"{src.name} (trained policy)"
     return [load_trajectory(src, dt=args.dt)], src.name
+
+
+def _task_config(task: str) -> dict[str, Any]:
+    """BenchMARL's scenario settings for a task it knows (so agent counts match training)."""
+    from benchmarl.environments import task_config_registry
+
+    if task not in task_config_registry:
+        return {}
+    return dict(task_config_registry[task].get_from_yaml().config)
 
 
 def _parse_labels(text: str | None) -> list[int] | None:

@@ -24,7 +24,6 @@ __all__ = [
     "save_trajectory",
     "record_rollout",
     "random_rollout",
-    "load_run_rollout",
 ]
 
 
@@ -243,16 +242,14 @@ def record_rollout(
         frames_vel.append(np.stack([a.state.vel.detach().cpu().numpy() for a in base.agents], 1))
 
     if base is not env and policy is not None:
+        from torchrl.envs.utils import step_mdp
+
         td = env.reset()
         snap()
-        env.rollout(
-            n_steps,
-            policy,
-            callback=lambda *_: snap(),
-            auto_reset=False,
-            tensordict=td,
-            break_when_any_done=False,
-        )
+        for _ in range(n_steps):
+            td = env.step(policy(td))
+            snap()
+            td = step_mdp(td)
     else:
         gen = torch.Generator().manual_seed(0 if seed is None else int(seed))
         obs = base.reset(seed=seed)
@@ -314,16 +311,3 @@ def random_rollout(
         **scenario_kwargs,
     )  # fmt: skip
     return record_rollout(env, n_steps=n_steps, seed=seed, labels=labels)
-
-
-def load_run_rollout(
-    run_dir: str | Path, *, n_episodes: int = 1, n_steps: int = 100, seed: int = 0
-) -> list[Trajectory]:
-    """Roll out the trained policy of a ``collab train`` run folder (hook, not implemented yet).
-
-    The training side implements it with :func:`record_rollout` on the run's env and policy.
-    """
-    raise CollabError(
-        f"{run_dir} is a folder: run folders need collab train, which has not landed yet; pass a "
-        "trajectory file (.npz/.csv) or --random --task vmas/<scenario>"
-    )
