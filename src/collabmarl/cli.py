@@ -13,6 +13,9 @@ commands:
   train     train one BenchMARL experiment with COLLAB (Hydra overrides; --help for options)
   demo      train MAPPO and C-MAPPO on balance with the cpu preset and plot both
   entropy   structural entropy of a run, a random policy or a trajectory file
+  evaluate  re-evaluate a run's final checkpoint with many deterministic episodes
+  report    tables, figures and statistics (rliable) from many runs
+  benchmark sweep tasks x algorithms x variants x seeds, locally or on Ray (resumable)
 """
 
 TRAIN_HELP = """usage: collab train algorithm=ALGO task=vmas/TASK [override ...]
@@ -74,6 +77,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             from collabmarl.entropy.cli import main as entropy_main
 
             return entropy_main(rest)
+        if command == "evaluate":
+            from collabmarl.report.cli import evaluate_main
+
+            return evaluate_main(rest)
+        if command == "report":
+            from collabmarl.report.cli import report_main
+
+            return report_main(rest)
+        if command == "benchmark":
+            from collabmarl.sweep.cli import main as benchmark_main
+
+            return benchmark_main(rest)
     except CollabError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -122,7 +122,7 @@ def test_cli_bad_input_leaves_no_output(tmp_path: Path, capsys: pytest.CaptureFi
     assert "missing column(s) ['y']" in capsys.readouterr().err
     assert not out.exists()
     assert main([str(tmp_path), "--out", str(out)]) == 2
-    assert "run folders need collab train" in capsys.readouterr().err
+    assert "holds no run: expected a config.pkl" in capsys.readouterr().err
     assert main(["--out", str(out), "--alpha", "-1"]) == 2
     assert list(tmp_path.iterdir()) == [tmp_path / "bad.csv"]
 
@@ -136,7 +136,9 @@ def test_random_rollout_on_vmas_balance(tmp_path: Path) -> None:
     assert not np.array_equal(trajs[0].positions[-1], trajs[0].positions[0])
     out = tmp_path / "r"
     argv = ["--random", "--task", "vmas/balance", "--steps", "8", "--out", str(out)]
-    assert main([*argv, "--labels", "0,0,1", "--no-progress"]) == 0
+    # --random takes BenchMARL's task config, so balance has its 4 agents, not VMAS's default 3.
+    assert main([*argv, "--labels", "0,0,1,1", "--no-progress"]) == 0
     assert {"timeline.csv", "entropy.png", "trajectory.npz"} <= {p.name for p in out.iterdir()}
+    assert pd.read_csv(out / "timeline.csv")["n_agents"].eq(4).all()
     with pytest.raises(CollabError, match="no VMAS scenario named 'nope'"):
         random_rollout("vmas/nope", n_steps=2)

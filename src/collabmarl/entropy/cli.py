@@ -13,9 +13,9 @@ import os
 import shutil
 import sys
 import tempfile
-from typing import Any
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 from collabmarl.entropy.figure import plot_timeline
 from collabmarl.entropy.graphs import GraphConfig
