@@ -16,6 +16,7 @@ commands:
   evaluate  re-evaluate a run's final checkpoint with many deterministic episodes
   report    tables, figures and statistics (rliable) from many runs
   benchmark sweep tasks x algorithms x variants x seeds, locally or on Ray (resumable)
+  render    GIF/MP4 of a run's policy or a random one; --compare for side-by-side panels
 """
 
 TRAIN_HELP = """usage: collab train algorithm=ALGO task=vmas/TASK [override ...]
@@ -85,6 +86,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from collabmarl.report.cli import report_main
 
             return report_main(rest)
+        if command == "render":
+            from collabmarl.render.cli import main as render_main
+
+            return render_main(rest)
         if command == "benchmark":
             from collabmarl.sweep.cli import main as benchmark_main
 
