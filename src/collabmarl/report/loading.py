@@ -1,0 +1,374 @@
+"""Read many BenchMARL run folders into one tidy table, listing every run that could not be used.
+
+A run folder (BenchMARL's layout, also what ``collab train`` writes) holds ``config.pkl``, the
+marl-eval json ``RUN/RUN.json``, the csv scalars ``RUN/RUN/scalars/*.csv`` and, after
+``collab evaluate``, ``RUN/collab_eval.json``. Nothing here raises on a damaged run: each one is
+listed as a :class:`Problem` that names the folder and the reason.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from collabmarl.errors import CollabError
+from collabmarl.report.evaluate import EVAL_FILE, checkpoint_fingerprint
+from collabmarl.runs import find_runs, read_scalar
+
+__all__ = [
+    "FALLBACKS",
+    "TIMERS",
+    "Problem",
+    "Results",
+    "load_results",
+    "split_algorithm",
+]
+
+FALLBACKS = ("last", "absolute")
+"""Final score of a run without ``collab_eval.json``: ``last``, the mean return of its last
+evaluation step (the final policy), or ``absolute``, BenchMARL's ``absolute_metrics`` (the best
+single evaluation episode ever seen, an optimistic bias, ERRATA item 12)."""
+
+TIMERS = ("collection_time", "training_time", "evaluation_time", "iteration_time")
+"""BenchMARL's ``timers_*`` csv scalars, in seconds."""
+
+VARIANT_ORDER = ("", "c", "a", "ca", "id", "ida")
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A run (or a cell of runs) that the report could not use in full."""
+
+    where: str
+    """The run folder, or ``task/algorithm`` for a cell."""
+    reason: str
+    """What is wrong, and what was left out because of it."""
+    excluded: bool
+    """True: the run is left out of the report; False: kept, with the part named left out."""
+
+
+@dataclass
+class Results:
+    """Everything read from the run folders.
+
+    ``runs`` has one row per usable run: ``run, task, algorithm, base, variant, label,
+    aggregate, seed, frames, return, return_source, n_episodes, last_eval_return,
+    absolute_return, n_iterations`` and the mean seconds per iteration of each timer in
+    :data:`TIMERS` (evaluation time is spread over all iterations, since BenchMARL evaluates
+    only every ``evaluation_interval`` frames). ``curves`` has one row per run and evaluation
+    step: ``run, task, algorithm, seed, frames, return, n_episodes``.
+    """
+
+    runs: pd.DataFrame
+    curves: pd.DataFrame
+    problems: list[Problem] = field(default_factory=list)
+
+    @property
+    def tasks(self) -> list[str]:
+        return sorted(self.runs["task"].unique().tolist())
+
+    @property
+    def algorithms(self) -> list[str]:
+        return algorithm_order(self.runs["algorithm"].unique().tolist())
+
+
+def split_algorithm(name: str) -> tuple[str, str]:
+    """``(base, variant)`` of an algorithm name as ``collab train`` writes it.
+
+    >>> split_algorithm("c-mappo")
+    ('mappo', 'c')
+    >>> split_algorithm("qmix")
+    ('qmix', '')
+    """
+    variant, sep, base = name.rpartition("-")
+    return (base, variant) if sep else (name, "")
+
+
+def algorithm_order(names: Iterable[str]) -> list[str]:
+    """Each base algorithm followed by its variants, in the order none, c, a, ca, id, others.
+
+    >>> algorithm_order(["c-mappo", "qmix", "mappo", "a-mappo"])
+    ['mappo', 'c-mappo', 'a-mappo', 'qmix']
+    """
+
+    def key(name: str) -> tuple[str, int, str]:
+        base, variant = split_algorithm(name)
+        rank = VARIANT_ORDER.index(variant) if variant in VARIANT_ORDER else len(VARIANT_ORDER)
+        return base, rank, variant
+
+    return sorted(set(names), key=key)
+
+
+def load_results(folders: Sequence[str | Path], *, fallback: str = "last") -> Results:
+    """Read every run folder under ``folders`` (searched recursively) into :class:`Results`.
+
+    Args:
+        folders: run folders, or folders holding many runs (a sweep's output).
+        fallback: final score of a run that has no valid ``collab_eval.json``; one of
+            :data:`FALLBACKS`.
+
+    Raises:
+        CollabError: if a folder does not exist, ``fallback`` is unknown, or no run is found.
+    """
+    if fallback not in FALLBACKS:
+        raise CollabError(f"fallback={fallback!r} is unknown; use one of {list(FALLBACKS)}.")
+    runs: list[Path] = []
+    for folder in folders:
+        path = Path(folder)
+        if not path.is_dir():
+            raise CollabError(f"run folder {str(folder)!r} does not exist or is not a folder.")
+        runs.extend(find_runs(path))
+    if not runs:
+        names = ", ".join(str(f) for f in folders)
+        raise CollabError(
+            f"no run folder (a folder holding config.pkl) under {names}; pass folders made by "
+            "collab train, collab benchmark or BenchMARL."
+        )
+    problems: list[Problem] = []
+    rows: list[dict[str, Any]] = []
+    curves: list[pd.DataFrame] = []
+    seen: dict[tuple[str, str, int], str] = {}
+    for run in sorted(set(runs)):
+        try:
+            row, curve, notes = _read_run(run, fallback)
+        except _RunError as err:
+            problems.append(Problem(str(run), str(err), excluded=True))
+            continue
+        ident = (row["task"], row["algorithm"], row["seed"])
+        if ident in seen:
+            problems.append(
+                Problem(str(run), f"duplicate of {seen[ident]} (same task, algorithm, seed)", True)
+            )
+            continue
+        seen[ident] = str(run)
+        problems.extend(Problem(str(run), note, excluded=False) for note in notes)
+        rows.append(row)
+        curves.append(curve)
+    if not rows:
+        table = pd.DataFrame(columns=_RUN_COLUMNS)
+        curve_table = pd.DataFrame(columns=_CURVE_COLUMNS)
+    else:
+        table = pd.DataFrame(rows, columns=_RUN_COLUMNS)
+        curve_table = pd.concat(curves, ignore_index=True)
+        problems.extend(_missing_seeds(table))
+    return Results(table, curve_table, problems)
+
+
+_RUN_COLUMNS = [
+    "run", "task", "algorithm", "base", "variant", "label", "aggregate", "seed", "frames",
+    "return", "return_source", "n_episodes", "last_eval_return", "absolute_return",
+    "n_iterations", *TIMERS,
+]  # fmt: skip
+_CURVE_COLUMNS = ["run", "task", "algorithm", "seed", "frames", "return", "n_episodes"]
+
+
+class _RunError(Exception):
+    """A run that cannot be used; the message is the reason."""
+
+
+def _read_run(run: Path, fallback: str) -> tuple[dict[str, Any], pd.DataFrame, list[str]]:
+    notes: list[str] = []
+    task, algorithm, seed, steps, absolute = _read_marl_eval(run)
+    base, variant = split_algorithm(algorithm)
+    label, aggregate = _coalition_flags(run, variant)
+
+    frames = np.array([s["step_count"] for s in steps], dtype=np.int64)
+    returns = [np.asarray(s["return"], dtype=float) for s in steps]
+    curve = pd.DataFrame(
+        {
+            "run": str(run),
+            "task": task,
+            "algorithm": algorithm,
+            "seed": seed,
+            "frames": frames,
+            "return": [float(r.mean()) for r in returns],
+            "n_episodes": [len(r) for r in returns],
+        }
+    )
+    expected = _expected_last_eval(run)
+    if expected is not None and frames[-1] < expected:
+        raise _RunError(
+            f"partial: its last evaluation is at {frames[-1]} frames of the {expected} its config "
+            "asks for (still running, or stopped early)"
+        )
+
+    last = float(returns[-1].mean())
+    row: dict[str, Any] = {
+        "run": str(run), "task": task, "algorithm": algorithm, "base": base,
+        "variant": variant, "label": label, "aggregate": aggregate, "seed": seed,
+        "frames": int(frames[-1]), "last_eval_return": last, "absolute_return": absolute,
+    }  # fmt: skip
+    evaluation, note = _read_collab_eval(run)
+    if note:
+        notes.append(note)
+    if evaluation is not None:
+        row.update(
+            {
+                "return": float(np.mean(evaluation["returns"])),
+                "return_source": EVAL_FILE,
+                "n_episodes": len(evaluation["returns"]),
+            }
+        )
+    elif fallback == "absolute":
+        if absolute is None:
+            raise _RunError("its marl-eval json has no absolute_metrics.return (fallback=absolute)")
+        row.update({"return": absolute, "return_source": "absolute_metrics", "n_episodes": 1})
+    else:
+        row.update(
+            {"return": last, "return_source": "last_eval", "n_episodes": len(returns[-1])}
+        )
+    timers, timer_notes = _read_timers(run)
+    notes.extend(timer_notes)
+    row.update(timers)
+    return row, curve, notes
+
+
+def _read_marl_eval(run: Path) -> tuple[str, str, int, list[dict[str, Any]], float | None]:
+    """``task, algorithm, seed, steps (by frames), best return`` from ``RUN/RUN.json``."""
+    path = run / f"{run.name}.json"
+    if not path.is_file():
+        others = [p for p in run.glob("*.json") if p.name != EVAL_FILE]
+        if len(others) != 1:
+            raise _RunError(f"missing marl-eval json {path.name}")
+        path = others[0]
+    try:
+        data = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise _RunError(f"corrupt marl-eval json {path.name} (truncated?): {err}") from None
+    try:
+        ((_env, tasks),) = data.items()
+        ((task, algorithms),) = tasks.items()
+        ((algorithm, seeds),) = algorithms.items()
+        ((seed_key, run_data),) = seeds.items()
+        seed = int(str(seed_key).removeprefix("seed_"))
+        steps = [
+            value
+            for key, value in run_data.items()
+            if key.startswith("step_") and "return" in value and len(value["return"])
+        ]
+    except (AttributeError, TypeError, ValueError) as err:
+        raise _RunError(
+            f"marl-eval json {path.name} is not one env/task/algorithm/seed_N run ({err})"
+        ) from None
+    if not steps:
+        raise _RunError(f"marl-eval json {path.name} holds no evaluation step yet")
+    steps.sort(key=lambda s: s["step_count"])
+    absolute = run_data.get("absolute_metrics", {}).get("return")
+    best = float(absolute[0]) if absolute else None
+    return str(task), str(algorithm), seed, steps, best
+
+
+def _coalition_flags(run: Path, variant: str) -> tuple[bool | None, bool | None]:
+    """Whether the run appended the label and the coalition mean (Table 2's Lbl. and Aggr.)."""
+    config = run / "collab_config.yaml"
+    if config.is_file():
+        try:
+            coalition = (yaml.safe_load(config.read_text()) or {}).get("coalition") or {}
+            layout = str(coalition.get("layout", "auto"))
+            on = layout != "none"
+            return on and bool(coalition.get("label")), on and bool(coalition.get("aggregate"))
+        except yaml.YAMLError:
+            pass
+    known = {"": (False, False), "c": (True, False), "a": (False, True), "ca": (True, True)}
+    return known.get(variant, (None, None))
+
+
+def _expected_last_eval(run: Path) -> int | None:
+    """Frames of the last evaluation the run's config asks for; None if unreadable."""
+    try:
+        with open(run / "config.pkl", "rb") as f:
+            _task, _task_cfg, algorithm_config, _model, _seed, experiment = (
+                pickle.load(f) for _ in range(6)
+            )
+        on_policy = bool(algorithm_config.on_policy())
+        total = experiment.get_max_n_iters(on_policy) * experiment.collected_frames_per_batch(
+            on_policy
+        )
+        interval = int(experiment.evaluation_interval)
+        return int(total // interval * interval)
+    except Exception:  # noqa: BLE001 - any unreadable config only disables the partial check
+        return None
+
+
+def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:
+    """The run's ``collab_eval.json`` if it is valid and of the newest checkpoint."""
+    path = run / EVAL_FILE
+    if not path.is_file():
+        return None, None
+    try:
+        data = json.loads(path.read_text())
+        checkpoint = run / data["checkpoint"]
+        returns = data["returns"]
+        if not returns:
+            raise ValueError("no returns")
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
+        return None, f"{EVAL_FILE} is unreadable ({err}); used the json's evaluation instead"
+    newest = _newest_checkpoint(run)
+    if newest is None or newest != checkpoint or not checkpoint.is_file():
+        return None, (
+            f"{EVAL_FILE} evaluated {data['checkpoint']}, not the newest checkpoint; rerun "
+            "collab evaluate (used the json's evaluation instead)"
+        )
+    if data.get("checkpoint_sha256") != checkpoint_fingerprint(checkpoint):
+        return None, (
+            f"{EVAL_FILE} was made from another file named {data['checkpoint']}; rerun "
+            "collab evaluate (used the json's evaluation instead)"
+        )
+    return data, None
+
+
+def _newest_checkpoint(run: Path) -> Path | None:
+    found = list((run / "checkpoints").glob("checkpoint_*.pt"))
+    if not found:
+        return None
+    return max(found, key=lambda p: int("".join(c for c in p.stem if c.isdigit()) or 0))
+
+
+def _read_timers(run: Path) -> tuple[dict[str, float], list[str]]:
+    values: dict[str, float] = dict.fromkeys(TIMERS, float("nan"))
+    values["n_iterations"] = float("nan")
+    notes: list[str] = []
+    series: dict[str, np.ndarray] = {}
+    for name in TIMERS:
+        try:
+            _, series[name] = read_scalar(run, f"timers_{name}")
+        except CollabError:
+            notes.append(f"missing scalars/timers_{name}.csv: left out of the time statistics")
+        except ValueError as err:
+            notes.append(f"corrupt scalars/timers_{name}.csv ({err}): left out of the time stats")
+    if notes:
+        return values, notes
+    n_iter = len(series["iteration_time"])
+    if n_iter == 0:
+        return values, ["timers_iteration_time.csv is empty: left out of the time statistics"]
+    values["n_iterations"] = float(n_iter)
+    for name in ("collection_time", "training_time", "iteration_time"):
+        values[name] = float(np.mean(series[name]))
+    values["evaluation_time"] = float(np.sum(series["evaluation_time"]) / n_iter)
+    return values, notes
+
+
+def _missing_seeds(table: pd.DataFrame) -> list[Problem]:
+    """Cells (task, algorithm) that lack a seed present elsewhere in the report."""
+    every = set(table["seed"].tolist())
+    problems = []
+    for (task, algorithm), cell in table.groupby(["task", "algorithm"], sort=True):
+        missing = sorted(every - set(cell["seed"].tolist()))
+        if missing:
+            problems.append(
+                Problem(
+                    f"{task}/{algorithm}",
+                    f"seed {', '.join(map(str, missing))} missing (present in other cells); "
+                    f"this cell has {len(cell)} run(s)",
+                    excluded=False,
+                )
+            )
+    return problems

@@ -1,0 +1,247 @@
+"""Aggregate metrics with stratified-bootstrap CIs: thin, seeded wrappers over rliable.
+
+The statistics are rliable's own (Agarwal et al., "Deep RL at the Edge of the Statistical
+Precipice", NeurIPS 2021, arXiv:2108.13264): S1 median, S2 IQM, S3 mean and S4 optimality gap
+of normalised scores, the probability of improvement, and performance profiles. Nothing here
+recomputes them; this module only validates inputs, seeds the bootstrap and labels the output.
+
+**Seeding.** rliable 1.2 accepts a ``random_state`` but draws its bootstrap indices from NumPy's
+global generator (``np.random.choice`` in ``StratifiedBootstrap.update_indices``), so the
+argument has no effect. Each call here therefore seeds the global generator with
+:func:`key_seed` ``(seed, key)`` and restores its previous state afterwards
+(:func:`seeded_global_numpy`), so the caller's global state is untouched and each algorithm's
+CI does not depend on which other algorithms are in the report.
+"""
+
+from __future__ import annotations
+
+import zlib
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+from rliable import library as rly
+from rliable import metrics
+
+from collabmarl.errors import CollabError
+
+__all__ = [
+    "METRICS",
+    "Estimate",
+    "aggregate_metrics",
+    "interval_estimates",
+    "key_seed",
+    "performance_profiles",
+    "probability_of_improvement",
+    "sample_efficiency",
+    "seeded_global_numpy",
+]
+
+METRICS: dict[str, Callable[[np.ndarray], float]] = {
+    "median": metrics.aggregate_median,
+    "iqm": metrics.aggregate_iqm,
+    "mean": metrics.aggregate_mean,
+    "optimality_gap": metrics.aggregate_optimality_gap,
+}
+"""The paper's S1-S4, in order; all higher-is-better except the optimality gap."""
+
+Tick = Callable[[], object]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A point estimate and its confidence interval."""
+
+    point: float
+    low: float
+    high: float
+
+    def as_dict(self) -> dict[str, float]:
+        return {"point": self.point, "ci_low": self.low, "ci_high": self.high}
+
+
+@contextmanager
+def seeded_global_numpy(seed: int) -> Iterator[None]:
+    """Seed NumPy's global generator inside the block and restore its old state after.
+
+    >>> np.random.seed(1); before = np.random.random()
+    >>> np.random.seed(1)
+    >>> with seeded_global_numpy(7):
+    ...     _ = np.random.random()
+    >>> np.random.random() == before
+    True
+    """
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
+
+
+def key_seed(seed: int, key: str) -> int:
+    """The bootstrap seed of one entry (an algorithm, a pair), derived from the report's seed.
+
+    >>> key_seed(0, "mappo") == key_seed(0, "mappo") != key_seed(1, "mappo")
+    True
+    """
+    state = np.random.SeedSequence([seed, zlib.crc32(key.encode())]).generate_state(1)
+    return int(state[0])
+
+
+def interval_estimates(
+    score_dict: Mapping[str, np.ndarray | Sequence[np.ndarray]],
+    func: Callable[..., np.ndarray],
+    *,
+    reps: int,
+    seed: int,
+    confidence: float = 0.95,
+    tick: Tick | None = None,
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``rly.get_interval_estimates`` per key, seeded by :func:`key_seed` ``(seed, key)``.
+
+    Args:
+        score_dict: ``key -> scores (num_runs, num_tasks, ...)``, or a list of such arrays for
+            multi-array metrics (rliable's independent stratified bootstrap).
+        func: aggregate returning a 1-D array, as rliable expects.
+        reps: bootstrap replications.
+        seed: the report's seed.
+        confidence: CI coverage, in (0, 1).
+        tick: called after each key (a progress bar).
+
+    Returns:
+        ``key -> (point (k,), interval (2, k))``, rows of ``interval`` being lower and upper.
+    """
+    _check_settings(reps, confidence)
+    out = {}
+    for key, scores in score_dict.items():
+        arrays = [scores] if isinstance(scores, np.ndarray) else list(scores)
+        for array in arrays:
+            _check_scores(key, array)
+        with seeded_global_numpy(key_seed(seed, key)):
+            point, interval = rly.get_interval_estimates(
+                {key: scores}, func, reps=reps, confidence_interval_size=confidence
+            )
+        out[key] = (np.atleast_1d(point[key]), np.asarray(interval[key]).reshape(2, -1))
+        if tick is not None:
+            tick()
+    return out
+
+
+def aggregate_metrics(
+    score_dict: Mapping[str, np.ndarray],
+    *,
+    reps: int,
+    seed: int,
+    confidence: float = 0.95,
+    tick: Tick | None = None,
+) -> dict[str, dict[str, Estimate]]:
+    """S1-S4 (:data:`METRICS`) of normalised ``scores (num_runs, num_tasks)`` per key.
+
+    >>> scores = {"x": np.array([[0.1, 0.9], [0.3, 0.5], [0.2, 0.7]])}
+    >>> est = aggregate_metrics(scores, reps=100, seed=0)["x"]
+    >>> round(est["mean"].point, 3), est["mean"].low <= est["mean"].point <= est["mean"].high
+    (0.45, True)
+    """
+
+    def func(scores: np.ndarray) -> np.ndarray:
+        return np.array([f(scores) for f in METRICS.values()])
+
+    raw = interval_estimates(
+        score_dict, func, reps=reps, seed=seed, confidence=confidence, tick=tick
+    )
+    return {
+        key: {
+            name: Estimate(float(point[i]), float(interval[0, i]), float(interval[1, i]))
+            for i, name in enumerate(METRICS)
+        }
+        for key, (point, interval) in raw.items()
+    }
+
+
+def probability_of_improvement(
+    pairs: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    reps: int,
+    seed: int,
+    confidence: float = 0.95,
+    tick: Tick | None = None,
+) -> dict[str, Estimate]:
+    """P(X > Y) averaged over tasks, for ``key -> (scores_x, scores_y)``, each
+    ``(num_runs, num_tasks)`` (rliable's ``probability_of_improvement``, Mann-Whitney U)."""
+    raw = interval_estimates(
+        {k: [x, y] for k, (x, y) in pairs.items()},
+        lambda x, y: np.array([metrics.probability_of_improvement(x, y)]),
+        reps=reps,
+        seed=seed,
+        confidence=confidence,
+        tick=tick,
+    )
+    return {
+        k: Estimate(float(point[0]), float(interval[0, 0]), float(interval[1, 0]))
+        for k, (point, interval) in raw.items()
+    }
+
+
+def performance_profiles(
+    score_dict: Mapping[str, np.ndarray],
+    taus: np.ndarray,
+    *,
+    reps: int,
+    seed: int,
+    confidence: float = 0.95,
+    tick: Tick | None = None,
+) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Run-score distributions, ``key -> (fraction of runs with score > tau, low, high)``, each
+    of shape ``taus.shape`` (``rly.create_performance_profile`` per key, seeded)."""
+    _check_settings(reps, confidence)
+    out = {}
+    for key, scores in score_dict.items():
+        _check_scores(key, scores)
+        with seeded_global_numpy(key_seed(seed, key)):
+            profile, cis = rly.create_performance_profile(
+                {key: scores}, taus, reps=reps, confidence_interval_size=confidence
+            )
+        out[key] = (np.asarray(profile[key]), np.asarray(cis[key][0]), np.asarray(cis[key][1]))
+        if tick is not None:
+            tick()
+    return out
+
+
+def sample_efficiency(
+    score_dict: Mapping[str, np.ndarray],
+    *,
+    reps: int,
+    seed: int,
+    confidence: float = 0.95,
+    tick: Tick | None = None,
+) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """IQM at each evaluation point of ``scores (num_runs, num_tasks, num_points)``, with CIs:
+    ``key -> (iqm, low, high)``, each ``(num_points,)``."""
+
+    def func(scores: np.ndarray) -> np.ndarray:
+        return np.array([metrics.aggregate_iqm(scores[..., j]) for j in range(scores.shape[-1])])
+
+    raw = interval_estimates(
+        score_dict, func, reps=reps, seed=seed, confidence=confidence, tick=tick
+    )
+    return {k: (point, interval[0], interval[1]) for k, (point, interval) in raw.items()}
+
+
+def _check_settings(reps: int, confidence: float) -> None:
+    if isinstance(reps, bool) or not isinstance(reps, int) or reps < 1:
+        raise CollabError(f"reps={reps!r} must be a positive integer number of bootstrap draws.")
+    if not 0 < confidence < 1:
+        raise CollabError(f"confidence={confidence!r} must lie strictly between 0 and 1, e.g. 0.95.")
+
+
+def _check_scores(key: str, scores: np.ndarray) -> None:
+    if not isinstance(scores, np.ndarray) or scores.ndim < 2 or scores.shape[0] < 1:
+        shape = getattr(scores, "shape", type(scores).__name__)
+        raise CollabError(
+            f"scores of {key!r} have shape {shape}; rliable needs an array of shape "
+            "(num_runs >= 1, num_tasks, ...)."
+        )
+    if not np.all(np.isfinite(scores)):
+        raise CollabError(f"scores of {key!r} contain NaN or inf; drop or fix those runs first.")
