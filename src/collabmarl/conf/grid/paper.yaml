@@ -1,0 +1,12 @@
+# The paper's grid at BenchMARL's defaults (3M frames a run): 4 tasks x 7 algorithms x
+# {baseline, COLLAB} x 3 seeds = 168 runs. At 2 to 7.5 hours a run on 2 CPU cores this is a
+# cluster job (about 150 core-days); see the README for running it on Ray.
+name: paper
+experiment: paper
+tasks: [vmas/balance, vmas/discovery, vmas/passage, vmas/wheel]
+algorithms: [ippo, mappo, maddpg, iddpg, vdn, qmix, masac]
+variants: [none, c]
+seeds: [0, 1, 2]
+# 20 batches of 6000 frames: at most ~1 hour of a run lost to a crash.
+checkpoint_interval: 120000
+resources: {num_cpus: 1, num_gpus: 0}

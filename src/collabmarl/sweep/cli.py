@@ -1,0 +1,122 @@
+"""``collab benchmark``: run a grid of experiments (locally or on Ray) and show its status.
+
+Forms::
+
+    collab benchmark run GRID --out SWEEP_DIR [--executor ray|local] [--address ADDR] ...
+    collab benchmark GRID --out SWEEP_DIR ...          (run is the default subcommand)
+    collab benchmark status SWEEP_DIR
+    collab benchmark grids                             (the shipped grids and their sizes)
+
+GRID is a shipped grid name (``smoke``, ``paper-cpu``, ``paper``) or a YAML file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from collabmarl.errors import CollabError
+
+__all__ = ["main", "build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``collab benchmark``."""
+    p = argparse.ArgumentParser(
+        prog="collab benchmark",
+        description="Sweeps of tasks x algorithms x variants x seeds, resumable, on Ray or local.",
+    )
+    sub = p.add_subparsers(dest="command", required=True)
+    run = sub.add_parser("run", help="run a grid (rerun the same command to resume)")
+    run.add_argument("grid", help="a shipped grid (smoke, paper-cpu, paper) or a YAML file")
+    run.add_argument("--out", required=True, type=Path, help="sweep folder")
+    run.add_argument("--executor", choices=["ray", "local"], default="ray",
+                     help="ray (default): Ray tasks; local: one run after another in-process")  # fmt: skip
+    run.add_argument("--address", default=None,
+                     help="join this Ray cluster (or set RAY_ADDRESS); default: a local instance")  # fmt: skip
+    run.add_argument("--num-cpus", type=int, default=None,
+                     help="CPUs of the local Ray instance (default: all)")  # fmt: skip
+    run.add_argument("--num-gpus", type=int, default=None,
+                     help="GPUs of the local Ray instance (default: detected)")  # fmt: skip
+    run.add_argument("--cpus-per-run", type=float, default=None,
+                     help="CPUs (and torch threads) per run, overriding the grid's num_cpus")  # fmt: skip
+    run.add_argument("--gpus-per-run", type=float, default=None,
+                     help="GPUs per run, overriding the grid's num_gpus (>0 trains on cuda)")  # fmt: skip
+    run.add_argument("--max-retries", type=int, default=3,
+                     help="Ray retries of a run whose worker died (default 3)")  # fmt: skip
+    run.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
+                     help="extra Hydra override for every run (repeatable); changes run ids")  # fmt: skip
+    run.add_argument("--skip-failed", action="store_true",
+                     help="leave runs that failed in an earlier sitting failed")  # fmt: skip
+    run.add_argument("--no-progress", action="store_true", help="hide the live display")
+    status = sub.add_parser("status", help="print a table of a sweep's runs")
+    status.add_argument("sweep_dir", type=Path)
+    sub.add_parser("grids", help="list the shipped grids and their sizes")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``collab benchmark``; returns the exit status (1 if any run failed)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] not in ("run", "status", "grids", "-h", "--help"):
+        argv = ["run", *argv]
+    args = build_parser().parse_args(argv)
+    if args.command == "status":
+        from collabmarl.sweep.status import SweepStatus, format_table
+
+        if not args.sweep_dir.is_dir():
+            raise CollabError(f"sweep folder {str(args.sweep_dir)!r} does not exist.")
+        print(format_table(SweepStatus.load(args.sweep_dir)))
+        return 0
+    if args.command == "grids":
+        from collabmarl.sweep.grid import expand, load_grid, named_grids
+
+        for name in named_grids():
+            grid = load_grid(name)
+            print(f"{name:10s} {len(expand(grid)):4d} runs, experiment={grid.experiment}")
+        return 0
+    return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from collabmarl.sweep.executors import Executor, LocalExecutor
+    from collabmarl.sweep.grid import load_grid
+    from collabmarl.sweep.runner import run_sweep
+    from collabmarl.sweep.status import format_table
+
+    grid = load_grid(args.grid)
+    grid.overrides = [*grid.overrides, *args.override]
+    if args.cpus_per_run is not None:
+        grid.num_cpus = args.cpus_per_run
+    if args.gpus_per_run is not None:
+        grid.num_gpus = args.gpus_per_run
+    grid.__post_init__()
+    executor: Executor
+    if args.executor == "local":
+        if args.address is not None:
+            raise CollabError("--address joins a Ray cluster; it needs --executor ray.")
+        executor = LocalExecutor()
+    else:
+        from collabmarl.sweep.ray_executor import RayExecutor, RaySession
+
+        session = RaySession(args.address, num_cpus=args.num_cpus, num_gpus=args.num_gpus)
+        executor = RayExecutor(session, max_retries=args.max_retries)
+    try:
+        with executor:
+            status = run_sweep(
+                grid,
+                args.out,
+                executor,
+                retry_failed=not args.skip_failed,
+                progress=not args.no_progress,
+            )
+    except KeyboardInterrupt:
+        print(
+            f"\ninterrupted; rerun the same command to resume. Status: {args.out}/status.json",
+            file=sys.stderr,
+        )
+        return 130
+    print(format_table(status))
+    return 1 if status.counts()["failed"] else 0

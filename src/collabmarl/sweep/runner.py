@@ -1,0 +1,189 @@
+"""Drive a sweep: expand the grid, skip what is done, send the rest to an executor, record.
+
+Rerunning :func:`run_sweep` on the same folder skips done runs and resumes the others from
+their newest checkpoints. The status file is rewritten at every change and every second while
+runs are running, so ``collab benchmark status`` shows the sweep from another terminal.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import time
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import yaml
+
+from collabmarl.errors import CollabError
+from collabmarl.sweep.executors import Executor
+from collabmarl.sweep.grid import GridSpec, RunSpec, expand
+from collabmarl.sweep.status import RunFiles, SweepStatus, atomic_write_json
+from collabmarl.sweep.worker import Job
+
+__all__ = ["run_sweep", "frame_budgets", "select_runs"]
+
+
+def run_sweep(
+    grid: GridSpec,
+    sweep_dir: str | Path,
+    executor: Executor,
+    *,
+    retry_failed: bool = True,
+    progress: bool = True,
+    stream: IO[str] | None = None,
+    refresh_s: float = 1.0,
+) -> SweepStatus:
+    """Run every run of ``grid`` that is not done yet into ``sweep_dir``; return the status.
+
+    Args:
+        grid: the grid.
+        sweep_dir: the sweep folder; created if needed, and reused as is by later sittings.
+        executor: where the runs run, already entered (``with executor: ...``).
+        retry_failed: also run again the runs that failed in an earlier sitting (they resume
+            from their checkpoints); False leaves them failed.
+        progress: show a live display of runs and frames on ``stream`` (stderr).
+        refresh_s: seconds between refreshes of the display and of the status file.
+
+    Raises:
+        CollabError: if a run's config does not compose (a wrong algorithm, task or override)
+            or cannot be scheduled; nothing runs then.
+    """
+    sweep_dir = Path(sweep_dir).resolve()
+    runs = expand(grid)
+    budgets = frame_budgets(runs)
+    executor.check(runs)
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    (sweep_dir / "grid.yaml").write_text(yaml.safe_dump(grid.to_dict(), sort_keys=False))
+
+    session = uuid.uuid4().hex[:12]
+    status = SweepStatus.load(sweep_dir)
+    status.add(runs)
+    ids = [r.run_id for r in runs]
+    status.sync(ids)
+    for run in runs:
+        status.runs[run.run_id].max_frames = budgets[run.run_id]
+    todo = select_runs(runs, status, retry_failed=retry_failed)
+    status.save()
+
+    lock = threading.Lock()
+    display = _Display(status, ids, stream or sys.stderr, enabled=progress)
+    stop = threading.Event()
+
+    def refresh() -> None:
+        while not stop.wait(refresh_s):
+            with lock:
+                status.sync([r.run_id for r in todo], session=session)
+                status.save()
+                display.update()
+
+    ticker = threading.Thread(target=refresh, name="sweep-status", daemon=True)
+    ticker.start()
+    job = Job(sweep_dir=str(sweep_dir), session=session)
+    try:
+        for run, result in executor.run(todo, job):
+            with lock:
+                files = RunFiles.of(sweep_dir, run.run_id)
+                if "start" not in result:  # the worker died without its own record
+                    attempts = files.read_attempts()
+                    start = attempts[-1]["start"] if attempts else time.time()
+                    atomic_write_json(
+                        files.result,
+                        {**result, "start": start, "finished": time.time(),
+                         "elapsed_s": time.time() - start},
+                    )  # fmt: skip
+                status.sync([run.run_id], session=session)
+                status.save()
+                display.update()
+    finally:
+        stop.set()
+        ticker.join()
+        with lock:
+            status.sync(ids)  # a run cut off by Ctrl-C goes back to pending
+            status.save()
+            display.close()
+    return status
+
+
+def select_runs(
+    runs: Sequence[RunSpec], status: SweepStatus, *, retry_failed: bool = True
+) -> list[RunSpec]:
+    """The runs still to run: not done, and not failed unless ``retry_failed``."""
+    skip = {"done"} if retry_failed else {"done", "failed"}
+    return [r for r in runs if status.runs[r.run_id].state not in skip]
+
+
+def frame_budgets(runs: Sequence[RunSpec]) -> dict[str, int]:
+    """Each run's frame budget, composing its config; a config that does not compose is an
+    error here, before anything runs."""
+    from benchmarl.hydra_config import (
+        load_algorithm_config_from_hydra,
+        load_experiment_config_from_hydra,
+    )
+
+    from collabmarl.experiment.build import compose_config
+
+    cache: dict[tuple[str, ...], int] = {}
+    budgets = {}
+    for run in runs:
+        # The budget does not depend on the seed or the coalition: compose once per rest.
+        key = tuple(o for o in run.overrides if not o.startswith(("seed=", "coalition")))
+        key += run.execution
+        if key not in cache:
+            cfg = compose_config([*run.overrides, *run.execution]).cfg
+            experiment = load_experiment_config_from_hydra(cfg.experiment)
+            on_policy = load_algorithm_config_from_hydra(cfg.algorithm).on_policy()
+            try:
+                experiment.validate(on_policy)
+            except ValueError as err:
+                raise CollabError(f"run {run.run_id}: {err}") from err
+            cache[key] = int(experiment.get_max_n_frames(on_policy))
+        budgets[run.run_id] = cache[key]
+    return budgets
+
+
+class _Display:
+    """One tqdm bar over the sweep's frames, with the runs per state beside it."""
+
+    def __init__(self, status: SweepStatus, ids: list[str], stream: IO[str], *, enabled: bool):
+        self.status = status
+        self.ids = ids
+        self.bar: Any = None
+        if enabled:
+            from tqdm import tqdm
+
+            done, total = self._frames()
+            self.bar = tqdm(
+                total=total, initial=done, unit="frame", unit_scale=True, file=stream,
+                desc="sweep", dynamic_ncols=True, mininterval=0.5,
+            )  # fmt: skip
+            self.update()
+
+    def _frames(self) -> tuple[int, int]:
+        runs = [self.status.runs[i] for i in self.ids]
+        done = sum(r.max_frames or 0 for r in runs if r.state == "done") + sum(
+            min(r.frames, r.max_frames or r.frames) for r in runs if r.state != "done"
+        )
+        return done, sum(r.max_frames or 0 for r in runs)
+
+    def update(self) -> None:
+        if self.bar is None:
+            return
+        done, _ = self._frames()
+        counts = {s: 0 for s in ("done", "running", "pending", "failed")}
+        for i in self.ids:
+            counts[self.status.runs[i].state] += 1
+        self.bar.n = done
+        self.bar.set_postfix_str(
+            f"runs {counts['done']}/{len(self.ids)} done, {counts['running']} running, "
+            f"{counts['pending']} pending, {counts['failed']} failed",
+            refresh=False,
+        )
+        self.bar.refresh()
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.update()
+            self.bar.close()

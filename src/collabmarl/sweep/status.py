@@ -1,0 +1,266 @@
+"""What a sweep folder records: one status file for the sweep, and a few files per run.
+
+Layout of ``SWEEP_DIR``::
+
+    grid.yaml                 the grid, as data
+    status.json               every run: state, attempts, timings, frames, error (the driver's)
+    runs/<run_id>/            the run's experiment.save_folder
+        <benchmarl run>/      BenchMARL's own run folder (config.pkl, checkpoints/, csv, json)
+        attempts.jsonl        one line per attempt, written by the worker when it starts
+        progress.json         frames so far, rewritten by the worker after every batch
+        result.json           written by the worker when the run ends: done or failed
+        log.txt               the run's stdout and stderr
+
+The per-run files are written by whichever process runs the run, so a driver that was killed
+loses nothing: the next driver reads them back with :meth:`SweepStatus.sync`. Every JSON file
+is replaced atomically, so a reader never sees half of one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from collabmarl.errors import CollabError
+from collabmarl.sweep.grid import RunSpec
+
+__all__ = [
+    "STATES",
+    "RunStatus",
+    "SweepStatus",
+    "RunFiles",
+    "atomic_write_json",
+    "read_json",
+    "format_table",
+]
+
+STATES = ("pending", "running", "done", "failed")
+
+
+def atomic_write_json(path: str | Path, data: Any) -> None:
+    """Write JSON to ``path`` through a temporary file and :func:`os.replace`."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(data, f, indent=1)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read_json(path: str | Path) -> Any:
+    """A JSON file's content, or None when it does not exist."""
+    path = Path(path)
+    if not path.is_file():
+        return None
+    return json.loads(path.read_text())
+
+
+@dataclass(frozen=True)
+class RunFiles:
+    """Paths of one run's files inside a sweep folder."""
+
+    folder: Path
+
+    @classmethod
+    def of(cls, sweep_dir: str | Path, run_id: str) -> RunFiles:
+        return cls(Path(sweep_dir).resolve() / "runs" / run_id)
+
+    @property
+    def attempts(self) -> Path:
+        return self.folder / "attempts.jsonl"
+
+    @property
+    def progress(self) -> Path:
+        return self.folder / "progress.json"
+
+    @property
+    def result(self) -> Path:
+        return self.folder / "result.json"
+
+    @property
+    def log(self) -> Path:
+        return self.folder / "log.txt"
+
+    @property
+    def lock(self) -> Path:
+        return self.folder / ".lock"
+
+    def read_attempts(self) -> list[dict[str, Any]]:
+        """Every attempt's start record, oldest first."""
+        if not self.attempts.is_file():
+            return []
+        return [json.loads(line) for line in self.attempts.read_text().splitlines() if line]
+
+    def append_attempt(self, record: dict[str, Any]) -> None:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        with open(self.attempts, "a") as f:
+            f.write(json.dumps(record) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+
+@dataclass
+class RunStatus:
+    """One run as the status file records it."""
+
+    run_id: str
+    task: str
+    algorithm: str
+    variant: str
+    seed: int
+    state: str = "pending"
+    """pending, running, done or failed."""
+    attempts: int = 0
+    """Attempts started so far, over every sitting of the sweep."""
+    started: float | None = None
+    """Unix time the latest attempt started."""
+    finished: float | None = None
+    """Unix time the run ended (done or failed)."""
+    elapsed_s: float = 0.0
+    """Wall time of the latest attempt (so far, while running)."""
+    frames: int = 0
+    """Frames collected, as of the latest batch or checkpoint."""
+    max_frames: int | None = None
+    """The run's frame budget."""
+    resumed_from: int | None = None
+    """Frames of the checkpoint the latest attempt resumed from; None when it started at zero."""
+    run_folder: str | None = None
+    """BenchMARL's run folder."""
+    error: str | None = None
+    """The traceback of a failed run."""
+
+    @classmethod
+    def for_run(cls, run: RunSpec) -> RunStatus:
+        return cls(
+            run_id=run.run_id,
+            task=run.task,
+            algorithm=run.algorithm,
+            variant=run.variant,
+            seed=run.seed,
+        )
+
+    def update(self, values: dict[str, Any]) -> None:
+        names = {f.name for f in fields(self)} - {"run_id"}
+        for key, value in values.items():
+            if key in names:
+                setattr(self, key, value)
+
+
+@dataclass
+class SweepStatus:
+    """The status file of a sweep folder: every run, keyed by run id."""
+
+    sweep_dir: Path
+    runs: dict[str, RunStatus] = field(default_factory=dict)
+
+    @property
+    def path(self) -> Path:
+        return self.sweep_dir / "status.json"
+
+    @classmethod
+    def load(cls, sweep_dir: str | Path) -> SweepStatus:
+        """The status of ``sweep_dir``; empty when the sweep has not started."""
+        sweep_dir = Path(sweep_dir).resolve()
+        data = read_json(sweep_dir / "status.json")
+        status = cls(sweep_dir)
+        for item in (data or {}).get("runs", []):
+            run = RunStatus(**{k: v for k, v in item.items() if k in RunStatus.__dataclass_fields__})
+            status.runs[run.run_id] = run
+        return status
+
+    def save(self) -> None:
+        atomic_write_json(
+            self.path,
+            {
+                "updated": time.time(),
+                "counts": self.counts(),
+                "runs": [asdict(r) for r in self.runs.values()],
+            },
+        )
+
+    def add(self, runs: Iterable[RunSpec]) -> None:
+        """Add runs that the status does not know yet, as pending."""
+        for run in runs:
+            self.runs.setdefault(run.run_id, RunStatus.for_run(run))
+
+    def sync(self, run_ids: Iterable[str] | None = None, *, session: str | None = None) -> None:
+        """Read the per-run files back into the status.
+
+        A run with a ``result.json`` is done or failed. Without one, it is running when its
+        latest attempt belongs to ``session`` (the current sitting), else pending: an attempt
+        of an earlier sitting whose driver died is not running any more.
+        """
+        for run_id in list(self.runs if run_ids is None else run_ids):
+            run = self.runs[run_id]
+            files = RunFiles.of(self.sweep_dir, run_id)
+            attempts = files.read_attempts()
+            run.attempts = len(attempts)
+            progress = read_json(files.progress) or {}
+            result = read_json(files.result)
+            if attempts:
+                latest = attempts[-1]
+                run.started = latest["start"]
+                run.resumed_from = latest.get("resumed_from")
+                run.run_folder = latest.get("run_folder", run.run_folder)
+            run.frames = int(progress.get("frames", run.frames))
+            run.max_frames = progress.get("max_frames", run.max_frames)
+            if result is not None and (not attempts or result["start"] >= attempts[-1]["start"]):
+                run.update(result)
+            elif attempts and session is not None and attempts[-1].get("session") == session:
+                run.state = "running"
+                run.elapsed_s = time.time() - attempts[-1]["start"]
+                run.finished, run.error = None, None
+            else:
+                run.state = "pending"
+
+    def counts(self) -> dict[str, int]:
+        """Runs per state."""
+        return {s: sum(r.state == s for r in self.runs.values()) for s in STATES}
+
+    def frames(self) -> tuple[int, int]:
+        """Frames done and frames budgeted, over every run with a known budget."""
+        done = sum(min(r.frames, r.max_frames or r.frames) for r in self.runs.values())
+        total = sum(r.max_frames or 0 for r in self.runs.values())
+        return done, total
+
+
+def format_table(status: SweepStatus) -> str:
+    """A plain-text table of every run, then the counts per state."""
+    if not status.runs:
+        raise CollabError(
+            f"{status.sweep_dir} has no status.json; is it a sweep folder made by "
+            "collab benchmark run?"
+        )
+    header = ("run", "state", "tries", "frames", "elapsed", "resumed from")
+    rows = [header]
+    for r in status.runs.values():
+        frames = f"{r.frames}/{r.max_frames}" if r.max_frames else str(r.frames)
+        resumed = "" if r.resumed_from is None else str(r.resumed_from)
+        rows.append((r.run_id, r.state, str(r.attempts), frames, _duration(r.elapsed_s), resumed))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)) for row in rows]
+    counts = status.counts()
+    lines.append("")
+    lines.append(", ".join(f"{n} {s}" for s, n in counts.items()) + f" of {len(status.runs)} runs")
+    for r in status.runs.values():
+        if r.state == "failed" and r.error:
+            last = r.error.strip().splitlines()[-1]
+            lines.append(f"failed {r.run_id}: {last}  (full traceback in status.json)")
+    return "\n".join(line.rstrip() for line in lines)
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    hours, rest = divmod(seconds, 3600)
+    minutes, secs = divmod(rest, 60)
+    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"

@@ -1,0 +1,269 @@
+"""Run one run of a sweep, wherever it is sent: resume from its last checkpoint, record it.
+
+:func:`execute_run` is what every executor calls, in-process or in a Ray worker. It never
+raises for a run that fails: it records the traceback in ``result.json`` and returns it, so that
+one bad run cannot stop the others. Only the death of its process (a crash, SIGKILL) stops it
+without a record; the executor then retries it, and the retry resumes from the checkpoint.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import logging
+import os
+import shutil
+import socket
+import time
+import traceback
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from benchmarl.experiment.callback import Callback
+
+from collabmarl.errors import CollabError
+from collabmarl.sweep.grid import RunSpec
+from collabmarl.sweep.status import RunFiles, atomic_write_json
+
+__all__ = ["Job", "execute_run", "resume_point"]
+
+
+@dataclass(frozen=True)
+class Job:
+    """What every run of one sitting of a sweep shares."""
+
+    sweep_dir: str
+    """Absolute path of the sweep folder (on a cluster: the same shared path on every node)."""
+    session: str
+    """Id of this sitting, so that a run's attempts can be told apart from earlier sittings'."""
+    lock_timeout_s: float = 120.0
+    """How long an attempt waits for a previous attempt of the same run to let go of it."""
+
+
+def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
+    """Train ``run`` into ``SWEEP_DIR/runs/<run_id>``, resuming from its newest checkpoint.
+
+    Returns the ``result.json`` record: ``state`` is ``done`` or ``failed`` (with ``error``,
+    the traceback), plus timings, frames and the BenchMARL run folder.
+    """
+    files = RunFiles.of(job.sweep_dir, run.run_id)
+    files.folder.mkdir(parents=True, exist_ok=True)
+    start = time.time()
+    record: dict[str, Any] = {"start": start, "run_folder": None}
+    with _exclusive(files.lock, job.lock_timeout_s), _output_to(files.log):
+        try:
+            record.update(_train(run, job, files, start))
+            record["state"] = "done"
+            record["error"] = None
+        except Exception:
+            record["state"] = "failed"
+            record["error"] = traceback.format_exc()
+            print(record["error"])
+        record["finished"] = time.time()
+        record["elapsed_s"] = record["finished"] - start
+        atomic_write_json(files.result, record)
+    return record
+
+
+def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
+    """The newest checkpoint of the one BenchMARL run in ``save_folder`` that loads, with its
+    ``total_frames`` and ``n_iters_performed``; None when there is none.
+
+    A run folder with no checkpoint is a start that got nowhere: it is removed, so that the
+    fresh start does not leave two runs in one folder. A checkpoint that does not load (its
+    writer was killed mid-write) is skipped for the one before it.
+    """
+    import torch
+
+    runs = sorted(p.parent for p in Path(save_folder).glob("*/config.pkl"))
+    with_checkpoints = [r for r in runs if list((r / "checkpoints").glob("checkpoint_*.pt"))]
+    for stale in set(runs) - set(with_checkpoints):
+        shutil.rmtree(stale)
+    if not with_checkpoints:
+        return None
+    if len(with_checkpoints) > 1:
+        names = ", ".join(r.name for r in with_checkpoints)
+        raise CollabError(
+            f"{save_folder} holds {len(with_checkpoints)} runs with checkpoints ({names}); "
+            "keep the one to resume and delete the others."
+        )
+    checkpoints = sorted(
+        (with_checkpoints[0] / "checkpoints").glob("checkpoint_*.pt"),
+        key=lambda p: int(p.stem.rsplit("_", 1)[-1]),
+        reverse=True,
+    )
+    for checkpoint in checkpoints:
+        try:
+            state = torch.load(checkpoint, map_location="cpu", weights_only=False)["state"]
+        except Exception:
+            continue
+        return checkpoint, {
+            "total_frames": int(state["total_frames"]),
+            "n_iters_performed": int(state["n_iters_performed"]),
+        }
+    return None
+
+
+def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> dict[str, Any]:
+    from collabmarl.experiment.build import build_experiment, compose_config
+
+    overrides = run.train_overrides(files.folder)
+    resume = resume_point(files.folder)
+    history = None
+    if resume is not None:
+        checkpoint, state = resume
+        _truncate_scalars(checkpoint.parent.parent, state["n_iters_performed"])
+        history = _read_json_history(checkpoint.parent.parent)
+        overrides.append(f"experiment.restore_file={checkpoint}")
+    files.append_attempt(
+        {
+            "session": job.session,
+            "start": start,
+            "pid": os.getpid(),
+            "host": socket.gethostname(),
+            "resumed_from": None if resume is None else resume[1]["total_frames"],
+            "start_iter": 0 if resume is None else resume[1]["n_iters_performed"],
+        }
+    )
+    experiment = build_experiment(compose_config(overrides))
+    if history is not None:
+        _restore_json_history(experiment, history)
+    max_frames = experiment.config.get_max_n_frames(experiment.on_policy)
+    progress = _Progress(files.progress, max_frames)
+    progress.experiment = experiment
+    experiment.callbacks.append(progress)
+    start_iter = experiment.n_iters_performed
+    progress.write()
+    experiment.run()
+    progress.write()
+    return {
+        "run_folder": str(experiment.folder_name),
+        "frames": int(experiment.total_frames),
+        "max_frames": int(max_frames),
+        "start_iter": int(start_iter),
+        "iters": int(experiment.n_iters_performed),
+    }
+
+
+class _Progress(Callback):  # type: ignore[misc]
+    """Rewrites ``progress.json`` after every collected batch, for the driver's display."""
+
+    def __init__(self, path: Path, max_frames: int):
+        super().__init__()
+        self.path = path
+        self.max_frames = max_frames
+
+    def on_batch_collected(self, batch: Any) -> None:
+        self.write()
+
+    def write(self) -> None:
+        experiment = self.experiment
+        atomic_write_json(
+            self.path,
+            {
+                "frames": int(experiment.total_frames),
+                "iters": int(experiment.n_iters_performed),
+                "max_frames": int(self.max_frames),
+                "pid": os.getpid(),
+                "time": time.time(),
+            },
+        )
+
+
+def _truncate_scalars(run_folder: Path, n_iters: int) -> None:
+    """Drop csv rows of iterations after the checkpoint: they are trained again on resume, and
+    BenchMARL's csv logger appends, so they would otherwise appear twice."""
+    for csv in (run_folder / run_folder.name / "scalars").glob("*.csv"):
+        lines = csv.read_text().splitlines()
+        kept = [line for line in lines if line and int(float(line.split(",", 1)[0])) < n_iters]
+        if len(kept) != len(lines):
+            tmp = csv.with_suffix(".csv.tmp")
+            tmp.write_text("".join(line + "\n" for line in kept))
+            os.replace(tmp, csv)
+
+
+def _read_json_history(run_folder: Path) -> dict[str, Any] | None:
+    path = run_folder / f"{run_folder.name}.json"
+    if not path.is_file():
+        return None
+    data = json.loads(path.read_text())
+    run_data = data
+    for _ in range(4):  # environment / task / algorithm / seed_N
+        if not isinstance(run_data, dict) or len(run_data) != 1:
+            return None
+        run_data = next(iter(run_data.values()))
+    return run_data
+
+
+def _restore_json_history(experiment: Any, history: dict[str, Any]) -> None:
+    """Put the evaluations before the checkpoint back into BenchMARL's marl-eval json.
+
+    BenchMARL's JsonWriter starts empty on restore and rewrites the whole file at the next
+    evaluation, which would drop every evaluation before the checkpoint.
+    """
+    writer = getattr(experiment.logger, "json_writer", None)
+    if writer is None:
+        return
+    frames = experiment.total_frames
+    steps = {
+        k: v
+        for k, v in history.items()
+        if k.startswith("step_") and isinstance(v, dict) and v.get("step_count", 0) <= frames
+    }
+    writer.run_data.update(steps)
+    best: dict[str, list[float]] = {}
+    for values in steps.values():
+        for metric, items in values.items():
+            if metric != "step_count" and isinstance(items, list) and items:
+                best[metric] = [max(max(items), *best.get(metric, []))]
+    writer.run_data["absolute_metrics"] = best
+    atomic_write_json(writer.path, writer.data)
+
+
+@contextlib.contextmanager
+def _exclusive(path: Path, timeout_s: float) -> Iterator[None]:
+    """Hold an advisory lock on ``path``; the OS lets go of it when the holder dies, so an
+    attempt that follows a killed one waits only until that process is gone."""
+    deadline = time.monotonic() + timeout_s
+    with open(path, "a") as f:
+        while True:
+            try:
+                fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise CollabError(
+                        f"run folder {path.parent} is locked by another process after "
+                        f"{timeout_s:.0f} s; is another sweep running it?"
+                    ) from None
+                time.sleep(0.2)
+        try:
+            yield
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
+def _output_to(path: Path) -> Iterator[None]:
+    """Send stdout and stderr (BenchMARL's tqdm bar and prints, torchrl's log handler) to the
+    run's log file."""
+    handlers = [
+        h
+        for h in logging.getLogger("torchrl").handlers
+        if isinstance(h, logging.StreamHandler) and not isinstance(h, logging.FileHandler)
+    ]
+    with (
+        open(path, "a", buffering=1) as log,
+        contextlib.redirect_stdout(log),
+        contextlib.redirect_stderr(log),
+    ):
+        streams = [h.setStream(log) for h in handlers]
+        try:
+            yield
+        finally:
+            for handler, stream in zip(handlers, streams, strict=True):
+                if stream is not None:
+                    handler.setStream(stream)
