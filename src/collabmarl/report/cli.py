@@ -1,0 +1,110 @@
+"""``collab evaluate`` and ``collab report``: parse, call one library function, print."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from collabmarl.errors import CollabError
+
+__all__ = ["evaluate_main", "report_main"]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that raises CollabError instead of exiting, so bad input returns 2 cleanly."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise CollabError(f"{self.prog}: {message}")
+
+
+def evaluate_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="collab evaluate",
+        description="Re-evaluate a run's final checkpoint with many deterministic episodes and "
+        "store them in RUN/collab_eval.json, which collab report then prefers over BenchMARL's "
+        "best-episode-ever absolute_metrics. Reuses a stored result of the same checkpoint, "
+        "episodes and seed.",
+    )
+    p.add_argument("run", type=Path, help="a run folder (holding config.pkl and checkpoints/)")
+    p.add_argument("--episodes", type=int, default=100, help="episodes to run (default 100)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default 0)")
+    p.add_argument("--force", action="store_true", help="recompute even if a result is stored")
+    return p
+
+
+def report_parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="collab report",
+        description="Tables 1-2, Figures 4 and 6, performance profiles, probability of "
+        "improvement, index.html and metrics.json from many runs (rliable statistics).",
+    )
+    p.add_argument("folders", nargs="+", type=Path, help="run folders or sweep folders")
+    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--normalise", choices=["minmax", "fixed"], default="minmax",
+                   help="minmax: per task over every run in the report (marl-eval); fixed: "
+                   "bounds from --bounds")  # fmt: skip
+    p.add_argument("--bounds", type=Path, default=None,
+                   help="YAML: task: {low: L, high: H} (with --normalise fixed)")  # fmt: skip
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap replications (2000)")
+    p.add_argument("--seed", type=int, default=0, help="bootstrap seed (0)")
+    p.add_argument("--confidence", type=float, default=0.95, help="CI coverage (0.95)")
+    p.add_argument("--fallback", choices=["last", "absolute"], default="last",
+                   help="score of runs without collab_eval.json: last evaluation step (default) "
+                   "or BenchMARL's absolute_metrics")  # fmt: skip
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    return p
+
+
+def evaluate_main(argv: list[str]) -> int:
+    """``collab evaluate RUN [--episodes N] [--seed S] [--force]``; returns the exit status."""
+    if any(a in ("-h", "--help") for a in argv):
+        evaluate_parser().print_help()
+        return 0
+    from collabmarl.report.evaluate import EVAL_FILE, evaluate_run
+
+    try:
+        args = evaluate_parser().parse_args(argv)
+        result, computed = evaluate_run(
+            args.run, episodes=args.episodes, seed=args.seed, force=args.force
+        )
+    except CollabError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    verb = "evaluated" if computed else "reused the stored evaluation of"
+    returns = result["returns"]
+    print(
+        f"{verb} {result['algorithm']} on {result['task']} (seed {result['run_seed']}), "
+        f"{result['checkpoint']}: {len(returns)} deterministic episodes, env seed "
+        f"{result['seed']}, mean return {result['mean_return']:.4f} "
+        f"(min {min(returns):.4f}, max {max(returns):.4f})"
+    )
+    print(f"wrote {Path(args.run) / EVAL_FILE}" if computed else "nothing recomputed; pass --force to recompute")
+    return 0
+
+
+def report_main(argv: list[str]) -> int:
+    """``collab report RUN_DIR... --out OUT [options]``; returns the exit status."""
+    if any(a in ("-h", "--help") for a in argv):
+        report_parser().print_help()
+        return 0
+    from collabmarl.report.pipeline import make_report
+
+    try:
+        args = report_parser().parse_args(argv)
+        report = make_report(
+            args.folders,
+            args.out,
+            normalisation=args.normalise,
+            bounds=args.bounds,
+            reps=args.reps,
+            seed=args.seed,
+            confidence=args.confidence,
+            fallback=args.fallback,
+            progress=not args.no_progress,
+        )
+    except CollabError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    print(report.summary)
+    return 0

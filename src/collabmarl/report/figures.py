@@ -1,0 +1,212 @@
+"""Figures 4 and 6, performance profiles and probability of improvement (PNG and PDF).
+
+Sized for a paper: single-panel figures are 3.4 in wide (one column), grids 7 in (two
+columns), with 8 pt text. Every number drawn comes from the ``metrics.json`` dictionary.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from collabmarl.report.loading import Results, split_algorithm  # noqa: E402
+
+__all__ = [
+    "COLUMN",
+    "iteration_time",
+    "performance_profile",
+    "probability_of_improvement",
+    "sample_efficiency",
+    "write_all",
+]
+
+COLUMN = 3.4
+"""Width of one paper column, in inches."""
+PAGE = 7.0
+STYLE = {
+    "font.size": 8,
+    "axes.titlesize": 8,
+    "axes.labelsize": 8,
+    "legend.fontsize": 7,
+    "xtick.labelsize": 7,
+    "ytick.labelsize": 7,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "axes.grid": True,
+    "grid.alpha": 0.3,
+    "savefig.bbox": "tight",
+    "savefig.dpi": 200,
+}
+TIMER_PARTS = (
+    ("collection_time", "collection", "#4C72B0"),
+    ("training_time", "training", "#DD8452"),
+    ("evaluation_time", "evaluation", "#55A868"),
+)
+
+
+def colours(algorithms: list[str]) -> dict[str, Any]:
+    """One colour per algorithm, stable across figures."""
+    cmap = plt.get_cmap("tab10")
+    return {a: cmap(i % 10) for i, a in enumerate(algorithms)}
+
+
+def write_all(metrics: dict[str, Any], results: Results, folder: Path) -> list[Path]:
+    """Draw every figure into ``folder`` as PNG and PDF; returns the files written."""
+    folder.mkdir(parents=True, exist_ok=True)
+    files: list[Path] = []
+    with plt.rc_context(STYLE):
+        for name, fig in (
+            ("fig4_sample_efficiency", sample_efficiency(metrics)),
+            ("fig6_iteration_time", iteration_time(metrics)),
+            ("performance_profile", performance_profile(metrics)),
+            ("probability_of_improvement", probability_of_improvement(metrics)),
+        ):
+            for suffix in (".png", ".pdf"):
+                path = folder / f"{name}{suffix}"
+                fig.savefig(path)
+                files.append(path)
+            plt.close(fig)
+    return files
+
+
+def _grid(n: int, *, width: float, height: float) -> tuple[Figure, list[Any]]:
+    cols = 1 if n == 1 else min(n, 3)
+    rows = -(-n // cols)
+    fig_width = COLUMN if cols == 1 else width
+    fig, axes = plt.subplots(rows, cols, figsize=(fig_width, height * rows), squeeze=False)
+    flat = list(axes.ravel())
+    for ax in flat[n:]:
+        ax.set_visible(False)
+    return fig, flat[:n]
+
+
+def _empty(text: str) -> Figure:
+    fig, ax = plt.subplots(figsize=(COLUMN, 1.2))
+    ax.axis("off")
+    ax.text(0.5, 0.5, text, ha="center", va="center", wrap=True)
+    return fig
+
+
+def sample_efficiency(metrics: dict[str, Any]) -> Figure:
+    """Figure 4: IQM normalised return against frames with CI bands, per task and aggregated."""
+    curves = metrics["sample_efficiency"]
+    panels = [t for t in [*metrics["tasks"], "COMBINED"] if curves.get(t)]
+    if not panels:
+        return _empty("no learning curves: no evaluation steps shared by the runs")
+    colour = colours(metrics["algorithms"])
+    fig, axes = _grid(len(panels), width=PAGE, height=2.0)
+    for ax, panel in zip(axes, panels, strict=True):
+        for algorithm in metrics["algorithms"]:
+            c = curves[panel].get(algorithm)
+            if c is None:
+                continue
+            frames = np.asarray(c["frames"], dtype=float)
+            kw: dict[str, Any] = {"color": colour[algorithm], "lw": 1.3}
+            if len(frames) == 1:
+                kw.update(marker="o", ms=3)
+            ax.plot(frames, c["iqm"], label=f"{algorithm} (n={c['n_runs']})", **kw)
+            ax.fill_between(frames, c["ci_low"], c["ci_high"], color=colour[algorithm], alpha=0.2)
+        ax.set_title("all tasks" if panel == "COMBINED" else panel)
+        ax.set_xlabel("frames")
+        ax.set_ylabel("IQM normalised return")
+        ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
+        ax.legend(loc="best", frameon=False)
+    fig.suptitle(
+        f"Sample efficiency ({metrics['settings']['normalisation']['mode']} normalisation, "
+        f"{metrics['settings']['confidence']:.0%} CIs)",
+        fontsize=8,
+    )
+    fig.tight_layout()
+    return fig
+
+
+def iteration_time(metrics: dict[str, Any]) -> Figure:
+    """Figure 6: seconds per iteration, stacked collection / training / evaluation, per task;
+    each labeled variant sits beside its baseline."""
+    tasks = [
+        t for t in metrics["tasks"]
+        if any("collection_time" in c for c in metrics["metrics"][t].values())
+    ]  # fmt: skip
+    if not tasks:
+        return _empty("no iteration times: every run lacks its timers_*.csv")
+    fig, axes = _grid(len(tasks), width=PAGE, height=2.3)
+    for ax, task in zip(axes, tasks, strict=True):
+        cells = metrics["metrics"][task]
+        names = [a for a in metrics["algorithms"] if "collection_time" in cells.get(a, {})]
+        positions, x, previous = [], 0.0, None
+        for a in names:
+            base = split_algorithm(a)[0]
+            x += 1.6 if previous is not None and base != previous else 1.0
+            positions.append(x)
+            previous = base
+        bottom = np.zeros(len(names))
+        for key, label, colour in TIMER_PARTS:
+            height = np.array([cells[a][key]["point"] for a in names])
+            ax.bar(positions, height, 0.8, bottom=bottom, color=colour, label=label)
+            bottom += height
+        ax.set_xticks(positions, [f"{a}\n(n={cells[a]['n_timed_runs']})" for a in names])
+        ax.tick_params(axis="x", labelsize=6.5)
+        ax.set_title(task)
+        ax.set_ylabel("seconds per iteration")
+        ax.grid(axis="x", visible=False)
+    axes[0].legend(loc="upper left", frameon=False, fontsize=6.5)
+    fig.tight_layout()
+    return fig
+
+
+def performance_profile(metrics: dict[str, Any]) -> Figure:
+    """Run-score distributions over all tasks: fraction of runs above each normalised score."""
+    profiles = metrics["performance_profiles"]
+    if not profiles:
+        return _empty("no performance profile: no algorithm has runs on every task")
+    colour = colours(metrics["algorithms"])
+    fig, ax = plt.subplots(figsize=(COLUMN, 2.4))
+    for algorithm in metrics["algorithms"]:
+        p = profiles.get(algorithm)
+        if p is None:
+            continue
+        ax.plot(p["tau"], p["fraction"], color=colour[algorithm], lw=1.3, label=algorithm)
+        ax.fill_between(p["tau"], p["ci_low"], p["ci_high"], color=colour[algorithm], alpha=0.2)
+    ax.set_xlabel(r"normalised score $\tau$")
+    ax.set_ylabel(r"fraction of runs with score $> \tau$")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title("Performance profile, all tasks")
+    ax.legend(loc="best", frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
+    """P(variant > baseline) per task and over all tasks, with CIs; 0.5 marks no difference."""
+    rows = [
+        (where, key, est)
+        for where in [*metrics["tasks"], "COMBINED"]
+        for key, est in metrics["probability_of_improvement"].get(where, {}).items()
+    ]
+    if not rows:
+        return _empty("no probability of improvement: no variant has its baseline in the report")
+    colour = colours(metrics["algorithms"])
+    fig, ax = plt.subplots(figsize=(COLUMN, 0.45 + 0.25 * len(rows)))
+    ys = np.arange(len(rows))[::-1]
+    for y, (where, key, est) in zip(ys, rows, strict=True):
+        c = colour[key.split(" > ")[0]]
+        ax.plot([est["ci_low"], est["ci_high"]], [y, y], color=c, lw=5, alpha=0.45,
+                solid_capstyle="butt")  # fmt: skip
+        ax.plot([est["point"]], [y], "|", color="black", ms=9)
+    labels = [f"P({k.replace(' > ', ' > ')}), {'all tasks' if w == 'COMBINED' else w}"
+              for w, k, _ in rows]  # fmt: skip
+    ax.set_yticks(ys, labels)
+    ax.axvline(0.5, color="grey", ls="--", lw=0.8)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(-0.7, len(rows) - 0.3)
+    ax.set_xlabel("probability of improvement")
+    ax.grid(axis="y", visible=False)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,112 @@
+"""``OUT/index.html``: one self-contained page (images inlined as base64, no scripts)."""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from collabmarl.report import tables
+
+if TYPE_CHECKING:
+    from collabmarl.report.pipeline import Report
+
+__all__ = ["write"]
+
+FIGURES = (
+    ("fig4_sample_efficiency", "Figure 4: sample efficiency, IQM of normalised return"),
+    ("fig6_iteration_time", "Figure 6: seconds per training iteration, by phase"),
+    ("performance_profile", "Performance profile over all tasks"),
+    ("probability_of_improvement", "Probability of improvement of each variant on its baseline"),
+)
+
+CSS = """
+body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+table{border-collapse:collapse;margin:1em 0;font-size:13px}
+th,td{border-bottom:1px solid #ddd;padding:3px 8px;text-align:right;white-space:nowrap}
+th:first-child,td:first-child,th:nth-child(2),td:nth-child(2){text-align:left}
+tr.group td{border-top:2px solid #888}
+caption{caption-side:top;text-align:left;font-style:italic;padding-bottom:4px;max-width:900px;
+white-space:normal}
+.ci{color:#777;font-size:11px}
+img{max-width:100%;border:1px solid #eee}
+.excluded{color:#a00}
+code{background:#f4f4f4;padding:0 3px}
+"""
+
+
+def write(report: Report) -> Path:
+    """Write ``report.out / index.html`` and return its path."""
+    from collabmarl.report.pipeline import COMBINED, build_tables
+
+    m = report.metrics
+    settings = m["settings"]
+    parts = [
+        "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
+        "<title>collab report</title>",
+        f"<style>{CSS}</style></head><body>",
+        "<h1>collab report</h1>",
+        f"<p>{len(report.results.runs)} runs, tasks {_esc(', '.join(m['tasks']))}; "
+        f"algorithms {_esc(', '.join(m['algorithms']))}.</p>",
+        "<h2>Protocol</h2><ul>",
+        f"<li><b>Normalisation:</b> {_esc(report.normalisation.describe())}.</li>",
+        f"<li><b>Final score of a run:</b> mean return over the episodes of "
+        "<code>collab_eval.json</code> (the final checkpoint, <code>collab evaluate</code>) "
+        f"when present and current; otherwise <code>{_esc(settings['fallback'])}</code> "
+        "(<code>last</code>: the last evaluation step of the marl-eval json; "
+        "<code>absolute</code>: BenchMARL's best-episode-ever absolute_metrics).</li>",
+        f"<li><b>Statistics:</b> rliable, {settings['reps']} stratified-bootstrap replications, "
+        f"seed {settings['seed']}, {settings['confidence']:.0%} percentile CIs. "
+        f"COMBINED uses, per algorithm, the seeds present on every task.</li></ul>",
+        "<h2>Runs and seeds per cell</h2>",
+        _cells_table(report, COMBINED),
+    ]
+    for table in build_tables(report).values():
+        parts.append(tables.to_html(table))
+    parts.append("<h2>Figures</h2>")
+    for name, caption in FIGURES:
+        png = report.out / "figures" / f"{name}.png"
+        data = base64.b64encode(png.read_bytes()).decode("ascii")
+        parts.append(
+            f"<figure><img alt='{_esc(caption)}' src='data:image/png;base64,{data}'>"
+            f"<figcaption>{_esc(caption)} (<code>figures/{name}.pdf</code>)</figcaption></figure>"
+        )
+    parts.append(f"<h2>Problems ({len(report.problems)})</h2>")
+    if report.problems:
+        parts.append("<ul>")
+        for p in report.problems:
+            cls = " class='excluded'" if p.excluded else ""
+            tag = "excluded" if p.excluded else "note"
+            parts.append(f"<li{cls}><b>{tag}</b> <code>{_esc(p.where)}</code>: {_esc(p.reason)}</li>")
+        parts.append("</ul>")
+    else:
+        parts.append("<p>None: every run was read in full.</p>")
+    parts.append("</body></html>")
+    path = report.out / "index.html"
+    path.write_text("\n".join(parts), encoding="utf-8")
+    return path
+
+
+def _cells_table(report: Report, combined: str) -> str:
+    m = report.metrics
+    columns = [*m["tasks"], combined]
+    rows = ["<table><thead><tr><th>Algorithm</th>"]
+    rows += [f"<th>{_esc(c)}</th>" for c in columns]
+    rows.append("</tr></thead><tbody>")
+    for algorithm in m["algorithms"]:
+        rows.append(f"<tr><td>{_esc(algorithm)}</td>")
+        for col in columns:
+            cell = m["metrics"].get(col, {}).get(algorithm)
+            if cell is None:
+                rows.append("<td>–</td>")
+                continue
+            seeds = ",".join(str(s) for s in cell["seeds"])
+            rows.append(f"<td>{cell['n_runs']} runs (seeds {_esc(seeds)})</td>")
+        rows.append("</tr>")
+    rows.append("</tbody></table>")
+    return "".join(rows)
+
+
+def _esc(text: str) -> str:
+    return html.escape(str(text))
