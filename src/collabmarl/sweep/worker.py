@@ -22,9 +22,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
 from benchmarl.experiment.callback import Callback
 
 from collabmarl.errors import CollabError
+from collabmarl.experiment.build import build_experiment, compose_config
 from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.status import RunFiles, atomic_write_json
 
@@ -76,8 +78,6 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
     fresh start does not leave two runs in one folder. A checkpoint that does not load (its
     writer was killed mid-write) is skipped for the one before it.
     """
-    import torch
-
     runs = sorted(p.parent for p in Path(save_folder).glob("*/config.pkl"))
     with_checkpoints = [r for r in runs if list((r / "checkpoints").glob("checkpoint_*.pt"))]
     for stale in set(runs) - set(with_checkpoints):
@@ -108,8 +108,6 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
 
 
 def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> dict[str, Any]:
-    from collabmarl.experiment.build import build_experiment, compose_config
-
     overrides = run.train_overrides(files.folder)
     resume = resume_point(files.folder)
     history = None

@@ -1,0 +1,95 @@
+"""One local Ray instance for the Ray tests of this folder, checked for leftovers at the end."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+
+def _stat(pid: int) -> tuple[int, str, int] | None:
+    """(parent pid, state, start time) of a process, or None if it is gone."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = text[text.rindex(")") + 2 :].split()
+    return int(fields[1]), fields[0], int(fields[19])
+
+
+def descendants(root: int) -> dict[int, int]:
+    """Live (non-zombie) descendants of ``root``: pid -> start time."""
+    parents: dict[int, list[int]] = {}
+    info = {}
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit() and (st := _stat(int(entry.name))) is not None:
+            parents.setdefault(st[0], []).append(int(entry.name))
+            info[int(entry.name)] = st
+    found, stack = {}, [root]
+    while stack:
+        for child in parents.get(stack.pop(), []):
+            if info[child][1] != "Z":
+                found[child] = info[child][2]
+                stack.append(child)
+    return found
+
+
+def mentioning(text: str) -> dict[int, int]:
+    """Live processes whose command line contains ``text``: pid -> start time."""
+    found = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+        except OSError:
+            continue
+        st = _stat(int(entry.name))
+        if text in cmdline and st is not None and st[1] != "Z":
+            found[int(entry.name)] = st[2]
+    return found
+
+
+def alive(processes: dict[int, int]) -> dict[int, int]:
+    """Those of ``processes`` still running (same pid and start time, not a zombie)."""
+    return {
+        pid: start
+        for pid, start in processes.items()
+        if (st := _stat(pid)) is not None and st[2] == start and st[1] != "Z"
+    }
+
+
+@pytest.fixture(scope="module")
+def ray_session(tmp_path_factory):
+    """A 2-CPU local Ray instance with $HOME pointed at an empty folder.
+
+    At the end: Ray's processes (children of this process, and anything naming the session's
+    temp folder) must be gone, the temp folder removed, and nothing written under $HOME.
+    """
+    from collabmarl.sweep.ray_executor import RaySession
+
+    home = tmp_path_factory.mktemp("home")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("HOME", str(home))
+        for key in ("RAY_ADDRESS", "RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_AUTH_MODE"):
+            mp.delenv(key, raising=False)
+        before = descendants(os.getpid())
+        session = RaySession(num_cpus=2).start()
+        temp_dir = session.temp_dir
+        assert temp_dir is not None and len(str(temp_dir)) < 40
+        try:
+            yield session
+        finally:
+            ours = {**descendants(os.getpid()), **mentioning(str(temp_dir))}
+            ours = {p: s for p, s in ours.items() if p not in before}
+            session.shutdown()
+            deadline = time.monotonic() + 15
+            while alive(ours) and time.monotonic() < deadline:
+                time.sleep(0.2)
+    assert ours, "found no Ray process to check: the check itself is broken"
+    assert not alive(ours), f"Ray processes left behind: {sorted(alive(ours))}"
+    assert not temp_dir.exists()
+    assert not (home / ".ray").exists(), "Ray wrote under $HOME"
+    assert "RAY_AUTH_TOKEN" not in os.environ

@@ -1,0 +1,189 @@
+"""Sweeps on a local Ray instance: a smoke grid, a run that raises, a SIGKILLed worker, and a
+SIGKILLed driver. One Ray instance serves the module (see conftest.py)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from collabmarl.runs import find_runs, read_scalar
+from collabmarl.sweep.grid import GridSpec, expand
+from collabmarl.sweep.ray_executor import RayExecutor
+from collabmarl.sweep.runner import run_sweep
+from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
+
+pytestmark = pytest.mark.timeout(240)
+
+
+def wait_for(predicate, timeout: float, what: str):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.1)
+    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+
+
+def checkpoint_frames(sweep: Path, run_id: str) -> int:
+    """Frames of the newest checkpoint on disk, 0 if none."""
+    found = list((sweep / "runs" / run_id).glob("*/checkpoints/checkpoint_*.pt"))
+    return max((int(p.stem.rsplit("_", 1)[1]) for p in found), default=0)
+
+
+def test_smoke_grid_finishes_with_right_folders_and_status(ray_session, tmp_path):
+    grid = GridSpec(
+        tasks=["vmas/balance", "vmas/wheel"],
+        algorithms=["mappo"],
+        variants=["none", "c"],
+        seeds=[0],
+        experiment="smoke",
+        checkpoint_interval=200,
+    )
+    with RayExecutor() as executor:
+        status = run_sweep(grid, tmp_path, executor, progress=False)
+    runs = expand(grid)
+    assert status.counts() == {"pending": 0, "running": 0, "done": 4, "failed": 0}
+    assert len(find_runs(tmp_path)) == 4  # collab report can take the sweep folder
+    reloaded = SweepStatus.load(tmp_path)
+    pids = set()
+    for run in runs:
+        row = reloaded.runs[run.run_id]
+        assert (row.state, row.attempts, row.frames, row.max_frames) == ("done", 1, 200, 200)
+        assert row.resumed_from is None and row.finished >= row.started
+        (folder,) = find_runs(tmp_path / "runs" / run.run_id)
+        assert row.run_folder == str(folder)
+        assert folder.name.startswith(f"{run.variant}_{run.task.split('/')[1]}_mlp")
+        assert (folder / "checkpoints" / "checkpoint_200.pt").is_file()
+        _, rewards = read_scalar(folder, "collection_reward_reward_mean")
+        assert len(rewards) == 1 and np.isfinite(rewards).all()
+        pids.add(RunFiles.of(tmp_path, run.run_id).read_attempts()[0]["pid"])
+    assert os.getpid() not in pids  # the runs ran in Ray workers, not here
+
+
+def test_run_that_raises_is_failed_with_traceback_and_others_finish(ray_session, tmp_path):
+    grid = GridSpec(
+        tasks=["vmas/balance", "vmas/wheel"],
+        algorithms=["mappo"],
+        variants=["c"],
+        seeds=[0],
+        experiment="smoke",
+        # wheel has 4 agents: a 3-label layout raises when the run builds its task
+        task_overrides={"vmas/wheel": ["coalition.layout=[0,0,1]"]},
+    )
+    with RayExecutor() as executor:
+        status = run_sweep(grid, tmp_path, executor, progress=False)
+    by_task = {r.task: r for r in status.runs.values()}
+    assert by_task["vmas/balance"].state == "done"
+    failed = by_task["vmas/wheel"]
+    assert failed.state == "failed"
+    assert "Traceback" in failed.error and "coalition.layout=[0,0,1]" in failed.error
+    saved = read_json(tmp_path / "status.json")
+    assert [r["state"] for r in saved["runs"]] == ["done", "failed"]
+    assert saved["counts"]["failed"] == 1
+
+
+def test_sigkilled_worker_is_retried_and_resumes_from_its_checkpoint(ray_session, tmp_path):
+    grid = GridSpec(
+        tasks=["vmas/balance"],
+        algorithms=["mappo"],
+        variants=["none"],
+        seeds=[0],
+        experiment="smoke",
+        overrides=["experiment.max_n_iters=8", "experiment.evaluation=false"],
+        checkpoint_interval=200,
+    )
+    (run,) = expand(grid)
+    files = RunFiles.of(tmp_path, run.run_id)
+    outcome = {}
+
+    def drive():
+        with RayExecutor(max_retries=2) as executor:
+            outcome["status"] = run_sweep(grid, tmp_path, executor, progress=False)
+
+    driver = threading.Thread(target=drive)
+    driver.start()
+    wait_for(lambda: checkpoint_frames(tmp_path, run.run_id) >= 400, 120, "a checkpoint")
+    killed_pid = read_json(files.progress)["pid"]
+    frames_at_kill = checkpoint_frames(tmp_path, run.run_id)
+    os.kill(killed_pid, signal.SIGKILL)
+    driver.join(timeout=180)
+    assert not driver.is_alive()
+
+    row = outcome["status"].runs[run.run_id]
+    assert row.state == "done", row.error
+    first, second = files.read_attempts()
+    assert first["pid"] == killed_pid and second["pid"] != killed_pid
+    assert first["resumed_from"] is None
+    assert second["resumed_from"] >= frames_at_kill >= 400
+    result = read_json(files.result)
+    # BenchMARL's restored counters: the retry started where the checkpoint left off
+    assert result["start_iter"] == second["resumed_from"] // 200 > 0
+    assert (result["iters"], result["frames"]) == (8, 1600)
+    (folder,) = find_runs(files.folder)
+    steps, _ = read_scalar(folder, "counters_total_frames")
+    assert steps.tolist() == list(range(8))  # each iteration logged once, none lost
+
+
+def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
+    import ray
+
+    grid = {
+        "tasks": ["vmas/balance", "vmas/wheel"],
+        "algorithms": ["mappo"],
+        "variants": ["none", "c"],
+        "seeds": [0],
+        "experiment": "smoke",
+        "overrides": ["experiment.max_n_iters=3", "experiment.evaluation=false"],
+        "checkpoint_interval": 200,
+    }
+    grid_file = tmp_path / "grid.yaml"
+    grid_file.write_text(yaml.safe_dump(grid))
+    sweep = tmp_path / "sweep"
+    command = [
+        sys.executable, "-c", "import sys; from collabmarl.sweep.cli import main; "
+        "sys.exit(main(sys.argv[1:]))", "run", str(grid_file), "--out", str(sweep),
+        "--address", ray.get_runtime_context().gcs_address, "--no-progress",
+    ]  # fmt: skip
+    runs = expand(GridSpec.from_dict(grid))
+    results = [RunFiles.of(sweep, r.run_id).result for r in runs]
+
+    first = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        wait_for(lambda: any(p.is_file() for p in results), 150, "a finished run")
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+    finished = {r.run_id: read_json(p) for r, p in zip(runs, results, strict=True) if p.is_file()}
+    checkpoints = {r.run_id: checkpoint_frames(sweep, r.run_id) for r in runs}
+    assert 0 < len(finished) < len(runs), "the driver must die mid-grid"
+
+    second = subprocess.run(command, capture_output=True, text=True, timeout=200)
+    assert second.returncode == 0, second.stderr[-3000:]
+    status = SweepStatus.load(sweep)
+    assert all(r.state == "done" for r in status.runs.values())
+    for run in runs:
+        attempts = RunFiles.of(sweep, run.run_id).read_attempts()
+        if run.run_id in finished:  # skipped: not run again, its record untouched
+            assert len(attempts) == 1
+            assert read_json(RunFiles.of(sweep, run.run_id).result) == finished[run.run_id]
+        elif checkpoints[run.run_id] and checkpoints[run.run_id] < 600:
+            assert attempts[-1]["resumed_from"] >= checkpoints[run.run_id]
+    assert len(find_runs(sweep)) == len(runs)
+    table = subprocess.run(
+        [sys.executable, "-c", "import sys; from collabmarl.sweep.cli import main; "
+         "sys.exit(main(['status', sys.argv[1]]))", str(sweep)],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    assert "4 done" in table and all(r.run_id in table for r in runs)
+    json.dumps(table)
