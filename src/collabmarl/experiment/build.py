@@ -78,13 +78,10 @@ def build_experiment(spec: TrainSpec) -> CollabExperiment:
     set_threads(cfg.threads)
     restore_file = cfg.experiment.restore_file
     if restore_file is not None:
-        patch = {
-            o.split("=", 1)[0].removeprefix("experiment."): cfg.experiment[
-                o.split("=", 1)[0].removeprefix("experiment.")
-            ]
-            for o in spec.overrides
-            if o.startswith("experiment.") and not o.startswith("experiment.restore_file")
-        }
+        # The run's own config comes from its config.pkl; experiment.* overrides patch it.
+        keys = [o.split("=", 1)[0] for o in spec.overrides if o.startswith("experiment.")]
+        names = [k.removeprefix("experiment.") for k in keys]
+        patch = {k: cfg.experiment[k] for k in names if k != "restore_file"}
         return load_run(restore_file, patch=patch)
 
     coalition = coalition_config(cfg)
