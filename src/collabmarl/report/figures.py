@@ -108,10 +108,13 @@ def sample_efficiency(metrics: dict[str, Any]) -> Figure:
             if c is None:
                 continue
             frames = np.asarray(c["frames"], dtype=float)
-            kw: dict[str, Any] = {"color": colour[algorithm], "lw": 1.3}
-            if len(frames) == 1:
-                kw.update(marker="o", ms=3)
-            ax.plot(frames, c["iqm"], label=f"{algorithm} (n={c['n_runs']})", **kw)
+            label = f"{algorithm} (n={c['n_runs']})"
+            if len(frames) == 1:  # one evaluation: a band would be invisible
+                err = [[c["iqm"][0] - c["ci_low"][0]], [c["ci_high"][0] - c["iqm"][0]]]
+                ax.errorbar(frames, c["iqm"], yerr=err, color=colour[algorithm], marker="o",
+                            ms=3, capsize=3, label=label)  # fmt: skip
+                continue
+            ax.plot(frames, c["iqm"], color=colour[algorithm], lw=1.3, label=label)
             ax.fill_between(frames, c["ci_low"], c["ci_high"], color=colour[algorithm], alpha=0.2)
         ax.set_title("all tasks" if panel == "COMBINED" else panel)
         ax.set_xlabel("frames")
@@ -156,8 +159,9 @@ def iteration_time(metrics: dict[str, Any]) -> Figure:
         ax.set_title(task)
         ax.set_ylabel("seconds per iteration")
         ax.grid(axis="x", visible=False)
-    axes[0].legend(loc="upper left", frameon=False, fontsize=6.5)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
+    fig.legend(handles, labels, loc="upper center", ncol=3, frameon=False)
     return fig
 
 
@@ -172,8 +176,10 @@ def performance_profile(metrics: dict[str, Any]) -> Figure:
         p = profiles.get(algorithm)
         if p is None:
             continue
-        ax.plot(p["tau"], p["fraction"], color=colour[algorithm], lw=1.3, label=algorithm)
-        ax.fill_between(p["tau"], p["ci_low"], p["ci_high"], color=colour[algorithm], alpha=0.2)
+        ax.plot(p["tau"], p["fraction"], color=colour[algorithm], lw=1.3, label=algorithm,
+                drawstyle="steps-post")  # fmt: skip
+        ax.fill_between(p["tau"], p["ci_low"], p["ci_high"], color=colour[algorithm], alpha=0.2,
+                        step="post")  # fmt: skip
     ax.set_xlabel(r"normalised score $\tau$")
     ax.set_ylabel(r"fraction of runs with score $> \tau$")
     ax.set_ylim(-0.02, 1.02)
@@ -200,8 +206,7 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
         ax.plot([est["ci_low"], est["ci_high"]], [y, y], color=c, lw=5, alpha=0.45,
                 solid_capstyle="butt")  # fmt: skip
         ax.plot([est["point"]], [y], "|", color="black", ms=9)
-    labels = [f"P({k.replace(' > ', ' > ')}), {'all tasks' if w == 'COMBINED' else w}"
-              for w, k, _ in rows]  # fmt: skip
+    labels = [f"P({k}), {'all tasks' if w == 'COMBINED' else w}" for w, k, _ in rows]
     ax.set_yticks(ys, labels)
     ax.axvline(0.5, color="grey", ls="--", lw=0.8)
     ax.set_xlim(0, 1)

@@ -52,6 +52,8 @@ class Table:
     header: list[str]
     rows: list[list[Cell]] = field(default_factory=list)
     group_starts: set[int] = field(default_factory=set)
+    left: int = 2
+    """How many leading columns are labels (left-aligned)."""
 
 
 def fmt(value: float) -> str:
@@ -83,10 +85,19 @@ def rank(cells: Sequence[Cell], *, lower_is_better: bool) -> None:
     present = [c for c in cells if math.isfinite(c.value)]
     if len(present) < 2:
         return
-    ordered = sorted({round(c.value, 12) for c in present}, reverse=not lower_is_better)
+    # Rank what the reader sees: values equal at the printed precision tie.
+    shown = {id(c): _shown(c) for c in present}
+    ordered = sorted(set(shown.values()), reverse=not lower_is_better)
     for c in present:
-        position = ordered.index(round(c.value, 12)) + 1
+        position = ordered.index(shown[id(c)]) + 1
         c.rank = position if position <= 2 else None
+
+
+def _shown(cell: Cell) -> float:
+    try:
+        return float(cell.text)
+    except ValueError:
+        return cell.value
 
 
 def table1(
@@ -151,6 +162,7 @@ def table2(
             "(highest return, lowest time)."
         ),
         header=header,
+        left=3,
     )
     bases: dict[str, list[str]] = {}
     for algorithm in algorithms:
@@ -182,7 +194,8 @@ def to_markdown(table: Table) -> str:
     """GitHub Markdown: ``**best**`` and ``<u>second</u>``, CI after the value."""
     lines = [f"*{table.caption}*", ""]
     lines.append("| " + " | ".join(table.header) + " |")
-    lines.append("| " + " | ".join(["---"] * 2 + ["---:"] * (len(table.header) - 2)) + " |")
+    aligns = ["---"] * table.left + ["---:"] * (len(table.header) - table.left)
+    lines.append("| " + " | ".join(aligns) + " |")
     for row in table.rows:
         lines.append("| " + " | ".join(_md_cell(c) for c in row) + " |")
     return "\n".join(lines) + "\n"
@@ -200,7 +213,7 @@ def _md_cell(cell: Cell) -> str:
 def to_latex(table: Table) -> str:
     """A booktabs ``table`` (needs ``booktabs`` and ``amssymb``): ``\\textbf`` best,
     ``\\underline`` second, the CI in ``\\scriptsize``."""
-    spec = "ll" + "r" * (len(table.header) - 2)
+    spec = "l" * table.left + "r" * (len(table.header) - table.left)
     lines = [
         r"\begin{table}[t]",
         r"\centering",
