@@ -3,7 +3,6 @@ SIGKILLed driver. One Ray instance serves the module (see conftest.py)."""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -144,7 +143,7 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
         "variants": ["none", "c"],
         "seeds": [0],
         "experiment": "smoke",
-        "overrides": ["experiment.max_n_iters=3", "experiment.evaluation=false"],
+        "overrides": ["experiment.max_n_iters=4", "experiment.evaluation=false"],
         "checkpoint_interval": 200,
     }
     grid_file = tmp_path / "grid.yaml"
@@ -158,9 +157,18 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
     runs = expand(GridSpec.from_dict(grid))
     results = [RunFiles.of(sweep, r.run_id).result for r in runs]
 
+    def mid_grid() -> bool:
+        """At least one run done, and one part way: past its first checkpoint, not at its end."""
+        done = [p.is_file() for p in results]
+        partway = [
+            not d and 200 <= checkpoint_frames(sweep, r.run_id) < 800
+            for r, d in zip(runs, done, strict=True)
+        ]
+        return any(done) and any(partway)
+
     first = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        wait_for(lambda: any(p.is_file() for p in results), 150, "a finished run")
+        wait_for(mid_grid, 150, "one run done and one part way")
     finally:
         first.send_signal(signal.SIGKILL)
         first.wait()
@@ -171,14 +179,17 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
     second = subprocess.run(command, capture_output=True, text=True, timeout=200)
     assert second.returncode == 0, second.stderr[-3000:]
     status = SweepStatus.load(sweep)
+    resumed = []
     assert all(r.state == "done" for r in status.runs.values())
     for run in runs:
         attempts = RunFiles.of(sweep, run.run_id).read_attempts()
         if run.run_id in finished:  # skipped: not run again, its record untouched
             assert len(attempts) == 1
             assert read_json(RunFiles.of(sweep, run.run_id).result) == finished[run.run_id]
-        elif checkpoints[run.run_id] and checkpoints[run.run_id] < 600:
+        elif 0 < checkpoints[run.run_id] < 800:  # resumed, not restarted from zero
+            resumed.append(run.run_id)
             assert attempts[-1]["resumed_from"] >= checkpoints[run.run_id]
+    assert resumed
     assert len(find_runs(sweep)) == len(runs)
     table = subprocess.run(
         [sys.executable, "-c", "import sys; from collabmarl.sweep.cli import main; "
@@ -186,4 +197,3 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
         capture_output=True, text=True, check=True,
     ).stdout  # fmt: skip
     assert "4 done" in table and all(r.run_id in table for r in runs)
-    json.dumps(table)

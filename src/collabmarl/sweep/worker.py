@@ -216,7 +216,7 @@ def _restore_json_history(experiment: Any, history: dict[str, Any]) -> None:
     for values in steps.values():
         for metric, items in values.items():
             if metric != "step_count" and isinstance(items, list) and items:
-                best[metric] = [max(max(items), *best.get(metric, []))]
+                best[metric] = [max([max(items), *best.get(metric, [])])]
     writer.run_data["absolute_metrics"] = best
     atomic_write_json(writer.path, writer.data)
 

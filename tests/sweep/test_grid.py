@@ -1,0 +1,140 @@
+"""Grid specs: expansion, stable ids, shipped grids, and every error message."""
+
+from __future__ import annotations
+
+import pytest
+
+from collabmarl.errors import CollabError
+from collabmarl.sweep.grid import GridSpec, Variant, expand, load_grid, named_grids
+
+
+def small(**changes) -> GridSpec:
+    values = dict(
+        tasks=["vmas/balance", "vmas/wheel"],
+        algorithms=["mappo", "qmix"],
+        variants=["none", "c"],
+        seeds=[0, 1],
+        experiment="smoke",
+    )
+    values.update(changes)
+    return GridSpec(**values)
+
+
+def test_expansion_is_the_full_product_in_a_fixed_order():
+    runs = expand(small())
+    assert len(runs) == 2 * 2 * 2 * 2
+    cells = [(r.task, r.algorithm, r.seed, r.variant) for r in runs]
+    assert len(set(cells)) == len(cells)
+    assert cells[:3] == [
+        ("vmas/balance", "mappo", 0, "mappo"),
+        ("vmas/balance", "mappo", 0, "c-mappo"),
+        ("vmas/balance", "mappo", 1, "mappo"),
+    ]
+    assert len({r.run_id for r in runs}) == len(runs)
+
+
+def test_run_ids_are_stable_and_follow_results_not_execution():
+    ids = [r.run_id for r in expand(small())]
+    assert ids == [r.run_id for r in expand(small())]
+    # checkpoints, CPUs and GPUs do not change what a run computes: same ids
+    same = expand(small(checkpoint_interval=400, num_cpus=2, num_gpus=0.5))
+    assert [r.run_id for r in same] == ids
+    assert same[0].threads == 2 and "experiment.train_device=cuda" in same[0].execution
+    # an override that changes results changes every id, and keeps the readable part
+    other = expand(small(overrides=["experiment.lr=0.001"]))
+    assert all(a.run_id != b for a, b in zip(other, ids, strict=True))
+    assert [r.name for r in other] == [i.rsplit("_", 1)[0] for i in ids]
+
+
+def test_task_overrides_reach_only_their_task():
+    runs = expand(small(task_overrides={"vmas/wheel": ["task.max_steps=25"]}))
+    for run in runs:
+        assert ("task.max_steps=25" in run.overrides) == (run.task == "vmas/wheel")
+
+
+def test_variant_mapping_gives_coalition_overrides_and_name():
+    variant = Variant.parse({"coalition": "c", "layout": [0, 0, 1, 1], "label": False})
+    assert variant.overrides() == (
+        "coalition=c",
+        "coalition.label=false",
+        "coalition.layout=[0,0,1,1]",
+    )
+    assert variant.algorithm_name("mappo") == "c-mappo"
+    assert Variant.parse({"coalition": "id", "name": "id1"}).algorithm_name("qmix") == "id1"
+
+
+def test_train_overrides_add_threads_and_folder():
+    run = expand(small(num_cpus=1, checkpoint_interval=200))[0]
+    overrides = run.train_overrides("/x/runs/id")
+    assert overrides[: len(run.overrides)] == list(run.overrides)
+    assert overrides[-3:] == [
+        "experiment.checkpoint_interval=200",
+        "threads=1",
+        "experiment.save_folder=/x/runs/id",
+    ]
+
+
+@pytest.mark.parametrize(
+    ("name", "size", "experiment"),
+    [("smoke", 4, "smoke"), ("paper-cpu", 56, "cpu"), ("paper", 168, "paper")],
+)
+def test_shipped_grids(name, size, experiment):
+    assert name in named_grids()
+    grid = load_grid(name)
+    assert len(expand(grid)) == size and grid.experiment == experiment
+
+
+def test_paper_grids_are_the_same_cells():
+    paper, cpu = load_grid("paper"), load_grid("paper-cpu")
+    assert (paper.tasks, paper.algorithms, paper.variants) == (
+        cpu.tasks,
+        cpu.algorithms,
+        cpu.variants,
+    )
+    assert len(paper.algorithms) == 7 and len(paper.tasks) == 4
+
+
+def test_yaml_round_trip_keeps_ids(tmp_path):
+    import yaml
+
+    grid = small(variants=["none", {"coalition": "c", "layout": "contiguous:2"}])
+    path = tmp_path / "g.yaml"
+    path.write_text(yaml.safe_dump(grid.to_dict()))
+    assert [r.run_id for r in expand(load_grid(path))] == [r.run_id for r in expand(grid)]
+
+
+@pytest.mark.parametrize(
+    ("changes", "match"),
+    [
+        ({"tasks": []}, r"grid tasks=\[\] must be a non-empty list"),
+        ({"seeds": 3}, r"grid seeds=3 must be a non-empty list"),
+        ({"tasks": ["balance"]}, r"grid task 'balance' needs its environment, e\.g\. vmas/"),
+        ({"seeds": [0, "1"]}, r"grid seed '1' must be an integer"),
+        ({"variants": ["cc"]}, r"variant coalition='cc' is not a coalition group"),
+        ({"variants": [3]}, r"variant 3 must be a coalition group name or a mapping"),
+        ({"task_overrides": {"vmas/x": []}}, r"task_overrides names 'vmas/x', which is not"),
+        ({"checkpoint_interval": -1}, r"checkpoint_interval=-1 must be >= 0"),
+        ({"num_cpus": 0}, r"num_cpus=0, num_gpus=0.0: num_cpus must be > 0"),
+        ({"seeds": [0, 0]}, r"grid gives run '.*' more than once"),
+    ],
+)
+def test_bad_grids_name_the_value(changes, match):
+    with pytest.raises(CollabError, match=match):
+        expand(small(**changes))
+
+
+def test_load_grid_errors(tmp_path):
+    with pytest.raises(CollabError, match=r"grid file '.*nope\.yaml' does not exist"):
+        load_grid(tmp_path / "nope.yaml")
+    with pytest.raises(CollabError, match=r"grid 'nope' is neither a YAML file nor a shipped"):
+        load_grid("nope")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("tasks: [vmas/balance\n")
+    with pytest.raises(CollabError, match="is not valid YAML"):
+        load_grid(bad)
+    bad.write_text("tasks: [vmas/balance]\nalgorithms: [mappo]\nseed: [0]\n")
+    with pytest.raises(CollabError, match=r"grid key 'seed' is unknown; valid keys: "):
+        load_grid(bad)
+    bad.write_text("- vmas/balance\n")
+    with pytest.raises(CollabError, match="a grid must be a YAML mapping, got list"):
+        load_grid(bad)

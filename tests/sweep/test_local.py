@@ -1,0 +1,145 @@
+"""The sequential executor, and what every executor shares: resume, skip, failures, Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from collabmarl.experiment.build import train
+from collabmarl.runs import find_runs, read_scalar
+from collabmarl.sweep import executors
+from collabmarl.sweep.executors import LocalExecutor
+from collabmarl.sweep.grid import GridSpec, expand
+from collabmarl.sweep.runner import run_sweep
+from collabmarl.sweep.status import RunFiles, read_json
+from collabmarl.sweep.worker import resume_point
+
+
+def grid(**changes) -> GridSpec:
+    values = dict(
+        tasks=["vmas/wheel"],
+        algorithms=["mappo"],
+        variants=["none", "c"],
+        seeds=[0],
+        experiment="smoke",
+        checkpoint_interval=200,
+    )
+    values.update(changes)
+    return GridSpec(**values)
+
+
+def test_local_sweep_runs_in_process_and_a_rerun_skips_done_runs(tmp_path):
+    g = grid()
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert status.counts()["done"] == 2
+    results = {r.run_id: read_json(RunFiles.of(tmp_path, r.run_id).result) for r in expand(g)}
+    for run in expand(g):
+        (attempt,) = RunFiles.of(tmp_path, run.run_id).read_attempts()
+        assert attempt["pid"] == os.getpid()
+    again = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert again.counts()["done"] == 2
+    for run in expand(g):
+        files = RunFiles.of(tmp_path, run.run_id)
+        assert len(files.read_attempts()) == 1
+        assert read_json(files.result) == results[run.run_id]
+    assert len(find_runs(tmp_path)) == 2
+
+
+def test_unfinished_run_resumes_and_keeps_its_history_once(tmp_path):
+    g = grid(variants=["c"], overrides=["experiment.max_n_iters=4"], checkpoint_interval=400)
+    (run,) = expand(g)
+    files = RunFiles.of(tmp_path, run.run_id)
+    # An earlier sitting that stopped after 3 iterations, its last checkpoint at 400 frames:
+    # iteration 2 was logged but is lost, and will be trained again.
+    earlier = [
+        "experiment.max_n_iters=3" if o == "experiment.max_n_iters=4" else o
+        for o in run.train_overrides(files.folder)
+    ]
+    train([*earlier, "experiment.checkpoint_at_end=false"])
+    (folder,) = find_runs(files.folder)
+    assert read_scalar(folder, "counters_iter")[0].tolist() == [0, 1, 2]
+
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    row = status.runs[run.run_id]
+    assert (row.state, row.resumed_from, row.frames) == ("done", 400, 800)
+    result = read_json(files.result)
+    assert (result["start_iter"], result["iters"]) == (2, 4)
+    assert find_runs(files.folder) == [folder]
+    assert read_scalar(folder, "counters_iter")[0].tolist() == [0, 1, 2, 3]
+    data = json.loads((folder / f"{folder.name}.json").read_text())
+    (run_data,) = data["vmas"]["wheel"]["c-mappo"].values()
+    frames = sorted(v["step_count"] for k, v in run_data.items() if k.startswith("step_"))
+    assert frames == [200, 400, 600, 800]  # evaluations before the checkpoint are kept
+
+
+def test_resume_point_drops_starts_without_checkpoints_and_bad_checkpoints(tmp_path):
+    (run,) = expand(grid(variants=["none"], overrides=["experiment.max_n_iters=2"]))
+    folder = RunFiles.of(tmp_path, run.run_id).folder
+    assert resume_point(folder) is None
+    train(run.train_overrides(folder))
+    (done,) = find_runs(folder)
+    stale = folder / "mappo_wheel_mlp__dead_00"
+    stale.mkdir()
+    (stale / "config.pkl").write_bytes(b"")
+    checkpoint, state = resume_point(folder)
+    assert not stale.exists()
+    assert checkpoint == done / "checkpoints" / "checkpoint_400.pt"
+    assert state == {"total_frames": 400, "n_iters_performed": 2}
+    checkpoint.write_bytes(b"cut off mid-write")
+    checkpoint, state = resume_point(folder)
+    assert checkpoint.name == "checkpoint_200.pt" and state["n_iters_performed"] == 1
+
+
+def test_failed_run_is_recorded_and_the_others_finish(tmp_path):
+    g = grid(
+        tasks=["vmas/wheel", "vmas/balance"],
+        variants=["c"],
+        task_overrides={"vmas/wheel": ["coalition.layout=[0,1]"]},
+    )
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    states = {r.task: r.state for r in status.runs.values()}
+    assert states == {"vmas/wheel": "failed", "vmas/balance": "done"}
+    wheel = next(r for r in status.runs.values() if r.task == "vmas/wheel")
+    assert "Traceback" in wheel.error and "has 2 labels but group 'agents' has 4" in wheel.error
+    log = (RunFiles.of(tmp_path, wheel.run_id).log).read_text()
+    assert "has 2 labels" in log
+    # --skip-failed leaves it failed; the default runs it again
+    assert run_sweep(g, tmp_path, LocalExecutor(), retry_failed=False, progress=False).runs[
+        wheel.run_id
+    ].attempts == 1
+    assert run_sweep(g, tmp_path, LocalExecutor(), progress=False).runs[wheel.run_id].attempts == 2
+
+
+def test_ctrl_c_leaves_unfinished_runs_pending_and_the_next_sitting_finishes(
+    tmp_path, monkeypatch
+):
+    g = grid()
+    first, second = expand(g)
+    real = executors.execute_run
+
+    def interrupted(run, job):
+        if run.run_id == second.run_id:
+            raise KeyboardInterrupt
+        return real(run, job)
+
+    monkeypatch.setattr(executors, "execute_run", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    saved = read_json(Path(tmp_path) / "status.json")
+    assert [r["state"] for r in saved["runs"]] == ["done", "pending"]
+    monkeypatch.setattr(executors, "execute_run", real)
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert status.counts()["done"] == 2
+    assert len(RunFiles.of(tmp_path, first.run_id).read_attempts()) == 1
+
+
+def test_progress_display_shows_runs_and_frames(tmp_path):
+    import io
+
+    stream = io.StringIO()
+    run_sweep(grid(variants=["none"]), tmp_path, LocalExecutor(), stream=stream)
+    text = stream.getvalue()
+    assert "200/200" in text and "runs 1/1 done, 0 running, 0 pending, 0 failed" in text
