@@ -107,15 +107,13 @@ def test_failed_run_is_recorded_and_the_others_finish(tmp_path):
     log = (RunFiles.of(tmp_path, wheel.run_id).log).read_text()
     assert "has 2 labels" in log
     # --skip-failed leaves it failed; the default runs it again
-    assert run_sweep(g, tmp_path, LocalExecutor(), retry_failed=False, progress=False).runs[
-        wheel.run_id
-    ].attempts == 1
-    assert run_sweep(g, tmp_path, LocalExecutor(), progress=False).runs[wheel.run_id].attempts == 2
+    kept = run_sweep(g, tmp_path, LocalExecutor(), retry_failed=False, progress=False)
+    assert kept.runs[wheel.run_id].attempts == 1
+    retried = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert retried.runs[wheel.run_id].attempts == 2
 
 
-def test_ctrl_c_leaves_unfinished_runs_pending_and_the_next_sitting_finishes(
-    tmp_path, monkeypatch
-):
+def test_ctrl_c_leaves_unfinished_runs_pending_and_the_next_sitting_finishes(tmp_path, monkeypatch):
     g = grid()
     first, second = expand(g)
     real = executors.execute_run

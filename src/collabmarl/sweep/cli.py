@@ -32,24 +32,56 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a grid (rerun the same command to resume)")
     run.add_argument("grid", help="a shipped grid (smoke, paper-cpu, paper) or a YAML file")
     run.add_argument("--out", required=True, type=Path, help="sweep folder")
-    run.add_argument("--executor", choices=["ray", "local"], default="ray",
-                     help="ray (default): Ray tasks; local: one run after another in-process")  # fmt: skip
-    run.add_argument("--address", default=None,
-                     help="join this Ray cluster (or set RAY_ADDRESS); default: a local instance")  # fmt: skip
-    run.add_argument("--num-cpus", type=int, default=None,
-                     help="CPUs of the local Ray instance (default: all)")  # fmt: skip
-    run.add_argument("--num-gpus", type=int, default=None,
-                     help="GPUs of the local Ray instance (default: detected)")  # fmt: skip
-    run.add_argument("--cpus-per-run", type=float, default=None,
-                     help="CPUs (and torch threads) per run, overriding the grid's num_cpus")  # fmt: skip
-    run.add_argument("--gpus-per-run", type=float, default=None,
-                     help="GPUs per run, overriding the grid's num_gpus (>0 trains on cuda)")  # fmt: skip
-    run.add_argument("--max-retries", type=int, default=3,
-                     help="Ray retries of a run whose worker died (default 3)")  # fmt: skip
-    run.add_argument("--override", action="append", default=[], metavar="KEY=VALUE",
-                     help="extra Hydra override for every run (repeatable); changes run ids")  # fmt: skip
-    run.add_argument("--skip-failed", action="store_true",
-                     help="leave runs that failed in an earlier sitting failed")  # fmt: skip
+    run.add_argument(
+        "--executor",
+        choices=["ray", "local"],
+        default="ray",
+        help="ray (default): Ray tasks; local: one run after another in-process",
+    )
+    run.add_argument(
+        "--address",
+        default=None,
+        help="join this Ray cluster (or set RAY_ADDRESS); default: a local instance",
+    )
+    run.add_argument(
+        "--num-cpus", type=int, default=None, help="CPUs of the local Ray instance (default: all)"
+    )
+    run.add_argument(
+        "--num-gpus",
+        type=int,
+        default=None,
+        help="GPUs of the local Ray instance (default: detected)",
+    )
+    run.add_argument(
+        "--cpus-per-run",
+        type=float,
+        default=None,
+        help="CPUs (and torch threads) per run, overriding the grid's num_cpus",
+    )
+    run.add_argument(
+        "--gpus-per-run",
+        type=float,
+        default=None,
+        help="GPUs per run, overriding the grid's num_gpus (>0 trains on cuda)",
+    )
+    run.add_argument(
+        "--max-retries",
+        type=int,
+        default=3,
+        help="Ray retries of a run whose worker died (default 3)",
+    )
+    run.add_argument(
+        "--override",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="extra Hydra override for every run (repeatable); changes run ids",
+    )
+    run.add_argument(
+        "--skip-failed",
+        action="store_true",
+        help="leave runs that failed in an earlier sitting failed",
+    )
     run.add_argument("--no-progress", action="store_true", help="hide the live display")
     status = sub.add_parser("status", help="print a table of a sweep's runs")
     status.add_argument("sweep_dir", type=Path)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -179,7 +179,9 @@ class GridSpec:
                 f"grid num_cpus={self.num_cpus}, num_gpus={self.num_gpus}: num_cpus must be "
                 "> 0 and num_gpus >= 0."
             )
-        self.variants = [Variant.parse(v) if not isinstance(v, Variant) else v for v in self.variants]
+        self.variants = [
+            Variant.parse(v) if not isinstance(v, Variant) else v for v in self.variants
+        ]
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> GridSpec:
@@ -190,7 +192,8 @@ class GridSpec:
         unknown = set(data) - known
         if unknown:
             raise CollabError(
-                f"grid key {sorted(unknown)[0]!r} is unknown; valid keys: {', '.join(sorted(known))}."
+                f"grid key {sorted(unknown)[0]!r} is unknown; valid keys: "
+                f"{', '.join(sorted(known))}."
             )
         values = dict(data)
         resources_ = values.pop("resources", None)
@@ -255,7 +258,9 @@ def expand(grid: GridSpec) -> list[RunSpec]:
 def named_grids() -> list[str]:
     """Grids shipped with the package (``collabmarl/conf/grid/*.yaml``)."""
     folder = resources.files("collabmarl.conf") / "grid"
-    return sorted(p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml"))
+    return sorted(
+        p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml")
+    )
 
 
 def load_grid(source: str | Path) -> GridSpec:

@@ -21,6 +21,7 @@ comes from wherever Ray looks for it (``~/.ray/auth_token``, ``RAY_AUTH_TOKEN(_P
 
 from __future__ import annotations
 
+import logging
 import os
 import secrets
 import shutil
@@ -84,7 +85,7 @@ class RaySession:
             return self
         self._setenv("RAY_USAGE_STATS_ENABLED", "0")
         if self.address is not None:
-            ray.init(address=self.address, log_to_driver=False, logging_level="WARNING")
+            ray.init(address=self.address, log_to_driver=False, logging_level=logging.WARNING)
             self.owned = True
             return self
         if self.num_cpus is not None and self.num_cpus < 1:
@@ -102,7 +103,7 @@ class RaySession:
                 include_dashboard=False,
                 object_store_memory=OBJECT_STORE_BYTES,
                 log_to_driver=False,
-                logging_level="WARNING",
+                logging_level=logging.WARNING,
                 _temp_dir=str(self.temp_dir),
             )
         except BaseException:

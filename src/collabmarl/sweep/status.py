@@ -174,7 +174,9 @@ class SweepStatus:
         data = read_json(sweep_dir / "status.json")
         status = cls(sweep_dir)
         for item in (data or {}).get("runs", []):
-            run = RunStatus(**{k: v for k, v in item.items() if k in RunStatus.__dataclass_fields__})
+            run = RunStatus(
+                **{k: v for k, v in item.items() if k in RunStatus.__dataclass_fields__}
+            )
             status.runs[run.run_id] = run
         return status
 
