@@ -63,11 +63,17 @@ def load_run(restore_file: str | Path, patch: dict[str, Any] | None = None) -> C
             f"experiment.restore_file={str(restore_file)!r} has no config.pkl at {config_file}; "
             "is it inside a run folder made by collab train or BenchMARL?"
         )
-    with open(config_file, "rb") as f:
-        task, task_config, algorithm_config, model_config, seed, experiment_config = (
-            pickle.load(f) for _ in range(6)
-        )
-        critic_model_config, callbacks = pickle.load(f), pickle.load(f)
+    try:
+        with open(config_file, "rb") as f:
+            task, task_config, algorithm_config, model_config, seed, experiment_config = (
+                pickle.load(f) for _ in range(6)
+            )
+            critic_model_config, callbacks = pickle.load(f), pickle.load(f)
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError) as err:
+        raise CollabError(
+            f"{config_file} is unreadable ({type(err).__name__}: {err}); the run folder is "
+            "damaged or was written by another version: train it again."
+        ) from err
     task.config = task_config
     experiment_config.restore_file = str(restore)
     for key, value in (patch or {}).items():
