@@ -1,0 +1,123 @@
+"""Sweep throughput: the smoke grid on 2 Ray workers (1 thread each) vs the sequential executor.
+
+Both executors run the same grid (by default the shipped ``smoke`` grid: 2 tasks x MAPPO x
+{none, c} x 1 seed) into fresh folders, one after the other in this one process. Ray's start-up
+is timed apart from the sweep: ``ray.init`` of a 2-CPU local instance, then one warm-up task per
+worker that imports torch, BenchMARL and VMAS (the sequential side imports them before its
+clock starts). The sweep times are wall clock from the first run submitted to the last result.
+
+Usage: .venv/bin/python benchmarks/sweep_throughput.py [--grid smoke] [--iters K] [--order ...]
+
+``--iters K`` sets ``experiment.max_n_iters=K`` so that each run is longer and fixed costs
+(env creation, evaluation, checkpointing) weigh less.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+
+def _warm() -> int:
+    import os
+
+    import collabmarl.sweep.worker  # noqa: F401  (torch, BenchMARL, VMAS, Hydra)
+
+    time.sleep(0.5)  # hold the CPU so that the second warm-up lands on another worker
+    return os.getpid()
+
+
+def sequential(grid, folder: Path) -> float:
+    from collabmarl.sweep.executors import LocalExecutor
+    from collabmarl.sweep.runner import run_sweep
+
+    start = time.perf_counter()
+    with LocalExecutor() as executor:
+        status = run_sweep(grid, folder, executor, progress=False)
+    elapsed = time.perf_counter() - start
+    _check(status)
+    return elapsed
+
+
+def on_ray(grid, folder: Path) -> tuple[float, float, float]:
+    import ray
+
+    from collabmarl.sweep.ray_executor import RayExecutor, RaySession
+    from collabmarl.sweep.runner import run_sweep
+
+    start = time.perf_counter()
+    session = RaySession(num_cpus=2).start()
+    try:
+        init = time.perf_counter() - start
+        start = time.perf_counter()
+        warm = ray.remote(num_cpus=1)(_warm)
+        pids = ray.get([warm.remote() for _ in range(2)])
+        warmup = time.perf_counter() - start
+        if len(set(pids)) != 2:
+            print(f"note: warm-up landed on {len(set(pids))} worker(s), not 2")
+        start = time.perf_counter()
+        with RayExecutor(session) as executor:
+            status = run_sweep(grid, folder, executor, progress=False)
+        elapsed = time.perf_counter() - start
+    finally:
+        session.shutdown()
+    _check(status)
+    return init, warmup, elapsed
+
+
+def _check(status) -> None:
+    counts = status.counts()
+    if counts["done"] != len(status.runs):
+        raise SystemExit(f"not every run finished: {counts}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--grid", default="smoke", help="shipped grid or YAML file")
+    parser.add_argument("--iters", type=int, default=None, help="experiment.max_n_iters per run")
+    parser.add_argument(
+        "--order", choices=["local-first", "ray-first"], default="local-first", help="which first"
+    )
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+
+    import collabmarl.sweep.worker  # noqa: F401  (the imports the warm-up pays on Ray)
+    from collabmarl.sweep.grid import expand, load_grid
+
+    grid = load_grid(args.grid)
+    if args.iters is not None:
+        grid.overrides = [*grid.overrides, f"experiment.max_n_iters={args.iters}"]
+    n_runs = len(expand(grid))
+    with tempfile.TemporaryDirectory(prefix="sweep-bench-") as tmp:
+        root = Path(tmp)
+        if args.order == "local-first":
+            local_s = sequential(grid, root / "local")
+            init_s, warm_s, ray_s = on_ray(grid, root / "ray")
+        else:
+            init_s, warm_s, ray_s = on_ray(grid, root / "ray")
+            local_s = sequential(grid, root / "local")
+
+    iters = "preset" if args.iters is None else str(args.iters)
+    print(f"grid {args.grid}: {n_runs} runs, iterations per run: {iters}, order: {args.order}")
+    print(f"{'executor':34s} {'wall s':>8s} {'runs/min':>9s} {'speedup':>8s}")
+    print(
+        f"{'local (sequential, 1 thread)':34s} {local_s:8.1f} {60 * n_runs / local_s:9.1f} {1:8.2f}"
+    )
+    print(
+        f"{'ray (2 workers, 1 thread each)':34s} {ray_s:8.1f} {60 * n_runs / ray_s:9.1f} "
+        f"{local_s / ray_s:8.2f}"
+    )
+    print(
+        f"ray start-up, not in the sweep time: ray.init {init_s:.1f} s, "
+        f"worker warm-up {warm_s:.1f} s"
+    )
+    total = init_s + warm_s + ray_s
+    print(f"ray including start-up: {total:.1f} s, speedup {local_s / total:.2f}")
+
+
+if __name__ == "__main__":
+    main()
