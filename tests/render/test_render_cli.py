@@ -10,7 +10,7 @@ from PIL import Image
 from collabmarl.cli import main as collab_main
 from collabmarl.errors import CollabError
 from collabmarl.render.cli import build_parser, main, render
-from collabmarl.render.draw import HALO_PALETTE, PALETTE
+from collabmarl.render.draw import HALO_PALETTE
 from collabmarl.render.video import read_video
 
 
@@ -49,9 +49,11 @@ def test_random_render_writes_gif_and_mp4_with_the_right_frames(task, tmp_path):
     meta = _check_outputs(out, 14)
     assert meta["episode_lengths"] == [7, 7]
     still = np.asarray(Image.open(out / "still.png").convert("RGB"))
-    # Agents carry their coalition colours (default layouts give labels 0 and 1).
-    colour = [near(still, blend(c, 0.9), tol=25) for c in PALETTE[:2]]
-    assert min(colour) > 3, colour
+    # Agents carry their coalition colours: one colour per label, each visible in the frame.
+    colors = {label: tuple(c) for label, c in zip(meta["labels"], meta["colors"], strict=True)}
+    assert len(set(colors.values())) == len(colors) >= 2
+    for label, c in colors.items():
+        assert near(still, blend(c, 0.9), tol=25) > 3, (label, c)
 
 
 def test_communities_draw_halos(tmp_path):

@@ -6,12 +6,15 @@ import pickle
 from pathlib import Path
 from typing import Any
 
+import torch
 from benchmarl.experiment import Experiment
+from benchmarl.experiment.callback import Callback
+from torchrl.record.loggers.wandb import WandbLogger
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.task import CollabVmasTask
 
-__all__ = ["CollabExperiment", "load_run"]
+__all__ = ["CollabExperiment", "FootballGoals", "load_run"]
 
 
 class CollabExperiment(Experiment):
@@ -23,6 +26,28 @@ class CollabExperiment(Experiment):
     results of different variants never collide. Training, checkpoints and evaluation are
     BenchMARL's own.
     """
+
+    def __init__(self, *args: Any, callbacks: list[Callback] | None = None, **kwargs: Any):
+        callbacks = list(callbacks or [])
+        task = kwargs["task"] if "task" in kwargs else args[0]
+        if task.name.lower() == "football" and not any(
+            isinstance(c, FootballGoals) for c in callbacks
+        ):
+            callbacks.append(FootballGoals())
+        super().__init__(*args, callbacks=callbacks, **kwargs)
+
+    def _setup_logger(self) -> None:
+        """BenchMARL's loggers, with videos written as mp4 through PyAV.
+
+        TorchRL's CSV logger encodes mp4 with torchvision, which cannot be imported here
+        (``STACK.md``); every logger but wandb (which encodes videos itself) gets a
+        ``log_video`` that writes ``videos/<name>_<step>.mp4`` with PyAV instead, in the folder
+        TorchRL would have used.
+        """
+        super()._setup_logger()
+        for logger in self.logger.loggers:
+            if not isinstance(logger, WandbLogger):
+                logger.log_video = _PyAVVideo(logger)  # type: ignore[method-assign]
 
     @property
     def algorithm_name(self) -> str:
@@ -39,6 +64,59 @@ class CollabExperiment(Experiment):
     def base_algorithm_name(self) -> str:
         """The BenchMARL algorithm, e.g. ``mappo`` for ``c-mappo``."""
         return self._base_algorithm_name
+
+
+class _PyAVVideo:
+    """``log_video(name, video [1, T, C, H, W] uint8, step)`` for a TorchRL logger, via PyAV."""
+
+    def __init__(self, logger: Any):
+        self.logger = logger
+        self.counter = 0
+
+    def __call__(self, name: str, video: torch.Tensor, step: int | None = None, **kwargs: Any):
+        from collabmarl.render.video import write_mp4  # a leaf module: numpy, av and Pillow
+
+        if video.dim() != 5 or video.shape[2] not in (1, 3):
+            raise CollabError(f"video of shape {tuple(video.shape)} is not [N, T, C, H, W]")
+        if step is None:
+            step, self.counter = self.counter, self.counter + 1
+        frames = video.flatten(0, 1).permute(0, 2, 3, 1).expand(-1, -1, -1, 3)
+        fps = kwargs.get("fps", getattr(self.logger, "video_fps", 20))
+        # Where TorchRL would have put it: the CSV logger's experiment folder, else log_dir.
+        folder = getattr(getattr(self.logger, "experiment", None), "log_dir", self.logger.log_dir)
+        path = Path(folder) / "videos" / f"{name}_{step}.mp4"
+        write_mp4(frames.to(torch.uint8).cpu().numpy(), path, fps=fps)
+
+
+class FootballGoals(Callback):
+    """Goals scored and conceded per evaluation episode on VMAS football, beside the return.
+
+    The shaped return of football is mostly dense shaping, so it can rise while the team never
+    scores. Logged as ``eval_<group>_goals_scored_{min,mean,max}`` (and ``conceded``) in the
+    scalars, and as ``goals_scored`` / ``goals_conceded`` (one value per episode) in the
+    marl-eval json, at the same step as ``return``.
+    """
+
+    def on_evaluation_end(self, rollouts: list[Any]) -> None:
+        from collabmarl.scenarios.football import goals_per_episode
+
+        experiment = self.experiment
+        (group,) = [g for g in experiment.group_map if g.startswith("agent_blue")] or [
+            next(iter(experiment.group_map))
+        ]
+        scored, conceded = goals_per_episode(rollouts, group=group)
+        to_log: dict[str, float] = {}
+        for name, values in (("goals_scored", scored), ("goals_conceded", conceded)):
+            for stat in ("min", "mean", "max"):
+                to_log[f"eval/{group}/{name}_{stat}"] = float(getattr(values, stat)())
+        experiment.logger.log(to_log, step=experiment.n_iters_performed)
+        writer = experiment.logger.json_writer
+        if writer is not None:
+            writer.write(
+                metrics={"goals_scored": scored, "goals_conceded": conceded},
+                total_frames=experiment.total_frames,
+                evaluation_step=experiment.total_frames // experiment.config.evaluation_interval,
+            )
 
 
 def load_run(restore_file: str | Path, patch: dict[str, Any] | None = None) -> CollabExperiment:

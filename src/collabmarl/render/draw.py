@@ -13,6 +13,7 @@ import numpy as np
 __all__ = [
     "PALETTE",
     "label_color",
+    "distinct_palette",
     "overlay_geoms",
     "caption",
     "side_view",
@@ -50,6 +51,21 @@ def label_color(label: int) -> tuple[float, float, float]:
     (True, True)
     """
     return PALETTE[int(label) % len(PALETTE)]
+
+
+def distinct_palette(
+    avoid: Sequence[Sequence[float]], *, min_distance: float = 0.35
+) -> list[tuple[float, float, float]]:
+    """:data:`PALETTE` less the colours within ``min_distance`` (RGB, Euclidean) of ``avoid``,
+    e.g. the red team of football or VMAS's green targets; all of it if nothing is left.
+
+    >>> distinct_palette([(0.9, 0.1, 0.1)])[:2] == [PALETTE[0], PALETTE[2]]
+    True
+    """
+    other = np.asarray([tuple(c)[:3] for c in avoid], dtype=float).reshape(-1, 3)
+    keep = [c for c in PALETTE if not len(other) or
+            np.linalg.norm(other - np.asarray(c), axis=1).min() > min_distance]  # fmt: skip
+    return keep or list(PALETTE)
 
 
 def overlay_geoms(

@@ -92,6 +92,8 @@ class Rendered:
     trajectories: list[Trajectory]
     """Per episode, positions and velocities of the first group's agents (d = 3 for 3D tasks)."""
     labels: list[int] | None
+    colors: list[tuple[float, ...]] = field(default_factory=list)
+    """RGB in [0, 1] of each agent of the first group, as drawn."""
 
     @property
     def lengths(self) -> list[int]:
@@ -226,8 +228,10 @@ def render_episodes(source: PolicySource, config: RenderConfig) -> Rendered:
     labels = source.labels
     if labels is not None and len(labels) != len(members):
         raise CollabError(f"{len(labels)} labels for {len(members)} agents of {groups[0]!r}")
+    others = [e.color for e in base.world.entities if e not in members]
+    palette = draw.distinct_palette(others)
     colors = [
-        draw.label_color(int(labels[i])) if labels is not None else tuple(a.color)[:3]
+        palette[int(labels[i]) % len(palette)] if labels is not None else tuple(a.color)[:3]
         for i, a in enumerate(members)
     ]
     for agent, color in zip(members, colors, strict=True):
@@ -326,6 +330,7 @@ def render_episodes(source: PolicySource, config: RenderConfig) -> Rendered:
         returns=[float(r) for r in returns],
         trajectories=trajectories,
         labels=None if labels is None else [int(v) for v in labels],
+        colors=[tuple(float(c) for c in col) for col in colors],
     )
 
 
