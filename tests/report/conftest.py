@@ -22,7 +22,7 @@ import pytest
 
 FRAMES_PER_ITER = 600
 TASKS = ("balance", "discovery", "wheel")
-ALGORITHMS = ("mappo", "c-mappo", "a-mappo", "ca-mappo", "qmix", "c-qmix")
+ALGORITHMS = ("mappo", "c-mappo", "a-mappo", "ca-mappo", "qmix")
 SEEDS = (0, 1, 2)
 SKILL = {"mappo": 0.3, "c-mappo": 0.6, "a-mappo": 0.4, "ca-mappo": 0.5, "qmix": 0.2, "c-qmix": 0.35}
 

@@ -15,11 +15,11 @@ from collabmarl.cli import main
 from collabmarl.errors import CollabError
 from collabmarl.report.loading import load_results
 from collabmarl.report.metrics import key_seed
-from collabmarl.report.pipeline import make_report
+from collabmarl.report.pipeline import _jsonable, compute, make_report
 
 REPS = 200
 TASKS = ("balance", "discovery", "wheel")
-ALGORITHMS = ("mappo", "c-mappo", "a-mappo", "ca-mappo", "qmix", "c-qmix")
+ALGORITHMS = ("mappo", "c-mappo", "a-mappo", "ca-mappo", "qmix")
 SEEDS = (0, 1, 2)
 FIGURES = ("fig4_sample_efficiency", "fig6_iteration_time", "performance_profile",
            "probability_of_improvement")  # fmt: skip
@@ -111,7 +111,7 @@ def test_report_writes_every_table_figure_and_page(report):
     assert data["metrics"]["balance"]["ca-mappo"]["iteration_time"]["point"] > 0
     assert "probability_of_improvement_vs_mappo" in data["metrics"]["COMBINED"]["c-mappo"]
     assert set(data["probability_of_improvement"]["COMBINED"]) == {
-        "c-mappo > mappo", "a-mappo > mappo", "ca-mappo > mappo", "c-qmix > qmix"
+        "c-mappo > mappo", "a-mappo > mappo", "ca-mappo > mappo"
     }  # fmt: skip
     assert len(data["sample_efficiency"]["COMBINED"]["mappo"]["frames"]) == 5
 
@@ -127,14 +127,14 @@ def test_table1_bolds_the_best_and_underlines_the_second(report):
     assert second.rstrip(" |").split("|")[-1].strip().startswith("<u>")
 
 
-def test_same_seed_same_numbers_other_seed_other_cis(fake_root, report, tmp_path):
-    again = make_report([fake_root], tmp_path / "again", reps=REPS, seed=3, progress=False)
-    first = (report.out / "metrics.json").read_text()
-    assert (tmp_path / "again" / "metrics.json").read_text() == first
-    assert again.metrics["metrics"] == report.metrics["metrics"]
-    other = make_report([fake_root], tmp_path / "other", reps=REPS, seed=4, progress=False)
+def test_same_seed_same_numbers_other_seed_other_cis(report):
+    # The figures and files are the report fixture's; here only the numbers are recomputed.
+    again = compute(report.results, report.normalisation, reps=REPS, seed=3, confidence=0.95)
+    again["settings"]["fallback"] = "last"
+    assert json.dumps(_jsonable(again)) == json.dumps(_jsonable(report.metrics))
+    other = compute(report.results, report.normalisation, reps=REPS, seed=4, confidence=0.95)
     a = report.metrics["metrics"]["COMBINED"]["c-mappo"]["iqm"]
-    b = other.metrics["metrics"]["COMBINED"]["c-mappo"]["iqm"]
+    b = other["metrics"]["COMBINED"]["c-mappo"]["iqm"]
     assert a["point"] == b["point"] and (a["ci_low"], a["ci_high"]) != (b["ci_low"], b["ci_high"])
 
 

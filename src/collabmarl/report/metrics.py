@@ -21,6 +21,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.stats
 from rliable import library as rly
 from rliable import metrics
 
@@ -218,10 +219,16 @@ def sample_efficiency(
     tick: Tick | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """IQM at each evaluation point of ``scores (num_runs, num_tasks, num_points)``, with CIs:
-    ``key -> (iqm, low, high)``, each ``(num_points,)``."""
+    ``key -> (iqm, low, high)``, each ``(num_points,)``.
+
+    Each point's IQM is ``rliable.metrics.aggregate_iqm`` of that point's ``(runs, tasks)``
+    slice; one vectorised call of the same ``scipy.stats.trim_mean`` computes all points at
+    once (the tests check equality with the per-point loop).
+    """
 
     def func(scores: np.ndarray) -> np.ndarray:
-        return np.array([metrics.aggregate_iqm(scores[..., j]) for j in range(scores.shape[-1])])
+        flat = scores.reshape(-1, scores.shape[-1])
+        return np.asarray(scipy.stats.trim_mean(flat, proportiontocut=0.25, axis=0))
 
     raw = interval_estimates(
         score_dict, func, reps=reps, seed=seed, confidence=confidence, tick=tick
