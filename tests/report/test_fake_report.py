@@ -1,5 +1,7 @@
 """Full reports over generated BenchMARL-format run folders: numbers, files, damage, CLI."""
 
+# rliable 1.2 draws from the legacy global generator, so these tests seed it directly.
+# ruff: noqa: NPY002
 from __future__ import annotations
 
 import json
@@ -15,9 +17,10 @@ from collabmarl.cli import main
 from collabmarl.errors import CollabError
 from collabmarl.report.loading import load_results
 from collabmarl.report.metrics import key_seed
+from collabmarl.report.normalise import minmax_bounds
 from collabmarl.report.pipeline import _jsonable, compute, make_report
 
-REPS = 200
+REPS = 100
 TASKS = ("balance", "discovery", "wheel")
 ALGORITHMS = ("mappo", "c-mappo", "a-mappo", "ca-mappo", "qmix")
 SEEDS = (0, 1, 2)
@@ -78,8 +81,9 @@ def test_report_numbers_equal_rliable_on_the_same_scores(report, fake_root):
                            for s in SEEDS])[:, None]  # fmt: skip
 
         def func(x):
-            return np.array([rmetrics.aggregate_median(x), rmetrics.aggregate_iqm(x),
-                             rmetrics.aggregate_mean(x), rmetrics.aggregate_optimality_gap(x)])  # fmt: skip
+            fs = (rmetrics.aggregate_median, rmetrics.aggregate_iqm, rmetrics.aggregate_mean,
+                  rmetrics.aggregate_optimality_gap)  # fmt: skip
+            return np.array([f(x) for f in fs])
 
         np.random.seed(key_seed(3, "c-mappo"))
         point, ci = rly.get_interval_estimates({"c-mappo": scores}, func, reps=REPS)
@@ -127,13 +131,15 @@ def test_table1_bolds_the_best_and_underlines_the_second(report):
     assert second.rstrip(" |").split("|")[-1].strip().startswith("<u>")
 
 
-def test_same_seed_same_numbers_other_seed_other_cis(report):
-    # The figures and files are the report fixture's; here only the numbers are recomputed.
-    again = compute(report.results, report.normalisation, reps=REPS, seed=3, confidence=0.95)
-    again["settings"]["fallback"] = "last"
-    assert json.dumps(_jsonable(again)) == json.dumps(_jsonable(report.metrics))
-    other = compute(report.results, report.normalisation, reps=REPS, seed=4, confidence=0.95)
-    a = report.metrics["metrics"]["COMBINED"]["c-mappo"]["iqm"]
+def test_same_seed_same_numbers_other_seed_other_cis(fake_root):
+    # Only the numbers are recomputed (no figures), on one task's runs to keep this quick.
+    results = load_results([fake_root / "part2"])
+    norm = minmax_bounds(results.runs, results.curves)
+    first, again, other = (
+        compute(results, norm, reps=50, seed=s, confidence=0.95) for s in (3, 3, 4)
+    )
+    assert json.dumps(_jsonable(again)) == json.dumps(_jsonable(first))
+    a = first["metrics"]["COMBINED"]["c-mappo"]["iqm"]
     b = other["metrics"]["COMBINED"]["c-mappo"]["iqm"]
     assert a["point"] == b["point"] and (a["ci_low"], a["ci_high"]) != (b["ci_low"], b["ci_high"])
 
@@ -156,7 +162,7 @@ def test_damaged_runs_are_named_and_the_rest_comes_out(fake_root, fakes, tmp_pat
     shutil.rmtree(gone)
     partial = fakes.write_run(root, task="wheel", algorithm="qmix", seed=7, n_written=3)
 
-    assert main(["report", str(root), "--out", str(tmp_path / "out"), "--reps", "50",
+    assert main(["report", str(root), "--out", str(tmp_path / "out"), "--reps", "20",
                  "--no-progress"]) == 0  # fmt: skip
     printed = capsys.readouterr().out
     data = json.loads((tmp_path / "out" / "metrics.json").read_text())

@@ -1,5 +1,7 @@
 """The wrappers give exactly rliable's numbers, seeded; normalisation and table ranking."""
 
+# rliable 1.2 draws from the legacy global generator, so these tests seed it directly.
+# ruff: noqa: NPY002
 from __future__ import annotations
 
 import numpy as np
@@ -41,8 +43,9 @@ def test_aggregates_and_cis_equal_rliable_with_the_same_seed(scores):
     ours = aggregate_metrics(scores, reps=REPS, seed=5)
 
     def func(s):
-        return np.array([rmetrics.aggregate_median(s), rmetrics.aggregate_iqm(s),
-                         rmetrics.aggregate_mean(s), rmetrics.aggregate_optimality_gap(s)])  # fmt: skip
+        fs = (rmetrics.aggregate_median, rmetrics.aggregate_iqm, rmetrics.aggregate_mean,
+              rmetrics.aggregate_optimality_gap)  # fmt: skip
+        return np.array([f(s) for f in fs])
 
     for key, data in scores.items():
         point, ci = _rliable_direct(key, data, func, 5)

@@ -125,9 +125,7 @@ def test_rollout_returns_equal_a_plain_loop():
     done[0, 2] = done[0, 4] = True  # the second done must not count
     done[1, 5] = True
     reward = torch.randn(n, t, agents, 1, generator=gen)
-    td = TensorDict(
-        {"next": {"done": done, "agents": {"reward": reward}}}, batch_size=[n, t]
-    )
+    td = TensorDict({"next": {"done": done, "agents": {"reward": reward}}}, batch_size=[n, t])
     returns, groups, lengths = rollout_returns(td, ["agents"])
     for e in range(n):
         total, steps = 0.0, 0

@@ -79,7 +79,11 @@ def evaluate_main(argv: list[str]) -> int:
         f"{result['seed']}, mean return {result['mean_return']:.4f} "
         f"(min {min(returns):.4f}, max {max(returns):.4f})"
     )
-    print(f"wrote {Path(args.run) / EVAL_FILE}" if computed else "nothing recomputed; pass --force to recompute")
+    print(
+        f"wrote {Path(args.run) / EVAL_FILE}"
+        if computed
+        else "nothing recomputed; pass --force to recompute"
+    )
     return 0
 
 

@@ -93,7 +93,9 @@ def evaluate_run(
         if same:
             return stored, False
     start = time.perf_counter()
-    returns, group_returns, lengths, identity = episode_returns(folder, episodes=episodes, seed=seed)
+    returns, group_returns, lengths, identity = episode_returns(
+        folder, episodes=episodes, seed=seed
+    )
     result = {
         "format": FORMAT,
         **identity,

@@ -7,7 +7,7 @@ columns), with 8 pt text. Every number drawn comes from the ``metrics.json`` dic
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import matplotlib
 
@@ -30,7 +30,7 @@ __all__ = [
 COLUMN = 3.4
 """Width of one paper column, in inches."""
 PAGE = 7.0
-STYLE = {
+STYLE: dict[str, Any] = {
     "font.size": 8,
     "axes.titlesize": 8,
     "axes.labelsize": 8,
@@ -61,7 +61,7 @@ def write_all(metrics: dict[str, Any], results: Results, folder: Path) -> list[P
     """Draw every figure into ``folder`` as PNG and PDF; returns the files written."""
     folder.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
-    with plt.rc_context(STYLE):
+    with plt.rc_context(cast(Any, STYLE)):
         for name, fig in (
             ("fig4_sample_efficiency", sample_efficiency(metrics)),
             ("fig6_iteration_time", iteration_time(metrics)),
@@ -201,7 +201,7 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     colour = colours(metrics["algorithms"])
     fig, ax = plt.subplots(figsize=(COLUMN, 0.45 + 0.25 * len(rows)))
     ys = np.arange(len(rows))[::-1]
-    for y, (where, key, est) in zip(ys, rows, strict=True):
+    for y, (_, key, est) in zip(ys, rows, strict=True):
         c = colour[key.split(" > ")[0]]
         ax.plot([est["ci_low"], est["ci_high"]], [y, y], color=c, lw=5, alpha=0.45,
                 solid_capstyle="butt")  # fmt: skip

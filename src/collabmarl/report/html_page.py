@@ -78,7 +78,9 @@ def write(report: Report) -> Path:
         for p in report.problems:
             cls = " class='excluded'" if p.excluded else ""
             tag = "excluded" if p.excluded else "note"
-            parts.append(f"<li{cls}><b>{tag}</b> <code>{_esc(p.where)}</code>: {_esc(p.reason)}</li>")
+            parts.append(
+                f"<li{cls}><b>{tag}</b> <code>{_esc(p.where)}</code>: {_esc(p.reason)}</li>"
+            )
         parts.append("</ul>")
     else:
         parts.append("<p>None: every run was read in full.</p>")

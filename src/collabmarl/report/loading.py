@@ -222,9 +222,7 @@ def _read_run(run: Path, fallback: str) -> tuple[dict[str, Any], pd.DataFrame, l
             raise _RunError("its marl-eval json has no absolute_metrics.return (fallback=absolute)")
         row.update({"return": absolute, "return_source": "absolute_metrics", "n_episodes": 1})
     else:
-        row.update(
-            {"return": last, "return_source": "last_eval", "n_episodes": len(returns[-1])}
-        )
+        row.update({"return": last, "return_source": "last_eval", "n_episodes": len(returns[-1])})
     timers, timer_notes = _read_timers(run)
     notes.extend(timer_notes)
     row.update(timers)

@@ -73,12 +73,13 @@ def seeded_global_numpy(seed: int) -> Iterator[None]:
     >>> np.random.random() == before
     True
     """
-    state = np.random.get_state()
-    np.random.seed(seed)
+    # Legacy global API on purpose: it is the generator rliable 1.2 draws from.
+    state = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
     try:
         yield
     finally:
-        np.random.set_state(state)
+        np.random.set_state(state)  # noqa: NPY002
 
 
 def key_seed(seed: int, key: str) -> int:
@@ -240,7 +241,9 @@ def _check_settings(reps: int, confidence: float) -> None:
     if isinstance(reps, bool) or not isinstance(reps, int) or reps < 1:
         raise CollabError(f"reps={reps!r} must be a positive integer number of bootstrap draws.")
     if not 0 < confidence < 1:
-        raise CollabError(f"confidence={confidence!r} must lie strictly between 0 and 1, e.g. 0.95.")
+        raise CollabError(
+            f"confidence={confidence!r} must lie strictly between 0 and 1, e.g. 0.95."
+        )
 
 
 def _check_scores(key: str, scores: np.ndarray) -> None:

@@ -23,7 +23,7 @@ MODES = ("minmax", "fixed")
 
 @dataclass(frozen=True)
 class Normalisation:
-    """Per-task bounds: a return ``r`` on task ``t`` becomes ``(r - low[t]) / (high[t] - low[t])``."""
+    """Per-task bounds: return ``r`` on task ``t`` becomes ``(r - low[t]) / (high[t] - low[t])``."""
 
     mode: str
     """``minmax`` or ``fixed``."""
@@ -48,7 +48,9 @@ class Normalisation:
 
     def describe(self) -> str:
         """One line for the report, e.g. ``minmax per task over every run in the report``."""
-        parts = ", ".join(f"{t} [{lo:.4g}, {hi:.4g}]" for t, (lo, hi) in sorted(self.bounds.items()))
+        parts = ", ".join(
+            f"{t} [{lo:.4g}, {hi:.4g}]" for t, (lo, hi) in sorted(self.bounds.items())
+        )
         return f"{self.mode} ({self.source}): {parts}"
 
 
@@ -83,7 +85,9 @@ def read_bounds(path: str | Path, tasks: list[str]) -> Normalisation:
     """
     path = Path(path)
     if not path.is_file():
-        raise CollabError(f"--bounds {str(path)!r} does not exist; give a YAML file of task bounds.")
+        raise CollabError(
+            f"--bounds {str(path)!r} does not exist; give a YAML file of task bounds."
+        )
     try:
         data = yaml.safe_load(path.read_text())
     except yaml.YAMLError as err:

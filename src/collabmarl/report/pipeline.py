@@ -7,7 +7,6 @@ import math
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from functools import reduce
 from pathlib import Path
 from typing import Any
 
@@ -93,9 +92,7 @@ def make_report(
         if normalisation == "minmax"
         else read_bounds(bounds, results.tasks)  # type: ignore[arg-type]
     )
-    metrics = compute(
-        results, norm, reps=reps, seed=seed, confidence=confidence, progress=progress
-    )
+    metrics = compute(results, norm, reps=reps, seed=seed, confidence=confidence, progress=progress)
     metrics["settings"]["fallback"] = fallback
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -131,7 +128,7 @@ def compute(
     per_task = runs.groupby("task")["algorithm"].nunique().sum()
     n_jobs = 4 * per_task + 3 * len(combined) + sum(len(p) for p in pairs.values())
     bar = tqdm(total=int(n_jobs), desc="bootstrap", disable=not progress, file=sys.stderr)
-    settings = {"reps": reps, "seed": seed, "confidence": confidence}
+    settings: dict[str, Any] = {"reps": reps, "seed": seed, "confidence": confidence}
 
     def tick() -> None:
         bar.update(1)
@@ -168,10 +165,10 @@ def compute(
         table[COMBINED][a]["seeds"] = combined[a][1]
     improvement: dict[str, dict[str, Any]] = {}
     for where, where_pairs in pairs.items():
-        for key, est in probability_of_improvement(where_pairs, **settings, tick=tick).items():
+        for key, poi in probability_of_improvement(where_pairs, **settings, tick=tick).items():
             variant, baseline = key.split(" > ")
-            improvement.setdefault(where, {})[key] = est.as_dict()
-            table[where][variant][f"probability_of_improvement_vs_{baseline}"] = est.as_dict()
+            improvement.setdefault(where, {})[key] = poi.as_dict()
+            table[where][variant][f"probability_of_improvement_vs_{baseline}"] = poi.as_dict()
     curve = _curves(curves, runs, tasks, algorithms, notes, settings, tick)
     scores = np.concatenate([m.ravel() for m, _ in combined.values()] or [np.zeros(1)])
     taus = np.linspace(min(0.0, float(scores.min())), max(1.0, float(scores.max())), 101)
@@ -222,8 +219,8 @@ def _combined_scores(
             )
             continue
         seed_sets = [set(mine[mine["task"] == t]["seed"]) for t in tasks]
-        common = sorted(reduce(set.intersection, seed_sets))
-        every = sorted(reduce(set.union, seed_sets))
+        common = sorted(set.intersection(*seed_sets))
+        every = sorted(set.union(*seed_sets))
         if not common:
             notes.append(
                 Problem(f"{COMBINED}/{algorithm}", "no seed common to all tasks", excluded=False)
@@ -297,11 +294,11 @@ def _curves(
         pivots = by_algorithm.get(algorithm, {})
         if set(pivots) != set(tasks):
             continue
-        seeds = sorted(reduce(set.intersection, (set(p.index) for p in pivots.values())))
-        frames = sorted(reduce(set.intersection, (set(p.columns) for p in pivots.values())))
+        seeds = sorted(set.intersection(*(set(p.index) for p in pivots.values())))
+        frames = sorted(set.intersection(*(set(p.columns) for p in pivots.values())))
         if not seeds or not frames:
-            notes.append(Problem(f"{COMBINED}/{algorithm}", "tasks share no seed or evaluation "
-                                 "frames: no aggregated learning curve", excluded=False))  # fmt: skip
+            reason = "tasks share no seed or evaluation frames: no aggregated learning curve"
+            notes.append(Problem(f"{COMBINED}/{algorithm}", reason, excluded=False))
             continue
         stack = np.stack([pivots[t].loc[seeds, frames].to_numpy() for t in tasks], axis=1)
         score_dict[algorithm], grids[algorithm] = stack, np.asarray(frames)
@@ -350,7 +347,8 @@ def build_tables(report: Report) -> dict[str, tables.Table]:
     }  # fmt: skip
     runs = report.results.runs
     flags = {
-        a: (_flag(c["label"]), _flag(c["aggregate"])) for a, c in runs.groupby("algorithm").first().iterrows()
+        a: (_flag(c["label"]), _flag(c["aggregate"]))
+        for a, c in runs.groupby("algorithm").first().iterrows()
     }
     t1 = tables.table1(
         estimates,
@@ -366,7 +364,9 @@ def build_tables(report: Report) -> dict[str, tables.Table]:
 
 
 def _flag(value: Any) -> bool | None:
-    return None if value is None or (isinstance(value, float) and math.isnan(value)) else bool(value)
+    return (
+        None if value is None or (isinstance(value, float) and math.isnan(value)) else bool(value)
+    )
 
 
 def _write_tables(report: Report) -> list[Path]:
@@ -403,9 +403,7 @@ def summary(report: Report) -> str:
                 f"{iqm['ci_high']:.3f}]  ({combined[algorithm]['n_runs']} runs, all tasks)"
             )
     for key, est in m["probability_of_improvement"].get(COMBINED, {}).items():
-        lines.append(
-            f"  P({key}) = {est['point']:.3f} [{est['ci_low']:.3f}, {est['ci_high']:.3f}]"
-        )
+        lines.append(f"  P({key}) = {est['point']:.3f} [{est['ci_low']:.3f}, {est['ci_high']:.3f}]")
     problems = report.problems
     lines.append(f"problems: {len(problems)}" + (" (listed in index.html)" if problems else ""))
     for p in problems[:10]:
