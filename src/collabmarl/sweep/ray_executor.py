@@ -9,6 +9,9 @@ Hygiene of the local instance (:class:`RaySession`):
   shutdown; folders left by a driver that was killed are removed by the next session;
 - a 100 MiB object store (Ray's minimum is 75 MiB); results are small dicts;
 - ``ray.shutdown()`` on exit, on Ctrl-C and on SIGTERM;
+- workers at the driver's priority (``RAY_worker_niceness=0``): Ray's default of nice 15 makes
+  runs lose every core to any other process, which on a shared machine starves the sweep and
+  makes it incomparable with the sequential executor;
 - token authentication stays on (Ray 2.6x's default, ``RAY_AUTH_MODE=token``), but a bare
   ``ray.init()`` would write a token to ``~/.ray/auth_token``. The session passes a fresh
   random token through ``RAY_AUTH_TOKEN`` instead, which Ray reads before any file, so nothing
@@ -55,6 +58,7 @@ class RaySession:
         num_cpus: CPUs of the local instance; None lets Ray count them.
         num_gpus: GPUs of the local instance; None lets Ray detect them.
         temp_root: where the local instance's short temp folder goes.
+        worker_niceness: nice value of the local instance's workers (Ray's default is 15).
     """
 
     def __init__(
@@ -64,11 +68,13 @@ class RaySession:
         num_cpus: int | None = None,
         num_gpus: int | None = None,
         temp_root: str = "/tmp",
+        worker_niceness: int = 0,
     ):
         self.address = address or os.environ.get("RAY_ADDRESS") or None
         self.num_cpus = num_cpus
         self.num_gpus = num_gpus
         self.temp_root = temp_root
+        self.worker_niceness = worker_niceness
         self.temp_dir: Path | None = None
         self.owned = False
         self._env: dict[str, str | None] = {}
@@ -96,6 +102,7 @@ class RaySession:
         token_set = {"RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH"} & set(os.environ)
         if os.environ.get("RAY_AUTH_MODE", "token") != "disabled" and not token_set:
             self._setenv("RAY_AUTH_TOKEN", _TOKEN)
+        self._setenv("RAY_worker_niceness", str(self.worker_niceness))
         try:
             ray.init(
                 num_cpus=self.num_cpus,
