@@ -139,9 +139,20 @@ def test_same_seed_same_numbers_other_seed_other_cis(fake_root):
         compute(results, norm, reps=50, seed=s, confidence=0.95) for s in (3, 3, 4)
     )
     assert json.dumps(_jsonable(again)) == json.dumps(_jsonable(first))
-    a = first["metrics"]["COMBINED"]["c-mappo"]["iqm"]
-    b = other["metrics"]["COMBINED"]["c-mappo"]["iqm"]
-    assert a["point"] == b["point"] and (a["ci_low"], a["ci_high"]) != (b["ci_low"], b["ci_high"])
+
+    def estimates(m):
+        return [
+            (col, alg, name, v)
+            for col, cells in m["metrics"].items()
+            for alg, cell in cells.items()
+            for name, v in cell.items()
+            if isinstance(v, dict)
+        ]
+
+    pairs = list(zip(estimates(first), estimates(other), strict=True))
+    assert all(a[3]["point"] == b[3]["point"] for a, b in pairs)
+    changed = [a[:3] for a, b in pairs if a[3] != b[3]]
+    assert len(changed) > len(pairs) // 4  # another seed moves the CIs, not the points
 
 
 def test_damaged_runs_are_named_and_the_rest_comes_out(fake_root, fakes, tmp_path, capsys):

@@ -102,31 +102,38 @@ def sample_efficiency(metrics: dict[str, Any]) -> Figure:
         return _empty("no learning curves: no evaluation steps shared by the runs")
     colour = colours(metrics["algorithms"])
     fig, axes = _grid(len(panels), width=PAGE, height=2.0)
+    handles: dict[str, Any] = {}
     for ax, panel in zip(axes, panels, strict=True):
+        counts = set()
         for algorithm in metrics["algorithms"]:
             c = curves[panel].get(algorithm)
             if c is None:
                 continue
+            counts.add(c["n_runs"])
             frames = np.asarray(c["frames"], dtype=float)
-            label = f"{algorithm} (n={c['n_runs']})"
             if len(frames) == 1:  # one evaluation: a band would be invisible
                 err = [[c["iqm"][0] - c["ci_low"][0]], [c["ci_high"][0] - c["iqm"][0]]]
-                ax.errorbar(frames, c["iqm"], yerr=err, color=colour[algorithm], marker="o",
-                            ms=3, capsize=3, label=label)  # fmt: skip
-                continue
-            ax.plot(frames, c["iqm"], color=colour[algorithm], lw=1.3, label=label)
-            ax.fill_between(frames, c["ci_low"], c["ci_high"], color=colour[algorithm], alpha=0.2)
-        ax.set_title("all tasks" if panel == "COMBINED" else panel)
+                line = ax.errorbar(frames, c["iqm"], yerr=err, color=colour[algorithm],
+                                   marker="o", ms=3, capsize=3)  # fmt: skip
+            else:
+                (line,) = ax.plot(frames, c["iqm"], color=colour[algorithm], lw=1.3)
+                ax.fill_between(frames, c["ci_low"], c["ci_high"], color=colour[algorithm],
+                                alpha=0.2)  # fmt: skip
+            handles.setdefault(algorithm, line)
+        n = "-".join(str(k) for k in sorted({min(counts), max(counts)}))
+        ax.set_title(f"{'all tasks' if panel == 'COMBINED' else panel} (n={n} runs each)")
         ax.set_xlabel("frames")
         ax.set_ylabel("IQM normalised return")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
-        ax.legend(loc="best", frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.88 if len(axes) > 3 else 0.8))
+    fig.legend(list(handles.values()), list(handles), loc="upper center", frameon=False,
+               ncol=min(len(handles), 6), bbox_to_anchor=(0.5, 0.955))  # fmt: skip
     fig.suptitle(
         f"Sample efficiency ({metrics['settings']['normalisation']['mode']} normalisation, "
         f"{metrics['settings']['confidence']:.0%} CIs)",
         fontsize=8,
+        y=1.0,
     )
-    fig.tight_layout()
     return fig
 
 
@@ -154,7 +161,8 @@ def iteration_time(metrics: dict[str, Any]) -> Figure:
             height = np.array([cells[a][key]["point"] for a in names])
             ax.bar(positions, height, 0.8, bottom=bottom, color=colour, label=label)
             bottom += height
-        ax.set_xticks(positions, [f"{a}\n(n={cells[a]['n_timed_runs']})" for a in names])
+        ax.set_xticks(positions, [f"{a} ({cells[a]['n_timed_runs']})" for a in names],
+                      rotation=35, ha="right", rotation_mode="anchor")  # fmt: skip
         ax.tick_params(axis="x", labelsize=6.5)
         ax.set_title(task)
         ax.set_ylabel("seconds per iteration")
@@ -209,7 +217,7 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     labels = [f"P({k}), {'all tasks' if w == 'COMBINED' else w}" for w, k, _ in rows]
     ax.set_yticks(ys, labels)
     ax.axvline(0.5, color="grey", ls="--", lw=0.8)
-    ax.set_xlim(0, 1)
+    ax.set_xlim(-0.02, 1.02)
     ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_xlabel("probability of improvement")
     ax.grid(axis="y", visible=False)
