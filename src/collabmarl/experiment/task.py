@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+from collections.abc import Callable
 from functools import cache
 from importlib import resources
 from typing import Any
@@ -9,9 +11,13 @@ from typing import Any
 import yaml
 from benchmarl.environments import VmasClass, task_config_registry
 from torchrl.envs import EnvBase, Transform
+from torchrl.envs.libs.vmas import VmasEnv
 
 from collabmarl.errors import CollabError
 from collabmarl.labeling import CoalitionConfig, CoalitionLabel, resolve_labels
+from collabmarl.scenarios.registry import register, scenario_for
+
+register()  # our own VMAS scenarios (vmas/drones) become BenchMARL tasks
 
 __all__ = ["CollabVmasTask", "default_layout", "make_task", "n_agents_per_group"]
 
@@ -40,6 +46,19 @@ class CollabVmasTask(VmasClass):
     def __init__(self, name: str, config: dict[str, Any], coalition: CoalitionConfig):
         super().__init__(name=name, config=config)
         self.coalition = coalition
+
+    def get_env_fun(
+        self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any
+    ) -> Callable[[], EnvBase]:
+        """BenchMARL's, but our own scenarios (``vmas/drones``) go to VMAS as objects."""
+        if scenario_for(self.name) is None:
+            return super().get_env_fun(num_envs, continuous_actions, seed, device)
+        config = copy.deepcopy(self.config)
+        name = self.name
+        return lambda: VmasEnv(
+            scenario=scenario_for(name), num_envs=num_envs, continuous_actions=continuous_actions,
+            seed=seed, device=device, categorical_actions=True, clamp_actions=True, **config,
+        )  # fmt: skip
 
     def get_env_transforms(self, env: EnvBase) -> list[Transform]:
         transforms = list(super().get_env_transforms(env))

@@ -1,0 +1,120 @@
+"""The 3D drone swarm (`vmas/drones`): dynamics in 3D, reward, training with and without labels,
+rendering with a side view and the entropy toolkit on its 3D positions."""
+
+import json
+from importlib import resources
+
+import numpy as np
+import pytest
+import torch
+import vmas
+import yaml
+
+from collabmarl.entropy.cli import main as entropy_main
+from collabmarl.experiment.build import train
+from collabmarl.experiment.task import make_task
+from collabmarl.labeling import CoalitionConfig
+from collabmarl.render.cli import main as render_main
+from collabmarl.scenarios.drones import Scenario
+
+
+def _env(n_envs=3, **kwargs):
+    return vmas.make_env(Scenario(), num_envs=n_envs, continuous_actions=True, seed=0, **kwargs)
+
+
+def test_state_is_3d_and_starts_in_the_air():
+    env = _env()
+    obs = env.reset()
+    s = env.scenario
+    assert len(obs) == 4 and obs[0].shape == (3, 12 + 3 * 2 + 3 * 3)
+    pos = s.positions_3d()
+    assert pos.shape == (3, 4, 3) and s.targets_3d().shape == (3, 2, 3)
+    assert ((pos[..., 2] >= 0.2) & (pos[..., 2] <= 0.4)).all()
+    assert ((s.targets_3d()[..., 2] >= 0.8) & (s.targets_3d()[..., 2] <= 1.6)).all()
+
+
+def test_thrust_moves_altitude_and_reward_is_the_coverage_decrease():
+    env = _env()
+    env.reset()
+    s = env.scenario
+    z0 = s.positions_3d()[..., 2].clone()
+
+    def coverage():
+        d = np.linalg.norm(s.targets_3d().numpy()[:, :, None] - s.positions_3d().numpy()[:, None],
+                           axis=-1)  # fmt: skip
+        return d.min(-1).sum(-1)
+
+    before = coverage()
+    up = [torch.tensor([[1.0, 0.0, 0.0, 0.0]]).expand(3, 4) for _ in env.agents]
+    _, rews, dones, _ = env.step(up)
+    assert (s.positions_3d()[..., 2] > z0).all()  # thrust above hover climbs
+    assert not dones.any()
+    np.testing.assert_allclose(rews[0].numpy(), 10.0 * (before - coverage()), rtol=1e-4,
+                               atol=1e-5)  # fmt: skip
+    assert all(torch.equal(r, rews[0]) for r in rews)  # shared reward
+
+
+def test_hitting_the_ground_ends_the_episode_with_a_penalty():
+    env = _env()
+    env.reset()
+    env.agents[1].dynamics.drone_state[0, 11] = -0.5
+    zero = [torch.zeros(3, 4) for _ in env.agents]
+    _, rews, dones, _ = env.step(zero)
+    assert dones.tolist() == [True, False, False]
+    assert rews[0][0] < -9
+
+
+def test_yaml_twin_matches_the_scenario_defaults():
+    text = resources.files("collabmarl").joinpath("conf/task/vmas/drones.yaml").read_text()
+    config = yaml.safe_load(text)
+    s = _env(1).scenario
+    assert config["n_agents"] == s.n_agents and config["n_targets"] == s.n_targets
+    assert config["arena"] == s.arena_half and config["ceiling"] == s.ceiling
+    assert config["shaping"] == s.shaping and config["crash_penalty"] == s.crash_penalty
+    assert config["thrust_range"] == env_u(s)[0] and config["torque_range"] == env_u(s)[1]
+
+
+def env_u(s):
+    return s.world.agents[0].u_range[0], s.world.agents[0].u_range[1]
+
+
+@pytest.mark.parametrize(
+    ("coalition", "name", "obs"), [("c", "c-mappo", 28), ("none", "mappo", 27)]
+)
+def test_trains_one_smoke_iteration_with_and_without_labels(tmp_path, coalition, name, obs):
+    common = ["algorithm=mappo", "task=vmas/drones", "experiment=smoke"]
+    experiment = train([*common, f"coalition={coalition}", f"experiment.save_folder={tmp_path}"])
+    assert experiment.algorithm_name == name
+    assert experiment.n_iters_performed == 1
+    assert experiment.observation_spec["agents", "observation"].shape[-1] == obs
+    assert list((experiment.folder_name / "checkpoints").glob("checkpoint_*.pt"))
+
+
+def test_make_task_knows_drones_and_checks_labels():
+    task = make_task("vmas/drones", {"n_agents": 4, "max_steps": 10}, CoalitionConfig())
+    assert task.name == "DRONES"
+    with pytest.raises(ValueError, match="has 3 labels but group 'agents' has 4 agents"):
+        make_task("vmas/drones", {"n_agents": 4}, CoalitionConfig(layout=[0, 0, 1]))
+
+
+def test_render_shows_altitude_and_entropy_reads_the_3d_rollout(tmp_path):
+    out = tmp_path / "render"
+    assert render_main(["--random", "--task", "vmas/drones", "--out", str(out), "--steps", "8",
+                        "--size", "200", "--communities"]) == 0  # fmt: skip
+    meta = json.loads((out / "render.json").read_text())
+    traj = np.load(out / "trajectory.npz")
+    assert traj["positions"].shape == (meta["episode_lengths"][0], 4, 3)
+    assert (traj["positions"][0, :, 2] > 0).all()
+    from PIL import Image
+
+    still = np.asarray(Image.open(out / "still.png").convert("RGB"))
+    assert still.shape[1] >= 300  # top view 200 wide plus the side view
+    assert entropy_main([str(out / "trajectory.npz"), "--out", str(tmp_path / "ent"),
+                         "--no-progress"]) == 0  # fmt: skip
+    table = json.loads((tmp_path / "ent" / "timeline.json").read_text())
+    assert len(str(table)) > 0
+    import pandas as pd
+
+    timeline = pd.read_csv(tmp_path / "ent" / "timeline.csv")
+    assert len(timeline) == meta["episode_lengths"][0]
+    assert timeline["H1"].notna().all() and (timeline["H1"] >= 0).all()
