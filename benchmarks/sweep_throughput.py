@@ -15,6 +15,7 @@ Usage: .venv/bin/python benchmarks/sweep_throughput.py [--grid smoke] [--iters K
 from __future__ import annotations
 
 import argparse
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -23,8 +24,6 @@ import torch
 
 
 def _warm() -> int:
-    import os
-
     import collabmarl.sweep.worker  # noqa: F401  (torch, BenchMARL, VMAS, Hydra)
 
     time.sleep(0.5)  # hold the CPU so that the second warm-up lands on another worker
@@ -92,6 +91,7 @@ def main() -> None:
     if args.iters is not None:
         grid.overrides = [*grid.overrides, f"experiment.max_n_iters={args.iters}"]
     n_runs = len(expand(grid))
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory(prefix="sweep-bench-") as tmp:
         root = Path(tmp)
         if args.order == "local-first":
@@ -101,6 +101,7 @@ def main() -> None:
             init_s, warm_s, ray_s = on_ray(grid, root / "ray")
             local_s = sequential(grid, root / "local")
 
+    load_after = os.getloadavg()[0]
     iters = "preset" if args.iters is None else str(args.iters)
     print(f"grid {args.grid}: {n_runs} runs, iterations per run: {iters}, order: {args.order}")
     print(f"{'executor':34s} {'wall s':>8s} {'runs/min':>9s} {'speedup':>8s}")
@@ -117,6 +118,10 @@ def main() -> None:
     )
     total = init_s + warm_s + ray_s
     print(f"ray including start-up: {total:.1f} s, speedup {local_s / total:.2f}")
+    print(
+        f"1-min load average before {load_before:.1f}, after {load_after:.1f} on "
+        f"{os.cpu_count()} CPUs (other processes compete for the cores above 0)"
+    )
 
 
 if __name__ == "__main__":

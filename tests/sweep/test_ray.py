@@ -138,9 +138,9 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
     import ray
 
     grid = {
-        "tasks": ["vmas/balance", "vmas/wheel"],
+        "tasks": ["vmas/wheel"],
         "algorithms": ["mappo"],
-        "variants": ["none", "c"],
+        "variants": ["none", "c", "a"],
         "seeds": [0],
         "experiment": "smoke",
         "overrides": ["experiment.max_n_iters=4", "experiment.evaluation=false"],
@@ -196,4 +196,4 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
          "sys.exit(main(['status', sys.argv[1]]))", str(sweep)],
         capture_output=True, text=True, check=True,
     ).stdout  # fmt: skip
-    assert "4 done" in table and all(r.run_id in table for r in runs)
+    assert "3 done" in table and all(r.run_id in table for r in runs)
