@@ -7,6 +7,6 @@ tasks: [vmas/balance, vmas/discovery, vmas/passage, vmas/wheel]
 algorithms: [ippo, mappo, maddpg, iddpg, vdn, qmix, masac]
 variants: [none, c]
 seeds: [0, 1, 2]
-# 20 batches of 6000 frames: at most ~1 hour of a run lost to a crash.
+# Every 20 of the 500 batches (4%): a crash loses at most 5 to 18 minutes of a run here.
 checkpoint_interval: 120000
 resources: {num_cpus: 1, num_gpus: 0}
