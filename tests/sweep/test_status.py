@@ -87,6 +87,17 @@ def test_table_lists_every_run_and_the_last_line_of_each_error(tmp_path):
     assert RUNS[0].run_id in lines[1] and "200/200" in lines[1] and "1:02:05" in lines[1]
     assert "1 pending, 0 running, 1 done, 1 failed of 3 runs" in table
     assert f"failed {RUNS[1].run_id}: ValueError: bad layout" in table
+    assert "status written" not in table  # only said while runs show as running
+
+
+def test_table_says_when_running_runs_may_be_stale(tmp_path):
+    status = SweepStatus.load(tmp_path)
+    status.add(RUNS)
+    status.runs[RUNS[0].run_id].state = "running"
+    status.save()
+    assert "status written 0:00 ago\n" in format_table(SweepStatus.load(tmp_path)) + "\n"
+    status.updated = time.time() - 120
+    assert "status written 2:00 ago; if no driver is running, rerun" in format_table(status)
 
 
 def test_table_of_a_folder_that_is_no_sweep(tmp_path):

@@ -162,6 +162,8 @@ class SweepStatus:
 
     sweep_dir: Path
     runs: dict[str, RunStatus] = field(default_factory=dict)
+    updated: float | None = None
+    """Unix time the file was last written; a live driver rewrites it every second."""
 
     @property
     def path(self) -> Path:
@@ -172,7 +174,7 @@ class SweepStatus:
         """The status of ``sweep_dir``; empty when the sweep has not started."""
         sweep_dir = Path(sweep_dir).resolve()
         data = read_json(sweep_dir / "status.json")
-        status = cls(sweep_dir)
+        status = cls(sweep_dir, updated=(data or {}).get("updated"))
         for item in (data or {}).get("runs", []):
             run = RunStatus(
                 **{k: v for k, v in item.items() if k in RunStatus.__dataclass_fields__}
@@ -181,10 +183,11 @@ class SweepStatus:
         return status
 
     def save(self) -> None:
+        self.updated = time.time()
         atomic_write_json(
             self.path,
             {
-                "updated": time.time(),
+                "updated": self.updated,
                 "counts": self.counts(),
                 "runs": [asdict(r) for r in self.runs.values()],
             },
@@ -254,6 +257,10 @@ def format_table(status: SweepStatus) -> str:
     counts = status.counts()
     lines.append("")
     lines.append(", ".join(f"{n} {s}" for s, n in counts.items()) + f" of {len(status.runs)} runs")
+    if status.updated is not None and counts["running"]:
+        age = time.time() - status.updated
+        note = "" if age < 30 else "; if no driver is running, rerun the sweep to resume"
+        lines.append(f"status written {_duration(age)} ago{note}")
     for r in status.runs.values():
         if r.state == "failed" and r.error:
             last = r.error.strip().splitlines()[-1]
