@@ -3,8 +3,9 @@
 Both executors run the same grid (by default the shipped ``smoke`` grid: 2 tasks x MAPPO x
 {none, c} x 1 seed) into fresh folders, one after the other in this one process. Ray's start-up
 is timed apart from the sweep: ``ray.init`` of a 2-CPU local instance, then one warm-up task per
-worker that imports torch, BenchMARL and VMAS (the sequential side imports them before its
-clock starts). The sweep times are wall clock from the first run submitted to the last result.
+worker that imports torch, BenchMARL and VMAS and composes one config (the sequential side has
+done both in this process before its clock starts). Sweep times run from the first run submitted
+to the last result; "mean run s" is the mean wall time of one run inside it.
 
 Usage: .venv/bin/python benchmarks/sweep_throughput.py [--grid smoke] [--iters K] [--order ...]
 
@@ -23,9 +24,12 @@ from pathlib import Path
 import torch
 
 
-def _warm() -> int:
-    import collabmarl.sweep.worker  # noqa: F401  (torch, BenchMARL, VMAS, Hydra)
+def _warm(run) -> int:
+    """What the driver has done before the sequential clock starts: the imports (torch,
+    BenchMARL, VMAS, Hydra) and one Hydra compose (``frame_budgets``)."""
+    from collabmarl.sweep.runner import frame_budgets
 
+    frame_budgets([run])
     time.sleep(0.5)  # hold the CPU so that the second warm-up lands on another worker
     return os.getpid()
 
@@ -38,13 +42,13 @@ def sequential(grid, folder: Path) -> float:
     with LocalExecutor() as executor:
         status = run_sweep(grid, folder, executor, progress=False)
     elapsed = time.perf_counter() - start
-    _check(status)
-    return elapsed
+    return elapsed, _check(status)
 
 
 def on_ray(grid, folder: Path) -> tuple[float, float, float]:
     import ray
 
+    from collabmarl.sweep.grid import expand
     from collabmarl.sweep.ray_executor import RayExecutor, RaySession
     from collabmarl.sweep.runner import run_sweep
 
@@ -54,7 +58,7 @@ def on_ray(grid, folder: Path) -> tuple[float, float, float]:
         init = time.perf_counter() - start
         start = time.perf_counter()
         warm = ray.remote(num_cpus=1)(_warm)
-        pids = ray.get([warm.remote() for _ in range(2)])
+        pids = ray.get([warm.remote(expand(grid)[0]) for _ in range(2)])
         warmup = time.perf_counter() - start
         if len(set(pids)) != 2:
             print(f"note: warm-up landed on {len(set(pids))} worker(s), not 2")
@@ -64,14 +68,15 @@ def on_ray(grid, folder: Path) -> tuple[float, float, float]:
         elapsed = time.perf_counter() - start
     finally:
         session.shutdown()
-    _check(status)
-    return init, warmup, elapsed
+    return init, warmup, elapsed, _check(status)
 
 
-def _check(status) -> None:
+def _check(status) -> float:
+    """Mean wall time of one run, after checking that every run is done."""
     counts = status.counts()
     if counts["done"] != len(status.runs):
         raise SystemExit(f"not every run finished: {counts}")
+    return sum(r.elapsed_s for r in status.runs.values()) / len(status.runs)
 
 
 def main() -> None:
@@ -95,22 +100,23 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="sweep-bench-") as tmp:
         root = Path(tmp)
         if args.order == "local-first":
-            local_s = sequential(grid, root / "local")
-            init_s, warm_s, ray_s = on_ray(grid, root / "ray")
+            local_s, local_run = sequential(grid, root / "local")
+            init_s, warm_s, ray_s, ray_run = on_ray(grid, root / "ray")
         else:
-            init_s, warm_s, ray_s = on_ray(grid, root / "ray")
-            local_s = sequential(grid, root / "local")
+            init_s, warm_s, ray_s, ray_run = on_ray(grid, root / "ray")
+            local_s, local_run = sequential(grid, root / "local")
 
     load_after = os.getloadavg()[0]
     iters = "preset" if args.iters is None else str(args.iters)
     print(f"grid {args.grid}: {n_runs} runs, iterations per run: {iters}, order: {args.order}")
-    print(f"{'executor':34s} {'wall s':>8s} {'runs/min':>9s} {'speedup':>8s}")
+    print(f"{'executor':32s} {'wall s':>7s} {'runs/min':>9s} {'speedup':>8s} {'mean run s':>11s}")
     print(
-        f"{'local (sequential, 1 thread)':34s} {local_s:8.1f} {60 * n_runs / local_s:9.1f} {1:8.2f}"
+        f"{'local (sequential, 1 thread)':32s} {local_s:7.1f} {60 * n_runs / local_s:9.1f} "
+        f"{1:8.2f} {local_run:11.1f}"
     )
     print(
-        f"{'ray (2 workers, 1 thread each)':34s} {ray_s:8.1f} {60 * n_runs / ray_s:9.1f} "
-        f"{local_s / ray_s:8.2f}"
+        f"{'ray (2 workers, 1 thread each)':32s} {ray_s:7.1f} {60 * n_runs / ray_s:9.1f} "
+        f"{local_s / ray_s:8.2f} {ray_run:11.1f}"
     )
     print(
         f"ray start-up, not in the sweep time: ray.init {init_s:.1f} s, "
