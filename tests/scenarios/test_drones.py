@@ -118,3 +118,13 @@ def test_render_shows_altitude_and_entropy_reads_the_3d_rollout(tmp_path):
     timeline = pd.read_csv(tmp_path / "ent" / "timeline.csv")
     assert len(timeline) == meta["episode_lengths"][0]
     assert timeline["H1"].notna().all() and (timeline["H1"] >= 0).all()
+
+
+def test_collab_entropy_random_on_drones_records_3d_state(tmp_path):
+    out = tmp_path / "ent"
+    args = ["--random", "--task", "vmas/drones", "--steps", "6", "--out", str(out)]
+    assert entropy_main([*args, "--no-progress"]) == 0
+    traj = np.load(out / "trajectory.npz")
+    assert traj["positions"].shape == (7, 4, 3)
+    assert (traj["positions"][0, :, 2] > 0).all()  # altitude, not a padded zero
+    assert traj["velocities"].shape == (7, 4, 3)

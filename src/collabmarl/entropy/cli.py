@@ -110,7 +110,8 @@ def _inputs(args: argparse.Namespace, labels: list[int] | None) -> tuple[list[Tr
         extra = _task_config(args.task)
         if args.n_agents is not None:
             extra["n_agents"] = args.n_agents
-        trajs = random_rollout(args.task, n_episodes=args.episodes, n_steps=args.steps,
+        trajs = random_rollout(args.task, scenario=_our_scenario(args.task),
+                               n_episodes=args.episodes, n_steps=args.steps,
                                seed=args.seed, labels=labels, **extra)  # fmt: skip
         return trajs, f"{args.task} (random policy)"
     if args.source is None:
@@ -125,10 +126,20 @@ def _inputs(args: argparse.Namespace, labels: list[int] | None) -> tuple[list[Tr
     return [load_trajectory(src, dt=args.dt)], src.name
 
 
+def _our_scenario(task: str) -> Any:
+    """collab-marl's own VMAS scenario object for ``vmas/drones`` and the like, else None."""
+    from collabmarl.scenarios.registry import scenario_for
+
+    return scenario_for(task.removeprefix("vmas/"))
+
+
 def _task_config(task: str) -> dict[str, Any]:
     """BenchMARL's scenario settings for a task it knows (so agent counts match training)."""
     from benchmarl.environments import task_config_registry
 
+    from collabmarl.scenarios.registry import register
+
+    register()
     if task not in task_config_registry:
         return {}
     return dict(task_config_registry[task].get_from_yaml().config)

@@ -237,7 +237,14 @@ def record_rollout(
     frames_pos: list[np.ndarray] = []
     frames_vel: list[np.ndarray] = []
 
+    # A scenario with 3D state (e.g. vmas/drones) says so by offering positions_3d().
+    state_3d = hasattr(base.scenario, "positions_3d")
+
     def snap() -> None:
+        if state_3d:
+            frames_pos.append(base.scenario.positions_3d().detach().cpu().numpy())
+            frames_vel.append(base.scenario.velocities_3d().detach().cpu().numpy())
+            return
         frames_pos.append(np.stack([a.state.pos.detach().cpu().numpy() for a in base.agents], 1))
         frames_vel.append(np.stack([a.state.vel.detach().cpu().numpy() for a in base.agents], 1))
 
@@ -281,6 +288,7 @@ def _random_actions(base: Any, gen: Any) -> list[Any]:
 def random_rollout(
     task: str,
     *,
+    scenario: Any = None,
     n_episodes: int = 1,
     n_steps: int = 100,
     seed: int = 0,
@@ -290,7 +298,8 @@ def random_rollout(
     """Uniform random policy on a VMAS scenario (the paper's "initial" baseline).
 
     ``task`` is ``"vmas/balance"`` or a bare VMAS scenario name (``"discovery"``, ...); the
-    episodes run as vectorised envs on the CPU.
+    episodes run as vectorised envs on the CPU. ``scenario``, a VMAS ``BaseScenario`` object,
+    replaces the lookup by name (for scenarios that VMAS does not ship).
     """
     import vmas
 
@@ -301,13 +310,17 @@ def random_rollout(
 
     # vmas.scenarios as an attribute is a list of names; the package itself holds the files.
     folder = Path(str(importlib.import_module("vmas.scenarios").__file__)).parent
-    if not any(folder.rglob(f"{name}.py")):
+    if scenario is None and not any(folder.rglob(f"{name}.py")):
         raise CollabError(
             f"task={task!r}: no VMAS scenario named {name!r}; try vmas/balance, vmas/discovery, "
             "vmas/passage or vmas/wheel"
         )
     env = vmas.make_env(
-        name, num_envs=n_episodes, device="cpu", continuous_actions=True, seed=seed,
+        name if scenario is None else scenario,
+        num_envs=n_episodes,
+        device="cpu",
+        continuous_actions=True,
+        seed=seed,
         **scenario_kwargs,
-    )  # fmt: skip
+    )
     return record_rollout(env, n_steps=n_steps, seed=seed, labels=labels)
