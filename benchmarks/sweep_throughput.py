@@ -65,10 +65,12 @@ def on_ray(grid, folder: Path) -> tuple[float, float, float]:
         start = time.perf_counter()
         with RayExecutor(session) as executor:
             status = run_sweep(grid, folder, executor, progress=False)
-        elapsed = time.perf_counter() - start
+            elapsed = time.perf_counter() - start
+            start = time.perf_counter()
     finally:
         session.shutdown()
-    return init, warmup, elapsed, _check(status)
+    shutdown = time.perf_counter() - start
+    return init + warmup + shutdown, warmup, elapsed, _check(status), shutdown
 
 
 def _check(status) -> float:
@@ -101,9 +103,9 @@ def main() -> None:
         root = Path(tmp)
         if args.order == "local-first":
             local_s, local_run = sequential(grid, root / "local")
-            init_s, warm_s, ray_s, ray_run = on_ray(grid, root / "ray")
+            fixed_s, warm_s, ray_s, ray_run, down_s = on_ray(grid, root / "ray")
         else:
-            init_s, warm_s, ray_s, ray_run = on_ray(grid, root / "ray")
+            fixed_s, warm_s, ray_s, ray_run, down_s = on_ray(grid, root / "ray")
             local_s, local_run = sequential(grid, root / "local")
 
     load_after = os.getloadavg()[0]
@@ -118,12 +120,13 @@ def main() -> None:
         f"{'ray (2 workers, 1 thread each)':32s} {ray_s:7.1f} {60 * n_runs / ray_s:9.1f} "
         f"{local_s / ray_s:8.2f} {ray_run:11.1f}"
     )
+    init_s = fixed_s - warm_s - down_s
     print(
-        f"ray start-up, not in the sweep time: ray.init {init_s:.1f} s, "
-        f"worker warm-up {warm_s:.1f} s"
+        f"ray start-up and shutdown, not in the sweep time: ray.init {init_s:.1f} s, "
+        f"worker warm-up {warm_s:.1f} s, shutdown {down_s:.1f} s"
     )
-    total = init_s + warm_s + ray_s
-    print(f"ray including start-up: {total:.1f} s, speedup {local_s / total:.2f}")
+    total = fixed_s + ray_s
+    print(f"ray including start-up and shutdown: {total:.1f} s, speedup {local_s / total:.2f}")
     print(
         f"1-min load average before {load_before:.1f}, after {load_after:.1f} on "
         f"{os.cpu_count()} CPUs (other processes compete for the cores above 0)"
