@@ -54,13 +54,17 @@ def test_task_overrides_reach_only_their_task():
 
 def test_variant_mapping_gives_coalition_overrides_and_name():
     variant = Variant.parse({"coalition": "c", "layout": [0, 0, 1, 1], "label": False})
-    assert variant.overrides() == (
+    assert variant.overrides("mappo") == (
         "coalition=c",
         "coalition.label=false",
         "coalition.layout=[0,0,1,1]",
     )
     assert variant.algorithm_name("mappo") == "c-mappo"
-    assert Variant.parse({"coalition": "id", "name": "id1"}).algorithm_name("qmix") == "id1"
+    named = Variant.parse({"coalition": "id", "name": "id1-{algorithm}"})
+    assert named.algorithm_name("qmix") == "id1-qmix"
+    assert named.overrides("qmix") == ("coalition=id", "coalition.name=id1-qmix")
+    with pytest.raises(CollabError, match=r"variant name='id1' must contain \{algorithm\}"):
+        Variant.parse({"coalition": "id", "name": "id1"})
 
 
 def test_train_overrides_add_threads_and_folder():

@@ -141,3 +141,14 @@ def test_progress_display_shows_runs_and_frames(tmp_path):
     run_sweep(grid(variants=["none"]), tmp_path, LocalExecutor(), stream=stream)
     text = stream.getvalue()
     assert "200/200" in text and "runs 1/1 done, 0 running, 0 pending, 0 failed" in text
+
+
+def test_named_variant_names_the_run_id_and_benchmarl_outputs(tmp_path):
+    g = grid(variants=[{"coalition": "c", "layout": "single", "name": "c1-{algorithm}"}])
+    (run,) = expand(g)
+    assert run.run_id.startswith("c1-mappo_wheel_s0_")
+    run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    (folder,) = find_runs(tmp_path)
+    assert folder.parent.name == run.run_id and folder.name.startswith("c1-mappo_wheel_mlp")
+    data = json.loads((folder / f"{folder.name}.json").read_text())
+    assert list(data["vmas"]["wheel"]) == ["c1-mappo"]

@@ -42,9 +42,16 @@ class Variant:
     settings: tuple[tuple[str, Any], ...] = ()
     """``coalition.KEY=VALUE`` pairs, e.g. ``(("layout", "contiguous:2"),)``."""
     name: str | None = None
-    """Name in run ids; defaults to the group, or to ``coalition.name`` when that is set."""
+    """The algorithm name in the run id and in every output (``coalition.name``), with
+    ``{algorithm}`` standing for the algorithm, e.g. ``c3-{algorithm}``; None derives it from the
+    group (``c-mappo``)."""
 
     def __post_init__(self) -> None:
+        if self.name is not None and "{algorithm}" not in self.name:
+            raise CollabError(
+                f"variant name={self.name!r} must contain {{algorithm}}, e.g. "
+                f"{self.name}-{{algorithm}}, so that each algorithm's outputs get their own name."
+            )
         if self.group not in COALITION_GROUPS:
             raise CollabError(
                 f"variant coalition={self.group!r} is not a coalition group; "
@@ -53,7 +60,8 @@ class Variant:
 
     @classmethod
     def parse(cls, value: str | Mapping[str, Any]) -> Variant:
-        """A variant from YAML: ``"ca"``, or ``{coalition: c, layout: contiguous:3, name: c3}``."""
+        """A variant from YAML: ``"ca"``, or a mapping such as
+        ``{coalition: c, layout: contiguous:3, name: "c3-{algorithm}"}``."""
         if isinstance(value, str):
             return cls(group=value)
         if not isinstance(value, Mapping):
@@ -66,16 +74,16 @@ class Variant:
         name = values.pop("name", None)
         return cls(group=group, settings=tuple(sorted(values.items())), name=name)
 
-    def overrides(self) -> tuple[str, ...]:
-        """The Hydra overrides that select this variant."""
-        return (f"coalition={self.group}",) + tuple(
-            f"coalition.{k}={_hydra_value(v)}" for k, v in self.settings
-        )
+    def overrides(self, algorithm: str) -> tuple[str, ...]:
+        """The Hydra overrides that select this variant for ``algorithm``."""
+        named = () if self.name is None else (f"coalition.name={self.algorithm_name(algorithm)}",)
+        settings = tuple(f"coalition.{k}={_hydra_value(v)}" for k, v in self.settings)
+        return (f"coalition={self.group}", *settings, *named)
 
     def algorithm_name(self, algorithm: str) -> str:
         """The name the run's outputs carry, e.g. ``c-mappo``."""
         if self.name is not None:
-            return str(self.name)
+            return self.name.format(algorithm=algorithm)
         return f"{_PREFIX[self.group]}{algorithm}"
 
 
@@ -229,7 +237,7 @@ def expand(grid: GridSpec) -> list[RunSpec]:
                         f"task={task}",
                         f"experiment={grid.experiment}",
                         f"seed={seed}",
-                        *variant.overrides(),
+                        *variant.overrides(algorithm),
                         *grid.overrides,
                         *grid.task_overrides.get(task, []),
                     )
