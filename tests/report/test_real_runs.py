@@ -76,6 +76,23 @@ def test_report_prefers_collab_eval_over_absolute_metrics(smoke_runs, real_repor
     assert runs[("mappo", 1)]["return_source"] == "last_eval"
 
 
+def test_collab_eval_without_checkpoints_is_taken_as_recorded(smoke_runs, real_report, tmp_path):
+    """Results committed as data keep collab_eval.json but drop the checkpoints."""
+    from collabmarl.report.loading import load_results
+
+    copy = tmp_path / "copy"
+    shutil.copytree(smoke_runs[("c-mappo", 0)], copy, ignore=shutil.ignore_patterns("*.pt"))
+    results = load_results([copy])
+    (row,) = results.runs.to_dict("records")
+    stored = json.loads((copy / EVAL_FILE).read_text())
+    assert row["return_source"] == EVAL_FILE and row["n_episodes"] == len(stored["returns"])
+    assert any("taken as recorded" in str(p) for p in results.problems)
+    (copy / EVAL_FILE).write_text(json.dumps({**stored, "checkpoint": "checkpoints/other.pt"}))
+    (copy / "checkpoints" / "checkpoint_200.pt").write_bytes(b"newer")
+    (row,) = load_results([copy]).runs.to_dict("records")
+    assert row["return_source"] == "last_eval"
+
+
 def test_real_report_has_every_table_and_figure(real_report):
     for name in ("table1", "table2"):
         for suffix in (".md", ".tex"):

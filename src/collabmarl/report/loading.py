@@ -310,6 +310,13 @@ def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:
     except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
         return None, f"{EVAL_FILE} is unreadable ({err}); used the json's evaluation instead"
     newest = _newest_checkpoint(run)
+    if newest is None and not checkpoint.is_file():
+        # A copy of the run without its checkpoints (e.g. results committed as data): nothing
+        # to check the evaluation against, so it is taken as recorded, and the report says so.
+        return data, (
+            f"{EVAL_FILE} taken as recorded: this copy of the run has no checkpoints to check "
+            f"it against ({data['checkpoint']})"
+        )
     if newest is None or newest != checkpoint or not checkpoint.is_file():
         return None, (
             f"{EVAL_FILE} evaluated {data['checkpoint']}, not the newest checkpoint; rerun "
