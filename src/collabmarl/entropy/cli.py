@@ -28,7 +28,7 @@ from collabmarl.entropy.trajectory import (
 )
 from collabmarl.errors import CollabError
 
-__all__ = ["main", "build_parser"]
+__all__ = ["main", "build_parser", "parse_labels"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,7 +76,7 @@ def _run(args: argparse.Namespace) -> None:
         kernel=args.kernel, alpha=args.alpha, beta=args.beta, gamma=args.gamma, eps=args.eps,
         tau=args.tau, window=args.window, reduce=args.reduce,
     )  # fmt: skip
-    labels = _parse_labels(args.labels)
+    labels = parse_labels(args.labels)
     trajs, origin = _inputs(args, labels)
     table = entropy_timeline(
         trajs, graph=graph, labels=labels, progress=not args.no_progress and None
@@ -145,7 +145,12 @@ def _task_config(task: str) -> dict[str, Any]:
     return dict(task_config_registry[task].get_from_yaml().config)
 
 
-def _parse_labels(text: str | None) -> list[int] | None:
+def parse_labels(text: str | None) -> list[int] | None:
+    """``--labels 0,0,1,1`` as a list (None when the option is absent); shared by the CLIs.
+
+    >>> parse_labels("0,0,1,1")
+    [0, 0, 1, 1]
+    """
     if text is None:
         return None
     try:

@@ -18,6 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from collabmarl.entropy.cli import parse_labels
 from collabmarl.errors import CollabError
 
 __all__ = ["build_parser", "main", "render"]
@@ -62,15 +63,6 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _labels(text: str | None) -> list[int] | None:
-    if text is None:
-        return None
-    try:
-        return [int(v) for v in text.split(",")]
-    except ValueError as exc:
-        raise CollabError(f"--labels={text!r} must be comma-separated ints, e.g. 0,0,1,1") from exc
-
-
 def render(args: argparse.Namespace) -> dict[str, Path]:
     """Build the sources and the config from parsed arguments, render, write; returns paths."""
     import torch
@@ -83,7 +75,7 @@ def render(args: argparse.Namespace) -> dict[str, Path]:
         episodes=args.episodes, steps=args.steps, seed=args.seed, fps=args.fps,
         trail=args.trail, communities=args.communities, size=args.size,
     )  # fmt: skip
-    labels = _labels(args.labels)
+    labels = parse_labels(args.labels)
     if args.compare is not None:
         if args.source is not None or args.random:
             raise CollabError("--compare takes its sources itself; drop the positional source "
