@@ -132,14 +132,7 @@ def _merge_two(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree, fl
             break
         if len(adj[a]) < len(adj[b]):
             a, b = b, a  # keep a, absorb b: the smaller adjacency moves
-        wab = adj[a].pop(b)
-        del adj[b][a]
-        for x, wx in adj[b].items():
-            adj[a][x] = adj[a].get(x, 0.0) + wx
-            ax = adj[x]
-            del ax[b]
-            ax[a] = ax.get(a, 0.0) + wx
-        adj[b] = {}
+        wab = _absorb(adj, a, b)
         vol[a] += vol[b]
         g[a] = max(g[a] + g[b] - 2.0 * wab, 0.0)
         cost[a] = phi(vol[a], g[a])
@@ -188,14 +181,7 @@ def _merge_binary(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree,
         merged = (node[left], node[right])
         if len(adj[a]) < len(adj[b]):
             a, b = b, a
-        adj[a].pop(b)
-        del adj[b][a]
-        for x, wx in adj[b].items():
-            adj[a][x] = adj[a].get(x, 0.0) + wx
-            ax = adj[x]
-            del ax[b]
-            ax[a] = ax.get(a, 0.0) + wx
-        adj[b] = {}
+        _absorb(adj, a, b)
         vol[a] += vol[b]
         node[a], node[b] = merged, None
         first[a] = min(first[a], first[b])
@@ -210,3 +196,16 @@ def _merge_binary(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree,
     if len(children) == 1 and isinstance(children[0], tuple):
         return children[0], max(float(entropy), 0.0)
     return tuple(children), max(float(entropy), 0.0)
+
+
+def _absorb(adj: list[dict[int, float]], a: int, b: int) -> float:
+    """Merge community ``b`` into ``a`` in the adjacency lists; returns the weight w(a, b)."""
+    wab = adj[a].pop(b)
+    del adj[b][a]
+    for x, wx in adj[b].items():
+        adj[a][x] = adj[a].get(x, 0.0) + wx
+        ax = adj[x]
+        del ax[b]
+        ax[a] = ax.get(a, 0.0) + wx
+    adj[b] = {}
+    return wab
