@@ -65,18 +65,12 @@ def check_weights(
     tol = _SYM_RTOL * max(float(np.abs(w).max()), 1.0)
     if (diff > tol).any():
         i, j = np.argwhere(diff > tol)[0]
-        raise CollabError(
-            f"{name} is not symmetric: {name}[{i}, {j}] = {w[i, j]} but {name}[{j}, {i}] = "
-            f"{w[j, i]}; symmetrise it, e.g. (W + W.T) / 2"
-        )
+        raise _asymmetric(name, i, j, w[i, j], w[j, i])
     diag = np.diagonal(w)
     if (diag != 0).any():
         if not allow_self_loops:
             i = int(np.flatnonzero(diag)[0])
-            raise CollabError(
-                f"{name}[{i}, {i}] = {diag[i]} is a self-loop; the diagonal must be zero "
-                "(ERRATA 2), or pass allow_self_loops=True to drop it"
-            )
+            raise _self_loop(name, i, diag[i])
         w = w.copy()
         np.fill_diagonal(w, 0.0)
     # Exact symmetry, so that the fast solvers and tree_entropy see the same graph.
@@ -105,18 +99,12 @@ def _check_sparse(weights: Any, *, name: str, allow_self_loops: bool) -> sp.csr_
         coo = sp.coo_array(asym)
         k = int(np.argmax(coo.data))
         i, j = int(coo.row[k]), int(coo.col[k])
-        raise CollabError(
-            f"{name} is not symmetric: {name}[{i}, {j}] = {w[i, j]} but {name}[{j}, {i}] = "
-            f"{w[j, i]}; symmetrise it, e.g. (W + W.T) / 2"
-        )
+        raise _asymmetric(name, i, j, w[i, j], w[j, i])
     diag = w.diagonal()
     if (diag != 0).any():
         if not allow_self_loops:
             i = int(np.flatnonzero(diag)[0])
-            raise CollabError(
-                f"{name}[{i}, {i}] = {diag[i]} is a self-loop; the diagonal must be zero "
-                "(ERRATA 2), or pass allow_self_loops=True to drop it"
-            )
+            raise _self_loop(name, i, diag[i])
         w = w - sp.diags_array(diag, format="csr")
     w = sp.csr_array((w + w.T) / 2.0)
     w.eliminate_zeros()
@@ -211,3 +199,17 @@ def tree_height(tree: Tree) -> int:
         else:
             best = max(best, depth)
     return best
+
+
+def _asymmetric(name: str, i: int, j: int, wij: float, wji: float) -> CollabError:
+    return CollabError(
+        f"{name} is not symmetric: {name}[{i}, {j}] = {wij} but {name}[{j}, {i}] = {wji}; "
+        "symmetrise it, e.g. (W + W.T) / 2"
+    )
+
+
+def _self_loop(name: str, i: int, value: float) -> CollabError:
+    return CollabError(
+        f"{name}[{i}, {i}] = {value} is a self-loop; the diagonal must be zero (ERRATA 2), or "
+        "pass allow_self_loops=True to drop it"
+    )
