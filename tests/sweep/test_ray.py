@@ -3,6 +3,7 @@ SIGKILLed driver. One Ray instance serves the module (see conftest.py)."""
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import subprocess
@@ -38,6 +39,20 @@ def checkpoint_frames(sweep: Path, run_id: str) -> int:
     """Frames of the newest checkpoint on disk, 0 if none."""
     found = list((sweep / "runs" / run_id).glob("*/checkpoints/checkpoint_*.pt"))
     return max((int(p.stem.rsplit("_", 1)[1]) for p in found), default=0)
+
+
+def unlocked(sweep: Path, run_id: str) -> bool:
+    """Whether no process holds the run's lock, i.e. no attempt of it is running."""
+    lock = RunFiles.of(sweep, run_id).lock
+    if not lock.is_file():
+        return True
+    with open(lock) as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return False
+        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+    return True
 
 
 def test_smoke_grid_finishes_with_right_folders_and_status(ray_session, tmp_path):
@@ -143,7 +158,7 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
         "variants": ["none", "c", "a"],
         "seeds": [0],
         "experiment": "smoke",
-        "overrides": ["experiment.max_n_iters=4", "experiment.evaluation=false"],
+        "overrides": ["experiment.max_n_iters=10", "experiment.evaluation=false"],
         "checkpoint_interval": 200,
     }
     grid_file = tmp_path / "grid.yaml"
@@ -158,10 +173,11 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
     results = [RunFiles.of(sweep, r.run_id).result for r in runs]
 
     def mid_grid() -> bool:
-        """At least one run done, and one part way: past its first checkpoint, not at its end."""
+        """At least one run done, and one part way: past its first checkpoint, with at least 7
+        of its 10 iterations to go, so that it cannot finish before its orphan is killed."""
         done = [p.is_file() for p in results]
         partway = [
-            not d and 200 <= checkpoint_frames(sweep, r.run_id) < 800
+            not d and 200 <= checkpoint_frames(sweep, r.run_id) <= 600
             for r, d in zip(runs, done, strict=True)
         ]
         return any(done) and any(partway)
@@ -172,6 +188,9 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
     finally:
         first.send_signal(signal.SIGKILL)
         first.wait()
+    # The driver's tasks outlive it until Ray notices the owner is gone: wait until no attempt
+    # holds a run's lock, so that what the second driver finds is what is recorded below.
+    wait_for(lambda: all(unlocked(sweep, r.run_id) for r in runs), 60, "the orphaned runs to stop")
     finished = {r.run_id: read_json(p) for r, p in zip(runs, results, strict=True) if p.is_file()}
     checkpoints = {r.run_id: checkpoint_frames(sweep, r.run_id) for r in runs}
     assert 0 < len(finished) < len(runs), "the driver must die mid-grid"
@@ -186,7 +205,7 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
         if run.run_id in finished:  # skipped: not run again, its record untouched
             assert len(attempts) == 1
             assert read_json(RunFiles.of(sweep, run.run_id).result) == finished[run.run_id]
-        elif 0 < checkpoints[run.run_id] < 800:  # resumed, not restarted from zero
+        elif 0 < checkpoints[run.run_id] < 2000:  # resumed, not restarted from zero
             resumed.append(run.run_id)
             assert attempts[-1]["resumed_from"] >= checkpoints[run.run_id]
     assert resumed
