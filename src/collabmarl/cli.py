@@ -29,7 +29,8 @@ BenchMARL groups and keys:
   experiment=  a preset (below), then experiment.<key>=... e.g. experiment.max_n_frames=60000
   model=, model.<key>=, critic_model=, seed=
   experiment.save_folder=DIR      write the run folder under DIR
-  experiment.restore_file=CKPT    resume RUN/checkpoints/checkpoint_<frames>.pt
+  experiment.restore_file=CKPT    resume RUN/checkpoints/checkpoint_<frames>.pt; iterations
+                                  logged after CKPT are dropped and trained again
 
 experiment presets:
   paper   BenchMARL defaults, 3M frames (hours on a CPU)

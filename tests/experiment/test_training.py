@@ -149,3 +149,39 @@ def test_restore_resumes_from_checkpoint(tmp_path):
     assert resumed.total_frames == 400
     iterations, _ = read_scalar(first.folder_name, "collection_reward_episode_reward_mean")
     assert iterations.tolist() == [0, 1]
+
+
+def test_restore_from_an_earlier_checkpoint_logs_each_iteration_once(tmp_path):
+    # 3 iterations with checkpoints at 200 and 400 frames, then a restart from 400 frames:
+    # iteration 2 was logged, is trained again, and must appear once in csv and json.
+    first = train(
+        [
+            "algorithm=mappo",
+            "task=vmas/balance",
+            "experiment=smoke",
+            "experiment.max_n_iters=3",
+            "experiment.checkpoint_interval=200",
+            "experiment.checkpoint_at_end=false",
+            f"experiment.save_folder={tmp_path}",
+        ]
+    )
+    folder = first.folder_name
+    assert read_scalar(folder, "counters_iter")[0].tolist() == [0, 1, 2]
+    train(
+        [
+            "algorithm=mappo",
+            "task=vmas/balance",
+            f"experiment.restore_file={folder / 'checkpoints' / 'checkpoint_400.pt'}",
+            "experiment.max_n_iters=4",
+        ]
+    )
+    assert read_scalar(folder, "counters_iter")[0].tolist() == [0, 1, 2, 3]
+    _, total = read_scalar(folder, "counters_total_frames")
+    assert total.tolist() == [200, 400, 600, 800]
+    data = json.loads((folder / f"{folder.name}.json").read_text())
+    (run_data,) = data["vmas"]["balance"]["c-mappo"].values()
+    steps = sorted(v["step_count"] for k, v in run_data.items() if k.startswith("step_"))
+    assert steps == [200, 400, 600, 800]  # evaluations before the checkpoint are kept
+    best = max(max(v["return"]) for k, v in run_data.items() if k.startswith("step_"))
+    assert run_data["absolute_metrics"]["return"] == [best]
+

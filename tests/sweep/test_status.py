@@ -8,11 +8,11 @@ import time
 import pytest
 
 from collabmarl.errors import CollabError
+from collabmarl.runs import atomic_write_json
 from collabmarl.sweep.grid import GridSpec, expand
 from collabmarl.sweep.status import (
     RunFiles,
     SweepStatus,
-    atomic_write_json,
     format_table,
     read_json,
 )

@@ -20,6 +20,12 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.collab import CollabExperiment, load_run
+from collabmarl.experiment.resume import (
+    checkpoint_counters,
+    read_json_history,
+    restore_json_history,
+    truncate_scalars,
+)
 from collabmarl.experiment.task import make_task
 from collabmarl.labeling import CoalitionConfig
 
@@ -78,11 +84,7 @@ def build_experiment(spec: TrainSpec) -> CollabExperiment:
     set_threads(cfg.threads)
     restore_file = cfg.experiment.restore_file
     if restore_file is not None:
-        # The run's own config comes from its config.pkl; experiment.* overrides patch it.
-        keys = [o.split("=", 1)[0] for o in spec.overrides if o.startswith("experiment.")]
-        names = [k.removeprefix("experiment.") for k in keys]
-        patch = {k: cfg.experiment[k] for k in names if k != "restore_file"}
-        return load_run(restore_file, patch=patch)
+        return _restore(restore_file, spec)
 
     coalition = coalition_config(cfg)
     task_cfg = OmegaConf.to_container(cfg.task, resolve=True)
@@ -108,6 +110,27 @@ def build_experiment(spec: TrainSpec) -> CollabExperiment:
         config=experiment_config,
     )
     OmegaConf.save(cfg, Path(experiment.folder_name) / "collab_config.yaml")
+    return experiment
+
+
+def _restore(restore_file: str, spec: TrainSpec) -> CollabExperiment:
+    """Rebuild the run of ``restore_file`` to go on training it.
+
+    The run's own config comes from its ``config.pkl``; ``experiment.*`` overrides patch it.
+    Its csv rows after the checkpoint are dropped and its marl-eval json evaluations up to the
+    checkpoint are kept (see :mod:`collabmarl.experiment.resume`), so that the resumed run logs
+    every iteration once.
+    """
+    keys = [o.split("=", 1)[0] for o in spec.overrides if o.startswith("experiment.")]
+    names = [k.removeprefix("experiment.") for k in keys]
+    patch = {k: spec.cfg.experiment[k] for k in names if k != "restore_file"}
+    experiment = load_run(restore_file, patch=patch)  # checks the paths before anything
+    counters = checkpoint_counters(restore_file)
+    run_folder = Path(experiment.folder_name)
+    truncate_scalars(run_folder, counters["n_iters_performed"])
+    history = read_json_history(run_folder)
+    if history is not None:
+        restore_json_history(experiment, history)
     return experiment
 
 

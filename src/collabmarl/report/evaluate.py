@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -18,6 +16,7 @@ from typing import Any
 import torch
 
 from collabmarl.errors import CollabError
+from collabmarl.runs import atomic_write_json
 
 __all__ = [
     "EVAL_FILE",
@@ -110,7 +109,7 @@ def evaluate_run(
         "mean_return": sum(returns) / len(returns),
         "wall_time_s": round(time.perf_counter() - start, 3),
     }
-    _write_atomic(target, result)
+    atomic_write_json(target, result)
     return result, True
 
 
@@ -183,10 +182,3 @@ def rollout_returns(
         per_group[group] = (per_step * alive).sum(-1)
     total = torch.stack(list(per_group.values())).mean(0)
     return total, per_group, alive.sum(-1)
-
-
-def _write_atomic(path: Path, data: dict[str, Any]) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".collab_eval.", suffix=".tmp")
-    with os.fdopen(fd, "w") as f:
-        json.dump(data, f, indent=2)
-    os.replace(tmp, path)

@@ -18,9 +18,10 @@ from typing import IO, Any
 import yaml
 
 from collabmarl.errors import CollabError
+from collabmarl.runs import atomic_write_json
 from collabmarl.sweep.executors import Executor
 from collabmarl.sweep.grid import GridSpec, RunSpec, expand
-from collabmarl.sweep.status import RunFiles, SweepStatus, atomic_write_json
+from collabmarl.sweep.status import RunFiles, SweepStatus
 from collabmarl.sweep.worker import Job
 
 __all__ = ["run_sweep", "frame_budgets", "select_runs"]

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import time
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field, fields
@@ -28,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from collabmarl.errors import CollabError
+from collabmarl.runs import atomic_write_json
 from collabmarl.sweep.grid import RunSpec
 
 __all__ = [
@@ -35,26 +35,11 @@ __all__ = [
     "RunStatus",
     "SweepStatus",
     "RunFiles",
-    "atomic_write_json",
     "read_json",
     "format_table",
 ]
 
 STATES = ("pending", "running", "done", "failed")
-
-
-def atomic_write_json(path: str | Path, data: Any) -> None:
-    """Write JSON to ``path`` through a temporary file and :func:`os.replace`."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def read_json(path: str | Path) -> Any:

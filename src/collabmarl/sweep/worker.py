@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import json
 import logging
 import os
 import shutil
@@ -22,13 +21,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import torch
 from benchmarl.experiment.callback import Callback
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import build_experiment, compose_config
+from collabmarl.experiment.resume import checkpoint_counters
+from collabmarl.runs import atomic_write_json
 from collabmarl.sweep.grid import RunSpec
-from collabmarl.sweep.status import RunFiles, atomic_write_json
+from collabmarl.sweep.status import RunFiles
 
 __all__ = ["Job", "execute_run", "resume_point"]
 
@@ -97,25 +97,17 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
     )
     for checkpoint in checkpoints:
         try:
-            state = torch.load(checkpoint, map_location="cpu", weights_only=False)["state"]
-        except Exception:
+            return checkpoint, checkpoint_counters(checkpoint)
+        except CollabError:
             continue
-        return checkpoint, {
-            "total_frames": int(state["total_frames"]),
-            "n_iters_performed": int(state["n_iters_performed"]),
-        }
     return None
 
 
 def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> dict[str, Any]:
     overrides = run.train_overrides(files.folder)
     resume = resume_point(files.folder)
-    history = None
     if resume is not None:
-        checkpoint, state = resume
-        _truncate_scalars(checkpoint.parent.parent, state["n_iters_performed"])
-        history = _read_json_history(checkpoint.parent.parent)
-        overrides.append(f"experiment.restore_file={checkpoint}")
+        overrides.append(f"experiment.restore_file={resume[0]}")
     files.append_attempt(
         {
             "session": job.session,
@@ -127,8 +119,6 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> dict[str, A
         }
     )
     experiment = build_experiment(compose_config(overrides))
-    if history is not None:
-        _restore_json_history(experiment, history)
     max_frames = experiment.config.get_max_n_frames(experiment.on_policy)
     progress = _Progress(files.progress, max_frames)
     progress.experiment = experiment
@@ -169,56 +159,6 @@ class _Progress(Callback):  # type: ignore[misc]
                 "time": time.time(),
             },
         )
-
-
-def _truncate_scalars(run_folder: Path, n_iters: int) -> None:
-    """Drop csv rows of iterations after the checkpoint: they are trained again on resume, and
-    BenchMARL's csv logger appends, so they would otherwise appear twice."""
-    for csv in (run_folder / run_folder.name / "scalars").glob("*.csv"):
-        lines = csv.read_text().splitlines()
-        kept = [line for line in lines if line and int(float(line.split(",", 1)[0])) < n_iters]
-        if len(kept) != len(lines):
-            tmp = csv.with_suffix(".csv.tmp")
-            tmp.write_text("".join(line + "\n" for line in kept))
-            os.replace(tmp, csv)
-
-
-def _read_json_history(run_folder: Path) -> dict[str, Any] | None:
-    path = run_folder / f"{run_folder.name}.json"
-    if not path.is_file():
-        return None
-    data = json.loads(path.read_text())
-    run_data = data
-    for _ in range(4):  # environment / task / algorithm / seed_N
-        if not isinstance(run_data, dict) or len(run_data) != 1:
-            return None
-        run_data = next(iter(run_data.values()))
-    return run_data
-
-
-def _restore_json_history(experiment: Any, history: dict[str, Any]) -> None:
-    """Put the evaluations before the checkpoint back into BenchMARL's marl-eval json.
-
-    BenchMARL's JsonWriter starts empty on restore and rewrites the whole file at the next
-    evaluation, which would drop every evaluation before the checkpoint.
-    """
-    writer = getattr(experiment.logger, "json_writer", None)
-    if writer is None:
-        return
-    frames = experiment.total_frames
-    steps = {
-        k: v
-        for k, v in history.items()
-        if k.startswith("step_") and isinstance(v, dict) and v.get("step_count", 0) <= frames
-    }
-    writer.run_data.update(steps)
-    best: dict[str, list[float]] = {}
-    for values in steps.values():
-        for metric, items in values.items():
-            if metric != "step_count" and isinstance(items, list) and items:
-                best[metric] = [max([max(items), *best.get(metric, [])])]
-    writer.run_data["absolute_metrics"] = best
-    atomic_write_json(writer.path, writer.data)
 
 
 @contextlib.contextmanager

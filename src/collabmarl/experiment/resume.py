@@ -1,0 +1,103 @@
+"""Resuming a BenchMARL run from a checkpoint without losing or doubling its logged history.
+
+BenchMARL's restore (``experiment.restore_file=``) brings back the model, the optimisers and the
+counters, but not the run's logs as they were at the checkpoint:
+
+- the csv logger appends, so the iterations trained after the checkpoint, which are trained
+  again, would appear twice (:func:`truncate_scalars` drops them first);
+- the marl-eval json writer starts empty and rewrites the whole file at the next evaluation,
+  which would drop every evaluation before the checkpoint (:func:`read_json_history` and
+  :func:`restore_json_history` put them back).
+
+``collab train experiment.restore_file=`` and the sweep worker both go through
+:func:`~collabmarl.experiment.build.build_experiment`, which applies these repairs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from collabmarl.errors import CollabError
+from collabmarl.runs import atomic_write_json
+
+__all__ = [
+    "checkpoint_counters",
+    "truncate_scalars",
+    "read_json_history",
+    "restore_json_history",
+]
+
+
+def checkpoint_counters(checkpoint: str | Path) -> dict[str, int]:
+    """``total_frames`` and ``n_iters_performed`` saved in a BenchMARL checkpoint.
+
+    Raises:
+        CollabError: if the file does not load (e.g. its writer was killed mid-write).
+    """
+    try:
+        state = torch.load(checkpoint, map_location="cpu", weights_only=False)["state"]
+    except Exception as err:
+        raise CollabError(
+            f"checkpoint {checkpoint} does not load ({type(err).__name__}: {err}); restore "
+            "from an earlier checkpoint_<frames>.pt of the same run."
+        ) from err
+    return {
+        "total_frames": int(state["total_frames"]),
+        "n_iters_performed": int(state["n_iters_performed"]),
+    }
+
+
+def truncate_scalars(run_folder: str | Path, n_iters: int) -> None:
+    """Drop the csv rows of iterations ``>= n_iters``: a run resumed from a checkpoint taken
+    after ``n_iters`` iterations logs them again."""
+    run_folder = Path(run_folder)
+    for csv in (run_folder / run_folder.name / "scalars").glob("*.csv"):
+        lines = csv.read_text().splitlines()
+        kept = [line for line in lines if line and int(float(line.split(",", 1)[0])) < n_iters]
+        if len(kept) != len(lines):
+            tmp = csv.with_suffix(".csv.tmp")
+            tmp.write_text("".join(line + "\n" for line in kept))
+            os.replace(tmp, csv)
+
+
+def read_json_history(run_folder: str | Path) -> dict[str, Any] | None:
+    """The one seed's entry of the run's marl-eval json
+    (``environment / task / algorithm / seed_N``), or None if there is none."""
+    run_folder = Path(run_folder)
+    path = run_folder / f"{run_folder.name}.json"
+    if not path.is_file():
+        return None
+    run_data = json.loads(path.read_text())
+    for _ in range(4):
+        if not isinstance(run_data, dict) or len(run_data) != 1:
+            return None
+        run_data = next(iter(run_data.values()))
+    return run_data if isinstance(run_data, dict) else None
+
+
+def restore_json_history(experiment: Any, history: dict[str, Any]) -> None:
+    """Put the evaluations up to the restored ``total_frames`` back into the experiment's
+    marl-eval json writer, recompute ``absolute_metrics`` (the best of each metric) over them,
+    and write the file."""
+    writer = getattr(experiment.logger, "json_writer", None)
+    if writer is None:
+        return
+    frames = experiment.total_frames
+    steps = {
+        k: v
+        for k, v in history.items()
+        if k.startswith("step_") and isinstance(v, dict) and v.get("step_count", 0) <= frames
+    }
+    writer.run_data.update(steps)
+    best: dict[str, list[float]] = {}
+    for values in steps.values():
+        for metric, items in values.items():
+            if metric != "step_count" and isinstance(items, list) and items:
+                best[metric] = [max([max(items), *best.get(metric, [])])]
+    writer.run_data["absolute_metrics"] = best
+    atomic_write_json(writer.path, writer.data)
