@@ -184,4 +184,3 @@ def test_restore_from_an_earlier_checkpoint_logs_each_iteration_once(tmp_path):
     assert steps == [200, 400, 600, 800]  # evaluations before the checkpoint are kept
     best = max(max(v["return"]) for k, v in run_data.items() if k.startswith("step_"))
     assert run_data["absolute_metrics"]["return"] == [best]
-
