@@ -220,11 +220,7 @@ def _enumerate_kernel(
                 if total < best - 1e-12 * (1.0 + abs(total)):
                     best = total
                     best_parent[:] = parent
-                _undo(level, n, parent, mask, kind, saved)
-                if kind[level] == 1:
-                    ni -= 1
-                    if parent[saved[level]] == -1:
-                        root = saved[level]
+                ni, root = _undo(level, n, parent, mask, kind, saved, ni, root)
                 opt[level] += 1
             else:
                 level += 1
@@ -234,19 +230,23 @@ def _enumerate_kernel(
             if level == 1:
                 break
             level -= 1
-            _undo(level, n, parent, mask, kind, saved)
-            if kind[level] == 1:
-                ni -= 1
-                if parent[saved[level]] == -1:
-                    root = saved[level]
+            ni, root = _undo(level, n, parent, mask, kind, saved, ni, root)
             opt[level] += 1
     return best, count, best_parent
 
 
 @njit(cache=True)
 def _undo(
-    level: int, n: int, parent: np.ndarray, mask: np.ndarray, kind: np.ndarray, saved: np.ndarray
-) -> None:  # pragma: no cover
+    level: int,
+    n: int,
+    parent: np.ndarray,
+    mask: np.ndarray,
+    kind: np.ndarray,
+    saved: np.ndarray,
+    ni: int,
+    root: int,
+) -> tuple[int, int]:  # pragma: no cover
+    """Take agent ``level`` out again; returns the internal-node count and the root after."""
     bit = 1 << level
     if kind[level] == 0:
         a = parent[level]
@@ -263,4 +263,8 @@ def _undo(
         while a >= 0:
             mask[a] &= ~bit
             a = parent[a]
+        ni -= 1
+        if p == -1:
+            root = x
     parent[level] = -2
+    return ni, root
