@@ -9,7 +9,7 @@ from collabmarl.errors import CollabError
 from collabmarl.render.cli import build_parser, main, render
 from collabmarl.render.episodes import RenderConfig, random_source, run_source
 from collabmarl.render.output import render_sources
-from collabmarl.render.video import read_video
+from collabmarl.video import read_video
 
 
 def test_compare_writes_one_video_and_one_titled_still(balance_runs, tmp_path):

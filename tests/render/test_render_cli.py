@@ -11,7 +11,7 @@ from collabmarl.cli import main as collab_main
 from collabmarl.errors import CollabError
 from collabmarl.render.cli import build_parser, main, render
 from collabmarl.render.draw import HALO_PALETTE
-from collabmarl.render.video import read_video
+from collabmarl.video import read_video
 
 
 def near(image: np.ndarray, rgb01, tol: float = 30.0) -> int:

@@ -6,7 +6,7 @@ import torch
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import train
 from collabmarl.experiment.collab import _PyAVVideo
-from collabmarl.render.video import read_video
+from collabmarl.video import read_video
 
 
 def test_smoke_run_with_render_writes_a_playable_mp4(tmp_path):

@@ -13,6 +13,7 @@ from torchrl.record.loggers.wandb import WandbLogger
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.task import CollabVmasTask
+from collabmarl.video import write_mp4
 
 __all__ = ["CollabExperiment", "FootballGoals", "load_run"]
 
@@ -74,8 +75,6 @@ class _PyAVVideo:
         self.counter = 0
 
     def __call__(self, name: str, video: torch.Tensor, step: int | None = None, **kwargs: Any):
-        from collabmarl.render.video import write_mp4  # a leaf module: numpy, av and Pillow
-
         if video.dim() != 5 or video.shape[2] not in (1, 3):
             raise CollabError(f"video of shape {tuple(video.shape)} is not [N, T, C, H, W]")
         if step is None:

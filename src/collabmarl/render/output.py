@@ -19,7 +19,7 @@ from collabmarl.entropy.trajectory import save_trajectory
 from collabmarl.errors import CollabError
 from collabmarl.render import draw
 from collabmarl.render.episodes import PolicySource, RenderConfig, Rendered, render_episodes
-from collabmarl.render.video import write_gif, write_mp4
+from collabmarl.video import write_gif, write_mp4
 
 __all__ = ["render_sources", "write_single", "write_compare"]
 

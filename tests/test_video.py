@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from collabmarl.errors import CollabError
-from collabmarl.render.video import as_frames, count_frames, read_video, write_gif, write_mp4
+from collabmarl.video import as_frames, count_frames, read_video, write_gif, write_mp4
 
 
 def _frames(t=5, h=31, w=47):
