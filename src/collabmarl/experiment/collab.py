@@ -13,6 +13,7 @@ from torchrl.record.loggers.wandb import WandbLogger
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.task import CollabVmasTask
+from collabmarl.scenarios.football import batch_goals, goals_per_episode
 from collabmarl.video import write_mp4
 
 __all__ = ["CollabExperiment", "FootballGoals", "load_run"]
@@ -88,21 +89,39 @@ class _PyAVVideo:
 
 
 class FootballGoals(Callback):
-    """Goals scored and conceded per evaluation episode on VMAS football, beside the return.
+    """Goals scored and conceded on VMAS football, in training and in evaluation.
 
     The shaped return of football is mostly dense shaping, so it can rise while the team never
-    scores. Logged as ``eval_<group>_goals_scored_{min,mean,max}`` (and ``conceded``) in the
-    scalars, and as ``goals_scored`` / ``goals_conceded`` (one value per episode) in the
-    marl-eval json, at the same step as ``return``.
+    scores. Logged in the scalars as
+
+    - ``collection_<group>_goals_scored_per_episode`` (and ``conceded``) every iteration: goals
+      over the episodes that ended in the collected batch, skipped when none ended;
+    - ``eval_<group>_goals_scored_{min,mean,max}`` (and ``conceded``) at each evaluation;
+
+    and in the marl-eval json as ``goals_scored`` / ``goals_conceded`` (one value per
+    evaluation episode) at the same step as ``return``.
     """
 
-    def on_evaluation_end(self, rollouts: list[Any]) -> None:
-        from collabmarl.scenarios.football import goals_per_episode
+    @property
+    def group(self) -> str:
+        groups = list(self.experiment.group_map)
+        return next((g for g in groups if g.startswith("agent_blue")), groups[0])
 
+    def on_batch_collected(self, batch: Any) -> None:
+        group = self.group
+        scored, conceded, episodes = batch_goals(batch, group=group)
+        if episodes:
+            self.experiment.logger.log(
+                {
+                    f"collection/{group}/goals_scored_per_episode": scored / episodes,
+                    f"collection/{group}/goals_conceded_per_episode": conceded / episodes,
+                },
+                step=self.experiment.n_iters_performed,
+            )
+
+    def on_evaluation_end(self, rollouts: list[Any]) -> None:
         experiment = self.experiment
-        (group,) = [g for g in experiment.group_map if g.startswith("agent_blue")] or [
-            next(iter(experiment.group_map))
-        ]
+        group = self.group
         scored, conceded = goals_per_episode(rollouts, group=group)
         to_log: dict[str, float] = {}
         for name, values in (("goals_scored", scored), ("goals_conceded", conceded)):

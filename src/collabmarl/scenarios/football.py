@@ -15,7 +15,7 @@ import torch
 
 from collabmarl.errors import CollabError
 
-__all__ = ["goals", "goals_per_episode"]
+__all__ = ["goals", "goals_per_episode", "batch_goals"]
 
 
 def goals(sparse_reward: torch.Tensor) -> tuple[int, int]:
@@ -49,3 +49,22 @@ def goals_per_episode(
         scored.append(s)
         conceded.append(c)
     return torch.tensor(scored, dtype=torch.float), torch.tensor(conceded, dtype=torch.float)
+
+
+def batch_goals(batch: Any, group: str = "agent_blue") -> tuple[int, int, int]:
+    """Goals scored and conceded by ``group``, and episodes ended, in a collected batch of any
+    batch shape (BenchMARL's ``[n_envs, T]`` for VMAS).
+
+    An episode ends at its first goal or at ``max_steps``, and ``sparse_reward`` is non-zero
+    only on a goal's step, so ``scored / episodes`` is the fraction of the batch's finished
+    episodes that the team won; an episode that began in an earlier batch counts in the batch
+    where it ends.
+    """
+    key = ("next", group, "info", "sparse_reward")
+    if key not in batch.keys(include_nested=True):
+        raise CollabError(f"batch has no {key}; goals need VMAS football's info (group {group!r})")
+    sparse = batch.get(key)
+    sparse = sparse.reshape(*batch.batch_size, -1)[..., 0]  # every agent of a team gets the same
+    scored, conceded = goals(sparse)
+    episodes = int(batch.get(("next", "done")).sum())
+    return scored, conceded, episodes
