@@ -15,6 +15,7 @@ from rliable import metrics as rmetrics
 
 from collabmarl.cli import main
 from collabmarl.errors import CollabError
+from collabmarl.report import figures
 from collabmarl.report.loading import load_results
 from collabmarl.report.metrics import key_seed
 from collabmarl.report.normalise import minmax_bounds
@@ -93,6 +94,14 @@ def test_report_numbers_equal_rliable_on_the_same_scores(report, fake_root):
             assert cell[name]["ci_low"] == pytest.approx(ci["c-mappo"][0, i])
             assert cell[name]["ci_high"] == pytest.approx(ci["c-mappo"][1, i])
         assert cell["n_runs"] == 3 and cell["seeds"] == list(SEEDS)
+        profile = m["performance_profiles"][task]["c-mappo"]
+        taus = np.array(profile["tau"])
+        np.random.seed(key_seed(3, "c-mappo"))
+        fraction, cis = rly.create_performance_profile({"c-mappo": scores}, taus, reps=REPS)
+        np.testing.assert_allclose(profile["fraction"], fraction["c-mappo"])
+        np.testing.assert_allclose(profile["ci_low"], cis["c-mappo"][0])
+        np.testing.assert_allclose(profile["ci_high"], cis["c-mappo"][1])
+    assert set(m["performance_profiles"]) == {*TASKS, "COMBINED"}
     combined = m["metrics"]["COMBINED"]["mappo"]
     assert combined["n_runs"] == len(SEEDS) * len(TASKS)
     assert 0 <= combined["iqm"]["ci_low"] <= combined["iqm"]["point"] <= combined["iqm"]["ci_high"]
@@ -118,6 +127,12 @@ def test_report_writes_every_table_figure_and_page(report):
         "c-mappo > mappo", "a-mappo > mappo", "ca-mappo > mappo"
     }  # fmt: skip
     assert len(data["sample_efficiency"]["COMBINED"]["mappo"]["frames"]) == 5
+
+
+def test_figures_drawn_twice_are_the_same_bytes(report, tmp_path):
+    again = figures.write_all(report.metrics, report.results, tmp_path)
+    for path in again:
+        assert path.read_bytes() == (report.out / "figures" / path.name).read_bytes(), path.name
 
 
 def test_table1_bolds_the_best_and_underlines_the_second(report):

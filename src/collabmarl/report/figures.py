@@ -68,9 +68,9 @@ def write_all(metrics: dict[str, Any], results: Results, folder: Path) -> list[P
             ("performance_profile", performance_profile(metrics)),
             ("probability_of_improvement", probability_of_improvement(metrics)),
         ):
-            for suffix in (".png", ".pdf"):
-                path = folder / f"{name}{suffix}"
-                fig.savefig(path)
+            for suffix, metadata in ((".png", {}), (".pdf", {"CreationDate": None})):
+                path = folder / f"{name}{suffix}"  # no date in the PDF: same runs, same bytes
+                fig.savefig(path, metadata=metadata)
                 files.append(path)
             plt.close(fig)
     return files
@@ -174,26 +174,36 @@ def iteration_time(metrics: dict[str, Any]) -> Figure:
 
 
 def performance_profile(metrics: dict[str, Any]) -> Figure:
-    """Run-score distributions over all tasks: fraction of runs above each normalised score."""
+    """Run-score distributions per task and over all tasks: the fraction of runs whose
+    normalised score exceeds each tau, with CI bands."""
     profiles = metrics["performance_profiles"]
-    if not profiles:
-        return _empty("no performance profile: no algorithm has runs on every task")
+    panels = [t for t in [*metrics["tasks"], "COMBINED"] if profiles.get(t)]
+    if not panels:
+        return _empty("no performance profile: no run has a score")
     colour = colours(metrics["algorithms"])
-    fig, ax = plt.subplots(figsize=(COLUMN, 2.4))
-    for algorithm in metrics["algorithms"]:
-        p = profiles.get(algorithm)
-        if p is None:
-            continue
-        ax.plot(p["tau"], p["fraction"], color=colour[algorithm], lw=1.3, label=algorithm,
-                drawstyle="steps-post")  # fmt: skip
-        ax.fill_between(p["tau"], p["ci_low"], p["ci_high"], color=colour[algorithm], alpha=0.2,
-                        step="post")  # fmt: skip
-    ax.set_xlabel(r"normalised score $\tau$")
-    ax.set_ylabel(r"fraction of runs with score $> \tau$")
-    ax.set_ylim(-0.02, 1.02)
-    ax.set_title("Performance profile, all tasks")
-    ax.legend(loc="best", frameon=False)
-    fig.tight_layout()
+    fig, axes = _grid(len(panels), width=PAGE, height=2.2)
+    handles: dict[str, Any] = {}
+    for ax, where in zip(axes, panels, strict=True):
+        for algorithm in metrics["algorithms"]:
+            p = profiles[where].get(algorithm)
+            if p is None:
+                continue
+            (handles[algorithm],) = ax.plot(
+                p["tau"], p["fraction"], color=colour[algorithm], lw=1.3, drawstyle="steps-post"
+            )
+            ax.fill_between(p["tau"], p["ci_low"], p["ci_high"], color=colour[algorithm],
+                            alpha=0.2, step="post")  # fmt: skip
+        ax.set_xlabel(r"normalised score $\tau$")
+        ax.set_ylabel(r"fraction of runs $> \tau$")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title("all tasks" if where == "COMBINED" else where)
+    if len(panels) == 1:
+        axes[0].legend(list(handles.values()), list(handles), loc="best", frameon=False)
+        fig.tight_layout()
+    else:
+        fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))  # 0.3 in for the legend
+        fig.legend(list(handles.values()), list(handles), loc="upper center", frameon=False,
+                   ncol=min(len(handles), 6))  # fmt: skip
     return fig
 
 

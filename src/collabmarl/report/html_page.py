@@ -17,7 +17,7 @@ __all__ = ["write"]
 FIGURES = (
     ("fig4_sample_efficiency", "Figure 4: sample efficiency, IQM of normalised return"),
     ("fig6_iteration_time", "Figure 6: seconds per training iteration, by phase"),
-    ("performance_profile", "Performance profile over all tasks"),
+    ("performance_profile", "Performance profiles, per task and over all tasks"),
     ("probability_of_improvement", "Probability of improvement of each variant on its baseline"),
 )
 

@@ -126,7 +126,7 @@ def compute(
     combined = _combined_scores(runs, tasks, algorithms, notes)
     pairs = _pairs(runs, tasks, algorithms, combined)
     per_task = runs.groupby("task")["algorithm"].nunique().sum()
-    n_jobs = 4 * per_task + 3 * len(combined) + sum(len(p) for p in pairs.values())
+    n_jobs = 5 * per_task + 3 * len(combined) + sum(len(p) for p in pairs.values())
     bar = tqdm(total=int(n_jobs), desc="bootstrap", disable=not progress, file=sys.stderr)
     settings: dict[str, Any] = {"reps": reps, "seed": seed, "confidence": confidence}
 
@@ -170,14 +170,23 @@ def compute(
             improvement.setdefault(where, {})[key] = poi.as_dict()
             table[where][variant][f"probability_of_improvement_vs_{baseline}"] = poi.as_dict()
     curve = _curves(curves, runs, tasks, algorithms, notes, settings, tick)
-    scores = np.concatenate([m.ravel() for m, _ in combined.values()] or [np.zeros(1)])
+    profile_scores = {
+        task: {a: c["score"].to_numpy()[:, None] for a, c in cells.groupby("algorithm")}
+        for task, cells in runs.groupby("task")
+    }
+    profile_scores[COMBINED] = {a: m for a, (m, _) in combined.items()}
+    scores = runs["score"].to_numpy(dtype=float)
     taus = np.linspace(min(0.0, float(scores.min())), max(1.0, float(scores.max())), 101)
     profiles = {
-        a: {"tau": taus.tolist(), "fraction": p.tolist(), "ci_low": lo.tolist(),
-            "ci_high": hi.tolist()}
-        for a, (p, lo, hi) in performance_profiles(
-            {a: m for a, (m, _) in combined.items()}, taus, **settings, tick=tick
-        ).items()
+        where: {
+            a: {"tau": taus.tolist(), "fraction": p.tolist(), "ci_low": lo.tolist(),
+                "ci_high": hi.tolist()}
+            for a, (p, lo, hi) in performance_profiles(
+                by_algorithm, taus, **settings, tick=tick
+            ).items()
+        }
+        for where, by_algorithm in profile_scores.items()
+        if by_algorithm
     }  # fmt: skip
     bar.close()
     return {
