@@ -36,7 +36,7 @@ def random_policy_return(task: str = "balance", n_envs: int = 60, seed: int = 0)
     for _ in range(env.max_steps or 100):
         actions = [
             (torch.rand(n_envs, env.get_agent_action_size(a), generator=generator) * 2 - 1)
-            * a.u_range
+            * a.action.u_range_tensor
             for a in env.agents
         ]
         _, rewards, dones, _ = env.step(actions)

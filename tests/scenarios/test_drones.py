@@ -29,7 +29,7 @@ def test_state_is_3d_and_starts_in_the_air():
     assert len(obs) == 4 and obs[0].shape == (3, 12 + 3 * 2 + 3 * 3)
     pos = s.positions_3d()
     assert pos.shape == (3, 4, 3) and s.targets_3d().shape == (3, 2, 3)
-    assert ((pos[..., 2] >= 0.2) & (pos[..., 2] <= 0.4)).all()
+    assert ((pos[..., 2] >= 0.6) & (pos[..., 2] <= 1.0)).all()
     assert ((s.targets_3d()[..., 2] >= 0.8) & (s.targets_3d()[..., 2] <= 1.6)).all()
 
 
@@ -71,11 +71,66 @@ def test_yaml_twin_matches_the_scenario_defaults():
     assert config["n_agents"] == s.n_agents and config["n_targets"] == s.n_targets
     assert config["arena"] == s.arena_half and config["ceiling"] == s.ceiling
     assert config["shaping"] == s.shaping and config["crash_penalty"] == s.crash_penalty
-    assert config["thrust_range"] == env_u(s)[0] and config["torque_range"] == env_u(s)[1]
+    assert config["control"] == s.control == "attitude"
+    assert (config["max_climb"], config["max_tilt"], config["max_yaw_rate"]) == (
+        s.max_climb, s.max_tilt, s.max_yaw_rate
+    )  # fmt: skip
+    motor = _env(1, control="motor").scenario.world.agents[0].u_range
+    assert config["thrust_range"] == motor[0] and config["torque_range"] == motor[1]
 
 
-def env_u(s):
-    return s.world.agents[0].u_range[0], s.world.agents[0].u_range[1]
+def _fly(env, actions, steps):
+    """Step ``env`` with the same actions; returns the drone states after each step."""
+    states = []
+    for _ in range(steps):
+        env.step(actions)
+        states.append(torch.stack([a.dynamics.drone_state.clone() for a in env.agents], 1))
+    return torch.stack(states)  # [steps, envs, agents, 12]
+
+
+def test_attitude_mode_hovers_on_zero_and_holds_commanded_angles():
+    env = _env()
+    env.reset()
+    z0 = env.scenario.positions_3d()[..., 2].clone()
+    still = _fly(env, [torch.zeros(3, 4) for _ in env.agents], 50)
+    torch.testing.assert_close(still[-1, ..., 11], z0)  # zero action: hover in place
+    assert still[..., :6].abs().max() < 1e-6
+    env.reset()
+    # roll +1 (15 degrees), pitch -0.5 (-7.5 degrees), climb at 0.5 * max_climb
+    states = _fly(env, [torch.tensor([[0.5, 1.0, -0.5, 0.0]]).expand(3, 4) for _ in env.agents], 20)
+    tilt = torch.tensor([15.0, -7.5]) * torch.pi / 180
+    torch.testing.assert_close(states[-1, ..., :2], tilt.expand(3, 4, 2), atol=0.01, rtol=0)
+    assert states[..., :2].abs().max() < 30 * torch.pi / 180  # never past the crash angle
+    assert (states[-1, ..., 8] - 0.25).abs().max() < 0.02  # climb rate reached
+
+
+def test_attitude_mode_survives_exploration_that_motor_mode_crashes():
+    lengths = {}
+    for control in ("attitude", "motor"):
+        env = _env(200, control=control)
+        env.reset()
+        g = torch.Generator().manual_seed(0)
+        alive, length = torch.ones(200, dtype=torch.bool), torch.zeros(200)
+        for _ in range(100):
+            noise = [(torch.randn(200, 4, generator=g) * 0.3).clamp(-1, 1) * a.action.u_range_tensor
+                     for a in env.agents]  # fmt: skip
+            _, _, dones, _ = env.step(noise)
+            length += alive
+            alive &= ~dones
+        lengths[control] = length.mean().item()
+    assert lengths["motor"] < 50 < 90 < lengths["attitude"]
+
+
+def test_leaving_the_flight_volume_ends_the_episode_and_bad_control_is_refused():
+    env = _env()
+    env.reset()
+    env.agents[2].dynamics.drone_state[1, 11] = env.scenario.ceiling + 0.1
+    _, rews, dones, _ = env.step([torch.zeros(3, 4) for _ in env.agents])
+    assert dones.tolist() == [False, True, False] and rews[0][1] < -9
+    with pytest.raises(ValueError, match="control='rate' is unknown"):
+        _env(1, control="rate")
+    with pytest.raises(ValueError, match="max_tilt=45.0"):
+        _env(1, max_tilt=45.0)
 
 
 @pytest.mark.parametrize(

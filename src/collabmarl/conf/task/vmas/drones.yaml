@@ -7,5 +7,11 @@ arena: 1.0
 ceiling: 2.0
 shaping: 10.0
 crash_penalty: 10.0
-thrust_range: 2.0
-torque_range: 0.002
+# attitude: actions command climb rate, roll, pitch and yaw rate through an inner loop;
+# motor: raw thrust offset and body torques (random actions crash within ~20 steps).
+control: attitude
+max_climb: 0.5      # m/s, attitude mode
+max_tilt: 15.0      # degrees, attitude mode
+max_yaw_rate: 1.0   # rad/s, attitude mode
+thrust_range: 2.0   # motor mode
+torque_range: 0.002 # motor mode
