@@ -15,7 +15,8 @@ Control modes (``control=``), as in PyFlyt's flight modes and OmniDrones' contro
   climb rate. A zero action hovers. Under random actions a drone still drifts, but it does not
   flip, so exploration does not end every episode within a few steps.
 - ``motor``: the raw dynamics: a thrust offset from hover (``thrust_range``) and body torques
-  (``torque_range``). Random actions crash every episode within about 20 steps.
+  (``torque_range``). Random actions crash every episode, within 20 to 35 steps on average
+  (``benchmarks/drones_exploration.py``).
 
 How z is represented: VMAS's physics is 2D. Drone dynamics turn the commanded attitude into
 x-y forces for VMAS's engine (so collisions and walls still work in the plane), and integrate

@@ -8,7 +8,7 @@ ceiling: 2.0
 shaping: 10.0
 crash_penalty: 10.0
 # attitude: actions command climb rate, roll, pitch and yaw rate through an inner loop;
-# motor: raw thrust offset and body torques (random actions crash within ~20 steps).
+# motor: raw thrust offset and body torques (random actions crash within 20-35 steps).
 control: attitude
 max_climb: 0.5      # m/s, attitude mode
 max_tilt: 15.0      # degrees, attitude mode
