@@ -1,0 +1,19 @@
+tasks:
+- vmas/discovery
+- vmas/passage
+algorithms:
+- mappo
+variants:
+- coalition: none
+- coalition: c
+seeds:
+- 0
+- 1
+- 2
+experiment: cpu
+overrides: []
+task_overrides: {}
+checkpoint_interval: 30000
+num_cpus: 1
+num_gpus: 0
+name: cpu-discovery-passage
