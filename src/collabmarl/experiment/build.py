@@ -21,7 +21,6 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from collabmarl.errors import CollabError
 from collabmarl.experiment.collab import CollabExperiment, load_run
 from collabmarl.experiment.resume import (
-    checkpoint_counters,
     read_json_history,
     restore_json_history,
     truncate_scalars,
@@ -125,9 +124,8 @@ def _restore(restore_file: str, spec: TrainSpec) -> CollabExperiment:
     names = [k.removeprefix("experiment.") for k in keys]
     patch = {k: spec.cfg.experiment[k] for k in names if k != "restore_file"}
     experiment = load_run(restore_file, patch=patch)  # checks the paths before anything
-    counters = checkpoint_counters(restore_file)
     run_folder = Path(experiment.folder_name)
-    truncate_scalars(run_folder, counters["n_iters_performed"])
+    truncate_scalars(run_folder, experiment.n_iters_performed)  # restored from the checkpoint
     history = read_json_history(run_folder)
     if history is not None:
         restore_json_history(experiment, history)

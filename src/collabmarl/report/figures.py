@@ -87,6 +87,15 @@ def _grid(n: int, *, width: float, height: float) -> tuple[Figure, list[Any]]:
     return fig, flat[:n]
 
 
+def _panels(metrics: dict[str, Any], by_panel: dict[str, Any]) -> list[str]:
+    """The tasks, then ``COMBINED``, that have something to draw in ``by_panel``."""
+    return [t for t in [*metrics["tasks"], "COMBINED"] if by_panel.get(t)]
+
+
+def _title(panel: str) -> str:
+    return "all tasks" if panel == "COMBINED" else panel
+
+
 def _empty(text: str) -> Figure:
     fig, ax = plt.subplots(figsize=(COLUMN, 1.2))
     ax.axis("off")
@@ -97,7 +106,7 @@ def _empty(text: str) -> Figure:
 def sample_efficiency(metrics: dict[str, Any]) -> Figure:
     """Figure 4: IQM normalised return against frames with CI bands, per task and aggregated."""
     curves = metrics["sample_efficiency"]
-    panels = [t for t in [*metrics["tasks"], "COMBINED"] if curves.get(t)]
+    panels = _panels(metrics, curves)
     if not panels:
         return _empty("no learning curves: no evaluation steps shared by the runs")
     colour = colours(metrics["algorithms"])
@@ -121,7 +130,7 @@ def sample_efficiency(metrics: dict[str, Any]) -> Figure:
                                 alpha=0.2)  # fmt: skip
             handles.setdefault(algorithm, line)
         n = "-".join(str(k) for k in sorted({min(counts), max(counts)}))
-        ax.set_title(f"{'all tasks' if panel == 'COMBINED' else panel} (n={n} runs each)")
+        ax.set_title(f"{_title(panel)} (n={n} runs each)")
         ax.set_xlabel("frames")
         ax.set_ylabel("IQM normalised return")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
@@ -177,7 +186,7 @@ def performance_profile(metrics: dict[str, Any]) -> Figure:
     """Run-score distributions per task and over all tasks: the fraction of runs whose
     normalised score exceeds each tau, with CI bands."""
     profiles = metrics["performance_profiles"]
-    panels = [t for t in [*metrics["tasks"], "COMBINED"] if profiles.get(t)]
+    panels = _panels(metrics, profiles)
     if not panels:
         return _empty("no performance profile: no run has a score")
     colour = colours(metrics["algorithms"])
@@ -196,7 +205,7 @@ def performance_profile(metrics: dict[str, Any]) -> Figure:
         ax.set_xlabel(r"normalised score $\tau$")
         ax.set_ylabel(r"fraction of runs $> \tau$")
         ax.set_ylim(-0.02, 1.02)
-        ax.set_title("all tasks" if where == "COMBINED" else where)
+        ax.set_title(_title(where))
     if len(panels) == 1:
         axes[0].legend(list(handles.values()), list(handles), loc="best", frameon=False)
         fig.tight_layout()
@@ -211,8 +220,8 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     """P(variant > baseline) per task and over all tasks, with CIs; 0.5 marks no difference."""
     rows = [
         (where, key, est)
-        for where in [*metrics["tasks"], "COMBINED"]
-        for key, est in metrics["probability_of_improvement"].get(where, {}).items()
+        for where in _panels(metrics, metrics["probability_of_improvement"])
+        for key, est in metrics["probability_of_improvement"][where].items()
     ]
     if not rows:
         return _empty("no probability of improvement: no variant has its baseline in the report")
@@ -224,7 +233,7 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
         ax.plot([est["ci_low"], est["ci_high"]], [y, y], color=c, lw=5, alpha=0.45,
                 solid_capstyle="butt")  # fmt: skip
         ax.plot([est["point"]], [y], "|", color="black", ms=9)
-    labels = [f"P({k}), {'all tasks' if w == 'COMBINED' else w}" for w, k, _ in rows]
+    labels = [f"P({k}), {_title(w)}" for w, k, _ in rows]
     ax.set_yticks(ys, labels)
     ax.axvline(0.5, color="grey", ls="--", lw=0.8)
     ax.set_xlim(-0.02, 1.02)
