@@ -49,6 +49,8 @@ coalition (COLLAB) group:
 
 other:
   threads=N                       torch threads for this run (default 1: runs share cores)
+  --trust-pickles                 restore a run made by plain BenchMARL from its config.pkl
+                                  (a pickle, which can run code: only runs you trust)
 
 example:
   collab train algorithm=mappo task=vmas/balance coalition.layout=contiguous:2 experiment=cpu
@@ -67,8 +69,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(TRAIN_HELP)
                 return 0
             from collabmarl.experiment.build import train
+            from collabmarl.experiment.preemption import PREEMPTED_EXIT_CODE, Preempted
 
-            experiment = train(rest)
+            trust = "--trust-pickles" in rest
+            try:
+                experiment = train([a for a in rest if a != "--trust-pickles"], trust_pickles=trust)
+            except Preempted as stop:
+                print(
+                    f"stopped by SIGTERM at {stop.frames} frames; checkpoint: {stop.checkpoint}\n"
+                    f"resume with: collab train experiment.restore_file={stop.checkpoint}",
+                    file=sys.stderr,
+                )
+                return PREEMPTED_EXIT_CODE
             print(f"run folder: {experiment.folder_name}")
             return 0
         if command == "demo":

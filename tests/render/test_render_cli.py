@@ -104,8 +104,13 @@ def test_missing_and_malformed_run_folders(tmp_path):
         render(_args(str(run), "--out", out))
     (run / "checkpoints").mkdir()
     (run / "checkpoints" / "checkpoint_200.pt").write_bytes(b"")
+    with pytest.raises(CollabError, match="only BenchMARL's config.pkl.*--trust-pickles"):
+        render(_args(str(run), "--out", out))
     (run / "config.pkl").write_bytes(b"garbage")
     with pytest.raises(CollabError, match="config.pkl is unreadable"):
+        render(_args(str(run), "--out", out, "--trust-pickles"))
+    (run / "collab_config.yaml").write_text("experiment: [unclosed\n")
+    with pytest.raises(CollabError, match="collab_config.yaml is not readable YAML"):
         render(_args(str(run), "--out", out))
 
 

@@ -3,6 +3,9 @@
 - ``RUN/config.pkl``: the 8 pickled objects of BenchMARL's ``Experiment._save_config``
   (task, task config, algorithm config, model config, seed, experiment config, critic model
   config, callbacks), built from BenchMARL's own config classes;
+- ``RUN/collab_config.yaml``: the composed config ``collab train`` writes beside it (the
+  experiment settings, the coalition flags and the task and algorithm under ``choices``), which
+  is what the report reads;
 - ``RUN/RUN.json``: marl-eval json, ``env/task/algorithm/seed_N`` with ``step_K`` entries
   (``step_count``, ``return`` and ``agents_return`` lists) and ``absolute_metrics`` = the best
   episode so far, as ``benchmarl.experiment.logger.JsonWriter`` writes it;
@@ -12,6 +15,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pickle
 from pathlib import Path
@@ -19,6 +23,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import yaml
 
 FRAMES_PER_ITER = 600
 TASKS = ("balance", "discovery", "wheel")
@@ -66,6 +71,19 @@ def write_fake_run(
     with open(run / "config.pkl", "wb") as f:
         for obj in (vmas_task, vmas_task.config, algo, model, seed, experiment, model, []):
             pickle.dump(obj, f)
+    variant, _, base = algorithm.rpartition("-")
+    coalition = {
+        "layout": "contiguous:2" if variant else "none",
+        "label": "c" in variant,
+        "aggregate": "a" in variant,
+    }
+    config = {
+        "experiment": dataclasses.asdict(experiment),
+        "coalition": coalition,
+        "seed": seed,
+        "choices": {"task": f"vmas/{task}", "algorithm": base},
+    }
+    (run / "collab_config.yaml").write_text(yaml.safe_dump(config))
 
     base, span = {"balance": (-6.5, 60.0), "discovery": (0.25, 3.0), "wheel": (-5.0, 4.5)}[task]
     run_data: dict = {"absolute_metrics": {}}

@@ -1,10 +1,13 @@
-"""One local Ray instance for the Ray tests of this folder, checked for leftovers at the end."""
+"""One local Ray instance for the Ray tests of this folder, checked for leftovers at the end;
+helpers to find a test's processes and what they listen on (the ``procs`` fixture)."""
 
 from __future__ import annotations
 
+import ipaddress
 import os
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -59,6 +62,51 @@ def alive(processes: dict[int, int]) -> dict[int, int]:
         for pid, start in processes.items()
         if (st := _stat(pid)) is not None and st[2] == start and st[1] != "Z"
     }
+
+
+def listening(pids) -> dict[int, list[str]]:
+    """TCP sockets in LISTEN state of ``pids``: pid -> ``["ADDRESS:PORT", ...]``."""
+    owner = {}
+    for pid in pids:
+        try:
+            fds = os.listdir(f"/proc/{pid}/fd")
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                link = os.readlink(f"/proc/{pid}/fd/{fd}")
+            except OSError:
+                continue
+            if link.startswith("socket:["):
+                owner[link[8:-1]] = pid
+    found: dict[int, list[str]] = {}
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for line in Path(table).read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[3] != "0A" or fields[9] not in owner:  # 0A: LISTEN
+                continue
+            ip_hex, port_hex = fields[1].split(":")
+            raw = bytes.fromhex(ip_hex)  # 32-bit words in host (little-endian) order
+            raw = b"".join(raw[i : i + 4][::-1] for i in range(0, len(raw), 4))
+            address = f"{ipaddress.ip_address(raw)}:{int(port_hex, 16)}"
+            found.setdefault(owner[fields[9]], []).append(address)
+    return found
+
+
+def is_loopback(address: str) -> bool:
+    """Whether ``ADDRESS:PORT`` is on 127.0.0.0/8 or ::1 (IPv4-mapped included)."""
+    ip = ipaddress.ip_address(address.rsplit(":", 1)[0])
+    mapped = getattr(ip, "ipv4_mapped", None)
+    return ip.is_loopback or (mapped is not None and mapped.is_loopback)
+
+
+@pytest.fixture(scope="session")
+def procs() -> SimpleNamespace:
+    """The process helpers of this file (test modules cannot import conftest)."""
+    return SimpleNamespace(
+        descendants=descendants, mentioning=mentioning, alive=alive, listening=listening,
+        is_loopback=is_loopback,
+    )  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -3,7 +3,6 @@ SIGKILLed driver. One Ray instance serves the module (see conftest.py)."""
 
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
@@ -21,6 +20,7 @@ from collabmarl.sweep.grid import GridSpec, expand
 from collabmarl.sweep.ray_executor import RayExecutor
 from collabmarl.sweep.runner import run_sweep
 from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
+from collabmarl.sweep.worker import is_locked
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -43,16 +43,7 @@ def checkpoint_frames(sweep: Path, run_id: str) -> int:
 
 def unlocked(sweep: Path, run_id: str) -> bool:
     """Whether no process holds the run's lock, i.e. no attempt of it is running."""
-    lock = RunFiles.of(sweep, run_id).lock
-    if not lock.is_file():
-        return True
-    with open(lock) as f:
-        try:
-            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return False
-        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
-    return True
+    return not is_locked(RunFiles.of(sweep, run_id).lock)
 
 
 def test_smoke_grid_finishes_with_right_folders_and_status(ray_session, tmp_path):

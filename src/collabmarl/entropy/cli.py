@@ -27,6 +27,7 @@ from collabmarl.entropy.trajectory import (
     save_trajectory,
 )
 from collabmarl.errors import CollabError
+from collabmarl.runs import add_trust_pickles, check_writable
 
 __all__ = ["main", "build_parser", "parse_labels"]
 
@@ -56,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reduce", choices=["mean", "sum"], default=defaults.reduce)
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--parquet", action="store_true", help="also write timeline.parquet")
+    add_trust_pickles(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -72,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> None:
+    check_writable(args.out, "--out")
     graph = GraphConfig(
         kernel=args.kernel, alpha=args.alpha, beta=args.beta, gamma=args.gamma, eps=args.eps,
         tau=args.tau, window=args.window, reduce=args.reduce,
@@ -81,7 +84,9 @@ def _run(args: argparse.Namespace) -> None:
     table = entropy_timeline(
         trajs, graph=graph, labels=labels, progress=not args.no_progress and None
     )
-    fig = plot_timeline(table, trajs[0], graph=graph, title=f"{origin}: structural entropy")
+    # A file name is plain text in the title: "$" would start matplotlib mathtext.
+    title = f"{origin}: structural entropy".replace("$", r"\$")
+    fig = plot_timeline(table, trajs[0], graph=graph, title=title)
     meta = {"source": origin, "graph": asdict(graph), "episodes": len(trajs),
             "frames": int(len(table)), "n_agents": trajs[0].n_agents}  # fmt: skip
     out: Path = args.out
@@ -121,7 +126,13 @@ def _inputs(args: argparse.Namespace, labels: list[int] | None) -> tuple[list[Tr
         # A trained run: the CLI is the top layer, so it may reach up to the experiment side.
         from collabmarl.experiment.rollout import policy_rollout
 
-        runs = policy_rollout(src, n_episodes=args.episodes, n_steps=args.steps, seed=args.seed)
+        runs = policy_rollout(
+            src,
+            n_episodes=args.episodes,
+            n_steps=args.steps,
+            seed=args.seed,
+            trust_pickles=args.trust_pickles,
+        )
         return runs, f"{src.name} (trained policy)"
     return [load_trajectory(src, dt=args.dt)], src.name
 

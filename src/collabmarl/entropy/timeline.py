@@ -27,7 +27,11 @@ from collabmarl.entropy.trajectory import Trajectory
 from collabmarl.entropy.tree import _one_dim_unchecked
 from collabmarl.errors import CollabError
 
-__all__ = ["entropy_timeline", "timeline_json", "TIMELINE_COLUMNS"]
+__all__ = ["entropy_timeline", "timeline_json", "TIMELINE_COLUMNS", "MAX_GRAPH_CELLS"]
+
+#: Most weights (frames x agents x agents) of one episode's interaction graphs, which are held
+#: in memory at once: 5e7 float64 is 400 MB per array.
+MAX_GRAPH_CELLS = 50_000_000
 
 #: Columns of the table, in order.
 TIMELINE_COLUMNS = [
@@ -85,6 +89,14 @@ def entropy_timeline(
     if not trajs or not all(isinstance(t, Trajectory) for t in trajs):
         raise CollabError("trajectory must be a Trajectory or a non-empty list of them")
     cfg = graph if graph is not None else GraphConfig()
+    for tr in trajs:
+        cells = tr.n_frames * tr.n_agents**2
+        if cells > MAX_GRAPH_CELLS:
+            raise CollabError(
+                f"episode {tr.episode}: {tr.n_frames} frames x {tr.n_agents}^2 agent pairs is "
+                f"{cells:,} weights, more than the {MAX_GRAPH_CELLS:,} held at once; use fewer "
+                "frames or agents (proximity_graph handles one large frame)"
+            )
     total = sum(t.n_frames for t in trajs)
     rows: list[dict[str, Any]] = []
     with tqdm(total=total, disable=None if progress is None else not progress, unit="frame") as bar:

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import datetime as dt
+import pickle
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
+import yaml
 from benchmarl.hydra_config import (
     load_algorithm_config_from_hydra,
     load_experiment_config_from_hydra,
@@ -19,16 +21,19 @@ from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from collabmarl.errors import CollabError
-from collabmarl.experiment.collab import CollabExperiment, load_run
+from collabmarl.experiment.collab import CollabExperiment
+from collabmarl.experiment.preemption import preemptible
 from collabmarl.experiment.resume import (
     read_json_history,
+    read_marl_eval,
     restore_json_history,
     truncate_scalars,
 )
 from collabmarl.experiment.task import make_task
 from collabmarl.labeling import CoalitionConfig
+from collabmarl.runs import RUN_CONFIG, check_writable
 
-__all__ = ["TrainSpec", "compose_config", "build_experiment", "train"]
+__all__ = ["TrainSpec", "build_experiment", "compose_config", "load_run", "stored_spec", "train"]
 
 
 @dataclass
@@ -74,62 +79,234 @@ def coalition_config(cfg: DictConfig) -> CoalitionConfig:
     return CoalitionConfig(**{str(k): v for k, v in values.items()})
 
 
-def build_experiment(spec: TrainSpec) -> CollabExperiment:
+def build_experiment(spec: TrainSpec, *, trust_pickles: bool = False) -> CollabExperiment:
     """Check every setting, then create the run folder and the BenchMARL experiment.
 
     Nothing is written before the coalition spec, the task and the algorithm have been checked.
+    With ``experiment.restore_file=`` the run is rebuilt from its own folder (:func:`load_run`);
+    ``trust_pickles`` is passed on to it.
     """
     cfg = spec.cfg
     set_threads(cfg.threads)
     restore_file = cfg.experiment.restore_file
     if restore_file is not None:
-        return _restore(restore_file, spec)
+        return _restore(restore_file, spec, trust_pickles=trust_pickles)
 
+    check_writable(cfg.experiment.save_folder or "outputs", "experiment.save_folder")
+    parts = _components(spec)
+    experiment_config = parts["config"]
+    if experiment_config.save_folder is None:
+        stamp = dt.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
+        experiment_config.save_folder = str(Path("outputs") / stamp)
+    Path(experiment_config.save_folder).mkdir(parents=True, exist_ok=True)
+    experiment_config.save_folder = str(Path(experiment_config.save_folder).resolve())
+    experiment = CollabExperiment(**parts)
+    _write_run_config(spec, Path(experiment.folder_name))
+    return experiment
+
+
+def _components(spec: TrainSpec) -> dict[str, Any]:
+    """The keyword arguments of :class:`CollabExperiment` for ``spec``, every setting checked."""
+    cfg = spec.cfg
     coalition = coalition_config(cfg)
     task_cfg = OmegaConf.to_container(cfg.task, resolve=True)
     assert isinstance(task_cfg, dict)
     task = make_task(spec.task_name, {str(k): v for k, v in task_cfg.items()}, coalition)
     experiment_config = load_experiment_config_from_hydra(cfg.experiment)
     algorithm_config = load_algorithm_config_from_hydra(cfg.algorithm)
-    model_config = load_model_config_from_hydra(cfg.model)
-    critic_model_config = load_model_config_from_hydra(cfg.critic_model)
     experiment_config.validate(algorithm_config.on_policy())
-
-    if experiment_config.save_folder is None:
-        stamp = dt.datetime.now().strftime("%Y-%m-%d/%H-%M-%S")
-        experiment_config.save_folder = str(Path("outputs") / stamp)
-    Path(experiment_config.save_folder).mkdir(parents=True, exist_ok=True)
-    experiment_config.save_folder = str(Path(experiment_config.save_folder).resolve())
-    experiment = CollabExperiment(
-        task=task,
-        algorithm_config=algorithm_config,
-        model_config=model_config,
-        critic_model_config=critic_model_config,
-        seed=cfg.seed,
-        config=experiment_config,
-    )
-    OmegaConf.save(cfg, Path(experiment.folder_name) / "collab_config.yaml")
-    return experiment
+    return {
+        "task": task,
+        "algorithm_config": algorithm_config,
+        "model_config": load_model_config_from_hydra(cfg.model),
+        "critic_model_config": load_model_config_from_hydra(cfg.critic_model),
+        "seed": cfg.seed,
+        "config": experiment_config,
+    }
 
 
-def _restore(restore_file: str, spec: TrainSpec) -> CollabExperiment:
+def _write_run_config(spec: TrainSpec, folder: Path) -> None:
+    """``RUN/collab_config.yaml``: the composed config, plus the task and algorithm that Hydra
+    chose (under ``choices``), which is all :func:`stored_spec` needs to rebuild the run."""
+    data = OmegaConf.to_container(spec.cfg, resolve=True)
+    assert isinstance(data, dict)
+    data["choices"] = {"task": spec.task_name, "algorithm": spec.algorithm}
+    OmegaConf.save(OmegaConf.create(data), folder / RUN_CONFIG)
+
+
+_STORED_GROUPS = ("experiment", "algorithm", "task", "model", "critic_model", "coalition")
+
+
+def stored_spec(run_folder: str | Path) -> TrainSpec:
+    """The config a run was trained with, rebuilt from its ``collab_config.yaml`` alone.
+
+    As BenchMARL's own Hydra reload does, the task's and algorithm's config schemas are
+    composed afresh and the stored values are merged into them, so every stored value is
+    type-checked. The file is read with ``yaml.safe_load``: nothing in it can run code.
+    Runs written before ``choices`` was stored take the task and algorithm from their
+    marl-eval json.
+
+    Raises:
+        CollabError: if the file is missing, is not valid YAML, or does not fit the schemas.
+    """
+    run = Path(run_folder)
+    path = run / RUN_CONFIG
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise CollabError(
+            f"run {run} has no {RUN_CONFIG}; it was not made by collab train."
+        ) from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        raise CollabError(f"{path} is not readable YAML ({type(err).__name__}: {err}).") from None
+    missing = [g for g in _STORED_GROUPS if not isinstance(data, dict) or g not in data]
+    if missing:
+        raise CollabError(f"{path} lacks the {missing[0]!r} section; train the run again.")
+    choices = data.get("choices") or _choices_from_marl_eval(run)
+    try:
+        task_name, algorithm = str(choices["task"]), str(choices["algorithm"])
+    except (KeyError, TypeError):
+        raise CollabError(f"{path}: choices must give the task and the algorithm.") from None
+    spec = compose_config([f"algorithm={algorithm}", f"task={task_name}"])
+    cfg = spec.cfg
+    try:
+        with open_dict(cfg):
+            for group in ("experiment", "algorithm", "task", "coalition"):
+                cfg[group] = OmegaConf.merge(cfg[group], data[group])
+            for group in ("model", "critic_model"):  # any model; BenchMARL reads them as dicts
+                cfg[group] = OmegaConf.create(data[group])
+            cfg.seed = data.get("seed", cfg.seed)
+    except Exception as err:  # OmegaConf's validation errors name the key and the value
+        raise CollabError(
+            f"{path} does not fit the {algorithm}/{task_name} config: {err}"
+        ) from None
+    return TrainSpec(cfg=cfg, task_name=task_name, algorithm=algorithm, overrides=())
+
+
+def _choices_from_marl_eval(run: Path) -> dict[str, str]:
+    history = read_marl_eval(run)
+    if history is None:
+        raise CollabError(
+            f"run {run} names neither its task nor its algorithm ({RUN_CONFIG} has no choices "
+            "and the marl-eval json is missing); train it again."
+        )
+    environment, task, algorithm = history[0]
+    return {"task": f"{environment}/{task}", "algorithm": algorithm.rpartition("-")[2]}
+
+
+def load_run(
+    restore_file: str | Path,
+    patch: dict[str, Any] | None = None,
+    *,
+    trust_pickles: bool = False,
+) -> CollabExperiment:
+    """Rebuild a run from a checkpoint of it, to go on training it or to run its policy.
+
+    The config comes from ``RUN/collab_config.yaml`` (:func:`stored_spec`), never from
+    BenchMARL's ``config.pkl``, and the checkpoint is loaded with ``weights_only=True``: a run
+    folder someone hands you cannot run code. BenchMARL's own ``Experiment.reload_from_file``
+    does the same job by unpickling ``config.pkl``, which is why it is not used here.
+
+    Args:
+        restore_file: a ``RUN/checkpoints/checkpoint_*.pt`` file.
+        patch: experiment config fields to change, e.g. ``{"max_n_frames": 120_000}``.
+        trust_pickles: for runs made by plain BenchMARL, which have only ``config.pkl``: load
+            that pickle, and the checkpoint with ``weights_only=False``, as BenchMARL would.
+
+    Raises:
+        CollabError: if the checkpoint or the run's config is missing or unreadable, the run
+            has only pickles and ``trust_pickles`` is False, or a patch key is unknown.
+    """
+    restore = Path(restore_file).resolve()
+    if not restore.is_file():
+        raise CollabError(
+            f"experiment.restore_file={str(restore_file)!r} does not exist; point it at a "
+            "RUN/checkpoints/checkpoint_<frames>.pt file."
+        )
+    run = restore.parent.parent
+    if (run / RUN_CONFIG).is_file():
+        parts = _components(stored_spec(run))
+        trusted = False
+    elif not (run / "config.pkl").is_file():
+        raise CollabError(
+            f"experiment.restore_file={str(restore_file)!r} is not inside a run folder: "
+            f"{run} has neither {RUN_CONFIG} nor config.pkl."
+        )
+    elif not trust_pickles:
+        raise CollabError(
+            f"run {run} has no {RUN_CONFIG}, only BenchMARL's config.pkl, a pickle: loading it "
+            "can run any code its author put in it. If you trust whoever made this run, pass "
+            "--trust-pickles to load it as BenchMARL would."
+        )
+    else:
+        parts = _unpickle_components(run / "config.pkl")
+        trusted = True
+    experiment_config = parts["config"]
+    experiment_config.restore_file = str(restore)
+    experiment_config.save_folder = str(run.parent)  # the run goes on in its own folder
+    for key, value in (patch or {}).items():
+        if not hasattr(experiment_config, key):
+            raise CollabError(f"experiment.{key} is not a BenchMARL experiment setting.")
+        setattr(experiment_config, key, value)
+    return CollabExperiment(**parts, trust_pickles=trusted)
+
+
+def _unpickle_components(config_file: Path) -> dict[str, Any]:
+    """What BenchMARL's ``config.pkl`` holds, in the order ``Experiment`` pickles it. Only for
+    runs whose author the user trusts (``--trust-pickles``)."""
+    try:
+        with open(config_file, "rb") as f:
+            task, task_config, algorithm_config, model_config, seed, experiment_config = (
+                pickle.load(f) for _ in range(6)
+            )
+            critic_model_config, callbacks = pickle.load(f), pickle.load(f)
+    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError) as err:
+        raise CollabError(
+            f"{config_file} is unreadable ({type(err).__name__}: {err}); the run folder is "
+            "damaged or was written by another version: train it again."
+        ) from err
+    task.config = task_config
+    return {
+        "task": task,
+        "algorithm_config": algorithm_config,
+        "model_config": model_config,
+        "critic_model_config": critic_model_config,
+        "seed": seed,
+        "config": experiment_config,
+        "callbacks": callbacks,
+    }
+
+
+def _restore(restore_file: str, spec: TrainSpec, *, trust_pickles: bool) -> CollabExperiment:
     """Rebuild the run of ``restore_file`` to go on training it.
 
-    The run's own config comes from its ``config.pkl``; ``experiment.*`` overrides patch it.
-    Its csv rows after the checkpoint are dropped and its marl-eval json evaluations up to the
-    checkpoint are kept (see :mod:`collabmarl.experiment.resume`), so that the resumed run logs
-    every iteration once.
+    The run's own config comes from its folder (:func:`load_run`); ``experiment.*`` overrides
+    patch it. Its csv rows after the checkpoint are dropped and its marl-eval json evaluations
+    up to the checkpoint are kept (see :mod:`collabmarl.experiment.resume`), so that the
+    resumed run logs every iteration once.
     """
     keys = [o.split("=", 1)[0] for o in spec.overrides if o.startswith("experiment.")]
     names = [k.removeprefix("experiment.") for k in keys]
     patch = {k: spec.cfg.experiment[k] for k in names if k != "restore_file"}
-    experiment = load_run(restore_file, patch=patch)  # checks the paths before anything
+    experiment = load_run(restore_file, patch=patch, trust_pickles=trust_pickles)
     run_folder = Path(experiment.folder_name)
     truncate_scalars(run_folder, experiment.n_iters_performed)  # restored from the checkpoint
     history = read_json_history(run_folder)
     if history is not None:
         restore_json_history(experiment, history)
     return experiment
+
+
+def _with_run_choices(overrides: Sequence[str]) -> list[str]:
+    """``experiment.restore_file=CKPT`` alone is enough: a restored run's config is its own, so
+    its task and algorithm are taken from its ``collab_config.yaml`` when not given."""
+    restore = [o.split("=", 1)[1] for o in overrides if o.startswith("experiment.restore_file=")]
+    given = any(o.startswith(("algorithm=", "task=")) for o in overrides)
+    folder = Path(restore[-1]).resolve().parent.parent if restore and restore[-1] else None
+    if folder is None or given or not (folder / RUN_CONFIG).is_file():
+        return list(overrides)
+    spec = stored_spec(folder)
+    return [f"algorithm={spec.algorithm}", f"task={spec.task_name}", *overrides]
 
 
 def set_threads(threads: Any) -> None:
@@ -139,8 +316,14 @@ def set_threads(threads: Any) -> None:
     torch.set_num_threads(threads)
 
 
-def train(overrides: Sequence[str]) -> CollabExperiment:
-    """``collab train``: compose, build and run one experiment; returns it after the run."""
-    experiment = build_experiment(compose_config(overrides))
-    experiment.run()
+def train(overrides: Sequence[str], *, trust_pickles: bool = False) -> CollabExperiment:
+    """``collab train``: compose, build and run one experiment; returns it after the run.
+
+    Raises:
+        Preempted: after a SIGTERM, once the iteration in progress is checkpointed.
+    """
+    overrides = _with_run_choices(overrides)
+    experiment = build_experiment(compose_config(overrides), trust_pickles=trust_pickles)
+    with preemptible(experiment):
+        experiment.run()
     return experiment

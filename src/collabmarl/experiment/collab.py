@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -12,24 +11,37 @@ from benchmarl.experiment.callback import Callback
 from torchrl.record.loggers.wandb import WandbLogger
 
 from collabmarl.errors import CollabError
+from collabmarl.experiment.preemption import Preempted
+from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabVmasTask
 from collabmarl.scenarios.football import batch_goals, goals_per_episode
 from collabmarl.video import write_mp4
 
-__all__ = ["CollabExperiment", "FootballGoals", "load_run"]
+__all__ = ["CollabExperiment", "FootballGoals"]
 
 
 class CollabExperiment(Experiment):
-    """BenchMARL's Experiment, unchanged but for its algorithm name.
+    """BenchMARL's Experiment. Training, checkpoints and evaluation are BenchMARL's own; what
+    differs:
 
-    BenchMARL names every output (folder, csv and json, logger metadata) after
-    ``algorithm_name``, which it sets from the algorithm class in ``_setup_name``. Here the
-    name comes from the task's coalition config instead (``c-mappo``, ``id-qmix``...), so that
-    results of different variants never collide. Training, checkpoints and evaluation are
-    BenchMARL's own.
+    - ``algorithm_name`` comes from the task's coalition config (``c-mappo``, ``id-qmix``...),
+      so that every output of a variant (folder, csv and json, logger metadata) has its own name;
+    - checkpoints are restored weights-only (``trust_pickles`` lifts that, for runs the user
+      trusts), see :func:`~collabmarl.experiment.resume.load_checkpoint`;
+    - :meth:`stop_after_iteration` checkpoints and stops at the end of the current iteration
+      (what SIGTERM asks for, see :mod:`collabmarl.experiment.preemption`);
+    - videos are written through PyAV, and football gets its goals callback.
     """
 
-    def __init__(self, *args: Any, callbacks: list[Callback] | None = None, **kwargs: Any):
+    def __init__(
+        self,
+        *args: Any,
+        callbacks: list[Callback] | None = None,
+        trust_pickles: bool = False,
+        **kwargs: Any,
+    ):
+        self._trust_pickles = trust_pickles  # read by _load_experiment, inside BenchMARL's init
+        self._stop_requested = False
         callbacks = list(callbacks or [])
         task = kwargs["task"] if "task" in kwargs else args[0]
         if task.name.lower() == "football" and not any(
@@ -50,6 +62,31 @@ class CollabExperiment(Experiment):
         for logger in self.logger.loggers:
             if not isinstance(logger, WandbLogger):
                 logger.log_video = _PyAVVideo(logger)  # type: ignore[method-assign]
+
+    def stop_after_iteration(self) -> None:
+        """Checkpoint at the end of the iteration in progress, then raise
+        :class:`~collabmarl.experiment.preemption.Preempted` (what SIGTERM asks for)."""
+        self._stop_requested = True
+        # BenchMARL checkpoints when total_frames is a multiple of the interval: every batch is.
+        self.config.checkpoint_interval = self.config.collected_frames_per_batch(self.on_policy)
+
+    def _save_experiment(self) -> None:
+        super()._save_experiment()
+        done = self.n_iters_performed >= self.config.get_max_n_iters(self.on_policy)
+        if self._stop_requested and not done:
+            raise Preempted(self._checkpointed_files[-1], self.total_frames)
+
+    def _load_experiment(self) -> CollabExperiment:
+        """BenchMARL's restore, with the checkpoint loaded weights-only (see
+        :func:`~collabmarl.experiment.resume.load_checkpoint`)."""
+        self.load_state_dict(
+            load_checkpoint(
+                self.config.restore_file,
+                map_location=self.config.restore_map_location,
+                trust_pickles=self._trust_pickles,
+            )
+        )
+        return self
 
     @property
     def algorithm_name(self) -> str:
@@ -135,53 +172,3 @@ class FootballGoals(Callback):
                 total_frames=experiment.total_frames,
                 evaluation_step=experiment.total_frames // experiment.config.evaluation_interval,
             )
-
-
-def load_run(restore_file: str | Path, patch: dict[str, Any] | None = None) -> CollabExperiment:
-    """Rebuild a run from its checkpoint and the ``config.pkl`` two folders above it.
-
-    Args:
-        restore_file: a ``checkpoints/checkpoint_*.pt`` file of a run.
-        patch: experiment config fields to change, e.g. ``{"max_n_frames": 120_000}``.
-
-    Raises:
-        CollabError: if the checkpoint or its ``config.pkl`` is missing, or a patch key is unknown.
-    """
-    restore = Path(restore_file).resolve()
-    if not restore.is_file():
-        raise CollabError(
-            f"experiment.restore_file={str(restore_file)!r} does not exist; point it at a "
-            "RUN/checkpoints/checkpoint_<frames>.pt file."
-        )
-    config_file = restore.parent.parent / "config.pkl"
-    if not config_file.is_file():
-        raise CollabError(
-            f"experiment.restore_file={str(restore_file)!r} has no config.pkl at {config_file}; "
-            "is it inside a run folder made by collab train or BenchMARL?"
-        )
-    try:
-        with open(config_file, "rb") as f:
-            task, task_config, algorithm_config, model_config, seed, experiment_config = (
-                pickle.load(f) for _ in range(6)
-            )
-            critic_model_config, callbacks = pickle.load(f), pickle.load(f)
-    except (pickle.UnpicklingError, EOFError, AttributeError, ImportError, ValueError) as err:
-        raise CollabError(
-            f"{config_file} is unreadable ({type(err).__name__}: {err}); the run folder is "
-            "damaged or was written by another version: train it again."
-        ) from err
-    task.config = task_config
-    experiment_config.restore_file = str(restore)
-    for key, value in (patch or {}).items():
-        if not hasattr(experiment_config, key):
-            raise CollabError(f"experiment.{key} is not a BenchMARL experiment setting.")
-        setattr(experiment_config, key, value)
-    return CollabExperiment(
-        task=task,
-        algorithm_config=algorithm_config,
-        model_config=model_config,
-        seed=seed,
-        config=experiment_config,
-        critic_model_config=critic_model_config,
-        callbacks=callbacks,
-    )

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -27,25 +28,52 @@ from collabmarl.runs import atomic_write_json
 
 __all__ = [
     "checkpoint_counters",
+    "load_checkpoint",
     "truncate_scalars",
     "read_json_history",
+    "read_marl_eval",
     "restore_json_history",
 ]
+
+
+def load_checkpoint(
+    checkpoint: str | Path, map_location: Any = None, *, trust_pickles: bool = False
+) -> dict[str, Any]:
+    """A BenchMARL checkpoint, loaded with ``torch.load(weights_only=True)``.
+
+    A BenchMARL checkpoint (losses, replay buffers, collector, counters) holds only tensors and
+    plain containers, which the weights-only unpickler reads without running code; anything
+    else in the file is refused. ``trust_pickles`` loads it as a full pickle instead.
+
+    Raises:
+        CollabError: if the file does not load: truncated (its writer was killed mid-write), or
+            holding objects that the weights-only unpickler refuses.
+    """
+    try:
+        data = torch.load(checkpoint, map_location=map_location, weights_only=not trust_pickles)
+    except pickle.UnpicklingError as err:
+        first = str(err).strip().splitlines()[0]
+        raise CollabError(
+            f"checkpoint {checkpoint} holds more than tensors and plain data ({first}); loading "
+            "it could run code. Pass --trust-pickles only if you trust whoever made it."
+        ) from None
+    except Exception as err:
+        raise CollabError(
+            f"checkpoint {checkpoint} does not load ({type(err).__name__}: {err}); restore "
+            "from an earlier checkpoint_<frames>.pt of the same run."
+        ) from err
+    if not isinstance(data, dict) or not isinstance(data.get("state"), dict):
+        raise CollabError(f"checkpoint {checkpoint} is not a BenchMARL checkpoint (no 'state').")
+    return data
 
 
 def checkpoint_counters(checkpoint: str | Path) -> dict[str, int]:
     """``total_frames`` and ``n_iters_performed`` saved in a BenchMARL checkpoint.
 
     Raises:
-        CollabError: if the file does not load (e.g. its writer was killed mid-write).
+        CollabError: if the file does not load (see :func:`load_checkpoint`).
     """
-    try:
-        state = torch.load(checkpoint, map_location="cpu", weights_only=False)["state"]
-    except Exception as err:
-        raise CollabError(
-            f"checkpoint {checkpoint} does not load ({type(err).__name__}: {err}); restore "
-            "from an earlier checkpoint_<frames>.pt of the same run."
-        ) from err
+    state = load_checkpoint(checkpoint, map_location="cpu")["state"]
     return {
         "total_frames": int(state["total_frames"]),
         "n_iters_performed": int(state["n_iters_performed"]),
@@ -65,19 +93,37 @@ def truncate_scalars(run_folder: str | Path, n_iters: int) -> None:
             os.replace(tmp, csv)
 
 
-def read_json_history(run_folder: str | Path) -> dict[str, Any] | None:
-    """The one seed's entry of the run's marl-eval json
-    (``environment / task / algorithm / seed_N``), or None if there is none."""
+def read_marl_eval(run_folder: str | Path) -> tuple[tuple[str, str, str], dict[str, Any]] | None:
+    """``((environment, task, algorithm), seed entry)`` of the run's marl-eval json
+    (``environment / task / algorithm / seed_N``), or None if there is none or it is not one
+    run's.
+
+    Raises:
+        CollabError: if the file exists but is not JSON (truncated, or not text).
+    """
     run_folder = Path(run_folder)
     path = run_folder / f"{run_folder.name}.json"
     if not path.is_file():
         return None
-    run_data = json.loads(path.read_text())
+    try:
+        run_data = json.loads(path.read_bytes())
+    except (UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise CollabError(f"marl-eval json {path} is not valid JSON ({err}).") from None
+    names = []
     for _ in range(4):
         if not isinstance(run_data, dict) or len(run_data) != 1:
             return None
-        run_data = next(iter(run_data.values()))
-    return run_data if isinstance(run_data, dict) else None
+        name, run_data = next(iter(run_data.items()))
+        names.append(str(name))
+    if not isinstance(run_data, dict):
+        return None
+    return (names[0], names[1], names[2]), run_data
+
+
+def read_json_history(run_folder: str | Path) -> dict[str, Any] | None:
+    """The one seed's entry of the run's marl-eval json, or None if there is none."""
+    found = read_marl_eval(run_folder)
+    return None if found is None else found[1]
 
 
 def restore_json_history(experiment: Any, history: dict[str, Any]) -> None:

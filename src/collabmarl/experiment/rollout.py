@@ -11,7 +11,8 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from collabmarl.entropy.trajectory import Trajectory, record_rollout
 from collabmarl.errors import CollabError
-from collabmarl.experiment.collab import CollabExperiment, load_run
+from collabmarl.experiment.build import load_run
+from collabmarl.experiment.collab import CollabExperiment
 from collabmarl.experiment.task import CollabVmasTask
 from collabmarl.labeling import resolve_labels
 
@@ -43,21 +44,31 @@ def latest_checkpoint(source: str | Path) -> Path:
     return max(checkpoints, key=lambda p: int(re.sub(r"\D", "", p.stem) or 0))
 
 
-def load_trained(source: str | Path) -> CollabExperiment:
+def load_trained(source: str | Path, *, trust_pickles: bool = False) -> CollabExperiment:
     """Rebuild a trained run for inference: its checkpoint loaded, its loggers off, so that
-    nothing in the run folder's scalars or json changes."""
-    return load_run(latest_checkpoint(source), patch={"loggers": [], "create_json": False})
+    nothing in the run folder's scalars or json changes. ``trust_pickles``: see
+    :func:`~collabmarl.experiment.build.load_run`."""
+    return load_run(
+        latest_checkpoint(source),
+        patch={"loggers": [], "create_json": False},
+        trust_pickles=trust_pickles,
+    )
 
 
 def policy_rollout(
-    source: str | Path, *, n_episodes: int = 1, n_steps: int | None = None, seed: int = 0
+    source: str | Path,
+    *,
+    n_episodes: int = 1,
+    n_steps: int | None = None,
+    seed: int = 0,
+    trust_pickles: bool = False,
 ) -> list[Trajectory]:
     """Record ``n_episodes`` episodes of a run's trained policy, acting deterministically.
 
     Positions and velocities come from the VMAS state of each agent; each trajectory carries
     the run's coalition labels (for NMI/ARI against communities) when it had any.
     """
-    experiment = load_trained(source)
+    experiment = load_trained(source, trust_pickles=trust_pickles)
     task = experiment.task
     env = task.get_env_fun(
         num_envs=n_episodes,

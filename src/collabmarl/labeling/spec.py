@@ -24,7 +24,12 @@ import numpy as np
 
 from collabmarl.errors import CollabError
 
-__all__ = ["LAYOUT_NAMES", "Layout", "parse_layout", "resolve_labels"]
+__all__ = ["LAYOUT_NAMES", "MAX_AGENTS", "MAX_LABEL", "Layout", "parse_layout", "resolve_labels"]
+
+MAX_LABEL = 9_999
+"""Largest coalition label (the one-hot width is ``max(label) + 1``)."""
+MAX_AGENTS = 1_000_000
+"""Most agents a layout is resolved for."""
 
 LAYOUT_NAMES = ("contiguous:K", "roundrobin:K", "single", "individual", "none", "[l0, l1, ...]")
 _VALID = "a list of non-negative integers such as [0,0,1,1], " + ", ".join(
@@ -48,7 +53,7 @@ def parse_layout(layout: object) -> Layout:
     >>> parse_layout("[1, 0]")
     ('explicit', (1, 0))
     """
-    where = f"coalition.layout={layout!r}"
+    where = f"coalition.layout={_brief(layout)}"
     if isinstance(layout, str):
         text = layout.strip()
         if text.startswith("["):
@@ -81,6 +86,11 @@ def parse_layout(layout: object) -> Layout:
                     f"{where} holds the negative label {value}; labels are coalition indices "
                     "0, 1, 2, ..."
                 )
+            if value > MAX_LABEL:
+                raise CollabError(
+                    f"{where} holds the label {_brief(value)}, above the largest, {MAX_LABEL}; "
+                    "number the coalitions 0, 1, 2, ..."
+                )
             labels.append(int(value))
         return ("explicit", tuple(labels))
     raise CollabError(f"{where} has type {type(layout).__name__}; use {_VALID}.")
@@ -98,6 +108,12 @@ def resolve_labels(layout: Layout, n_agents: int, *, group: str = "agents") -> n
     [0, 1, 0, 1, 0]
     """
     kind, arg = layout
+    if isinstance(n_agents, bool) or not isinstance(n_agents, int | np.integer):
+        raise CollabError(f"n_agents={n_agents!r} must be an integer number of agents")
+    if not 1 <= n_agents <= MAX_AGENTS:
+        raise CollabError(
+            f"group '{group}' has n_agents={n_agents}; a layout needs 1 to {MAX_AGENTS:,} agents"
+        )
     if kind == "none":
         return None
     where = f"coalition.layout={_show(layout)}"
@@ -132,8 +148,19 @@ def _parse_int(text: str, where: str) -> int:
         return int(text)
     except ValueError:
         raise CollabError(
-            f"{where}: {text!r} is not an integer; labels and K are integers."
+            f"{where}: {_brief(text)} is not an integer; labels and K are integers."
         ) from None
+
+
+def _brief(value: object) -> str:
+    """``repr(value)`` cut to 80 characters; a huge integer by its size."""
+    if isinstance(value, int) and abs(value) >= 10**15:
+        return f"{'-' if value < 0 else ''}2**{abs(value).bit_length() - 1}-ish"
+    try:
+        text = repr(value)
+    except ValueError:  # an integer too long for str()
+        text = f"<{type(value).__name__} too large to show>"
+    return text if len(text) <= 80 else text[:77] + "..."
 
 
 def _show(layout: Layout) -> str:

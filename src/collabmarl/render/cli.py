@@ -20,6 +20,7 @@ from typing import Any
 
 from collabmarl.entropy.cli import parse_labels
 from collabmarl.errors import CollabError
+from collabmarl.runs import add_trust_pickles, check_writable
 
 __all__ = ["build_parser", "main", "render"]
 
@@ -46,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=int, default=420, help="longest side of a panel, pixels")
     p.add_argument("--communities", action="store_true", help="halos of entropy communities")
     p.add_argument("--labels", default=None, help="colours for --random, e.g. 0,0,1,1")
+    add_trust_pickles(p)
     p.add_argument("--still", type=int, default=-1, help="--compare still frame step (-1: last)")
     return p
 
@@ -65,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def render(args: argparse.Namespace) -> dict[str, Path]:
     """Build the sources and the config from parsed arguments, render, write; returns paths."""
+    check_writable(args.out, "--out")
     import torch
 
     from collabmarl.render.episodes import RenderConfig, random_source, run_source
@@ -86,7 +89,9 @@ def render(args: argparse.Namespace) -> dict[str, Path]:
         if len(titles) != len(args.compare):
             raise CollabError(f"--titles has {len(titles)} names for {len(args.compare)} sources")
         runs: dict[int, Any] = {
-            i: run_source(s, title=titles[i]) for i, s in enumerate(args.compare) if s != "random"
+            i: run_source(s, title=titles[i], trust_pickles=args.trust_pickles)
+            for i, s in enumerate(args.compare)
+            if s != "random"
         }
         task_name = args.task or (next(iter(runs.values())).task_name if runs else None)
         if task_name is None:
@@ -114,7 +119,7 @@ def render(args: argparse.Namespace) -> dict[str, Path]:
     else:
         if labels is not None:
             raise CollabError("--labels is for --random; a run is coloured by its own labels")
-        source = run_source(args.source)
+        source = run_source(args.source, trust_pickles=args.trust_pickles)
     (rendered,) = render_sources([source], config)
     return write_single(rendered, args.out, config)
 

@@ -145,13 +145,15 @@ def random_source(
                         int(config["max_steps"]))  # fmt: skip
 
 
-def run_source(path: str | Path, *, title: str | None = None) -> PolicySource:
+def run_source(
+    path: str | Path, *, title: str | None = None, trust_pickles: bool = False
+) -> PolicySource:
     """The trained policy of a run folder (or checkpoint), acting deterministically."""
     from collabmarl.experiment.rollout import load_trained
     from collabmarl.experiment.task import CollabVmasTask
     from collabmarl.labeling import resolve_labels
 
-    experiment = load_trained(path)
+    experiment = load_trained(path, trust_pickles=trust_pickles)
     task = experiment.task
     (group, agents), *_ = experiment.group_map.items()
     task_name = f"{experiment.environment_name}/{experiment.task_name}"

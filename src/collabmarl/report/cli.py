@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from collabmarl.errors import CollabError
+from collabmarl.runs import add_trust_pickles
 
 __all__ = ["evaluate_main", "report_main"]
 
@@ -30,6 +31,7 @@ def evaluate_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=100, help="episodes to run (default 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default 0)")
     p.add_argument("--force", action="store_true", help="recompute even if a result is stored")
+    add_trust_pickles(p)
     return p
 
 
@@ -66,7 +68,11 @@ def evaluate_main(argv: list[str]) -> int:
     try:
         args = evaluate_parser().parse_args(argv)
         result, computed = evaluate_run(
-            args.run, episodes=args.episodes, seed=args.seed, force=args.force
+            args.run,
+            episodes=args.episodes,
+            seed=args.seed,
+            force=args.force,
+            trust_pickles=args.trust_pickles,
         )
     except CollabError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -42,7 +42,12 @@ def checkpoint_fingerprint(path: str | Path) -> str:
 
 
 def evaluate_run(
-    run: str | Path, *, episodes: int = 100, seed: int = 0, force: bool = False
+    run: str | Path,
+    *,
+    episodes: int = 100,
+    seed: int = 0,
+    force: bool = False,
+    trust_pickles: bool = False,
 ) -> tuple[dict[str, Any], bool]:
     """Evaluate a run's newest checkpoint on ``episodes`` deterministic episodes.
 
@@ -56,6 +61,8 @@ def evaluate_run(
         episodes: number of episodes, run as one vectorised VMAS env.
         seed: seed of the evaluation env (episode starts); the torch generator is restored.
         force: recompute even when a matching evaluation is stored.
+        trust_pickles: also load runs that have only BenchMARL's pickles (see
+            :func:`~collabmarl.experiment.build.load_run`).
 
     Returns:
         ``(evaluation, computed)``: the stored dictionary, and whether it was computed now.
@@ -93,7 +100,7 @@ def evaluate_run(
             return stored, False
     start = time.perf_counter()
     returns, group_returns, lengths, identity = episode_returns(
-        folder, episodes=episodes, seed=seed
+        folder, episodes=episodes, seed=seed, trust_pickles=trust_pickles
     )
     result = {
         "format": FORMAT,
@@ -114,7 +121,7 @@ def evaluate_run(
 
 
 def episode_returns(
-    run: Path, *, episodes: int, seed: int
+    run: Path, *, episodes: int, seed: int, trust_pickles: bool = False
 ) -> tuple[list[float], dict[str, list[float]], list[int], dict[str, Any]]:
     """Roll out the run's trained policy deterministically on ``episodes`` parallel episodes.
 
@@ -126,7 +133,7 @@ def episode_returns(
 
     from collabmarl.experiment.rollout import load_trained
 
-    experiment = load_trained(run)
+    experiment = load_trained(run, trust_pickles=trust_pickles)
     try:
         task = experiment.task
         with torch.random.fork_rng(), torch.no_grad():

@@ -93,7 +93,12 @@ def _panels(metrics: dict[str, Any], by_panel: dict[str, Any]) -> list[str]:
 
 
 def _title(panel: str) -> str:
-    return "all tasks" if panel == "COMBINED" else panel
+    return "all tasks" if panel == "COMBINED" else _plain(panel)
+
+
+def _plain(name: str) -> str:
+    """A run's task or algorithm name as literal text: ``$`` would start matplotlib mathtext."""
+    return name.replace("$", r"\$")
 
 
 def _empty(text: str) -> Figure:
@@ -135,8 +140,8 @@ def sample_efficiency(metrics: dict[str, Any]) -> Figure:
         ax.set_ylabel("IQM normalised return")
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
     fig.tight_layout(rect=(0, 0, 1, 0.88 if len(axes) > 3 else 0.8))
-    fig.legend(list(handles.values()), list(handles), loc="upper center", frameon=False,
-               ncol=min(len(handles), 6), bbox_to_anchor=(0.5, 0.955))  # fmt: skip
+    fig.legend(list(handles.values()), [_plain(a) for a in handles], loc="upper center",
+               frameon=False, ncol=min(len(handles), 6), bbox_to_anchor=(0.5, 0.955))  # fmt: skip
     fig.suptitle(
         f"Sample efficiency ({metrics['settings']['normalisation']['mode']} normalisation, "
         f"{metrics['settings']['confidence']:.0%} CIs)",
@@ -170,10 +175,10 @@ def iteration_time(metrics: dict[str, Any]) -> Figure:
             height = np.array([cells[a][key]["point"] for a in names])
             ax.bar(positions, height, 0.8, bottom=bottom, color=colour, label=label)
             bottom += height
-        ax.set_xticks(positions, [f"{a} ({cells[a]['n_timed_runs']})" for a in names],
+        ax.set_xticks(positions, [f"{_plain(a)} ({cells[a]['n_timed_runs']})" for a in names],
                       rotation=35, ha="right", rotation_mode="anchor")  # fmt: skip
         ax.tick_params(axis="x", labelsize=6.5)
-        ax.set_title(task)
+        ax.set_title(_plain(task))
         ax.set_ylabel("seconds per iteration")
         ax.grid(axis="x", visible=False)
     handles, labels = axes[0].get_legend_handles_labels()
@@ -207,12 +212,14 @@ def performance_profile(metrics: dict[str, Any]) -> Figure:
         ax.set_ylim(-0.02, 1.02)
         ax.set_title(_title(where))
     if len(panels) == 1:
-        axes[0].legend(list(handles.values()), list(handles), loc="best", frameon=False)
+        axes[0].legend(
+            list(handles.values()), [_plain(a) for a in handles], loc="best", frameon=False
+        )
         fig.tight_layout()
     else:
         fig.tight_layout(rect=(0, 0, 1, 1 - 0.3 / fig.get_figheight()))  # 0.3 in for the legend
-        fig.legend(list(handles.values()), list(handles), loc="upper center", frameon=False,
-                   ncol=min(len(handles), 6))  # fmt: skip
+        fig.legend(list(handles.values()), [_plain(a) for a in handles], loc="upper center",
+                   frameon=False, ncol=min(len(handles), 6))  # fmt: skip
     return fig
 
 
@@ -229,11 +236,11 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     fig, ax = plt.subplots(figsize=(COLUMN, 0.45 + 0.25 * len(rows)))
     ys = np.arange(len(rows))[::-1]
     for y, (_, key, est) in zip(ys, rows, strict=True):
-        c = colour[key.split(" > ")[0]]
+        c = colour[next(a for a in colour if key == f"{a} > {split_algorithm(a)[0]}")]
         ax.plot([est["ci_low"], est["ci_high"]], [y, y], color=c, lw=5, alpha=0.45,
                 solid_capstyle="butt")  # fmt: skip
         ax.plot([est["point"]], [y], "|", color="black", ms=9)
-    labels = [f"P({k}), {_title(w)}" for w, k, _ in rows]
+    labels = [f"P({_plain(k)}), {_title(w)}" for w, k, _ in rows]
     ax.set_yticks(ys, labels)
     ax.axvline(0.5, color="grey", ls="--", lw=0.8)
     ax.set_xlim(-0.02, 1.02)

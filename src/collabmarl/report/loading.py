@@ -9,7 +9,7 @@ listed as a :class:`Problem` that names the folder and the reason.
 from __future__ import annotations
 
 import json
-import pickle
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +21,7 @@ import yaml
 
 from collabmarl.errors import CollabError
 from collabmarl.report.evaluate import EVAL_FILE, checkpoint_fingerprint
-from collabmarl.runs import find_runs, read_scalar
+from collabmarl.runs import RUN_CONFIG, find_runs, read_scalar
 
 __all__ = [
     "FALLBACKS",
@@ -41,6 +41,9 @@ TIMERS = ("collection_time", "training_time", "evaluation_time", "iteration_time
 """BenchMARL's ``timers_*`` csv scalars, in seconds."""
 
 VARIANT_ORDER = ("", "c", "a", "ca", "id", "ida")
+
+MAX_NAME = 200
+"""Longest task or algorithm name read from a marl-eval json, in characters."""
 
 
 @dataclass(frozen=True)
@@ -175,8 +178,7 @@ class _RunError(Exception):
 
 
 def _read_run(run: Path, fallback: str) -> tuple[dict[str, Any], pd.DataFrame, list[str]]:
-    notes: list[str] = []
-    task, algorithm, seed, steps, absolute = _read_marl_eval(run)
+    task, algorithm, seed, steps, absolute, notes = _read_marl_eval(run)
     base, variant = split_algorithm(algorithm)
     label, aggregate = _coalition_flags(run, variant)
 
@@ -193,8 +195,13 @@ def _read_run(run: Path, fallback: str) -> tuple[dict[str, Any], pd.DataFrame, l
             "n_episodes": [len(r) for r in returns],
         }
     )
-    expected = _expected_last_eval(run)
-    if expected is not None and frames[-1] < expected:
+    expected = _expected_last_eval(run, base)
+    if expected is None:
+        notes.append(
+            f"no readable {RUN_CONFIG} (not made by collab train?): whether the run is complete "
+            "was not checked"
+        )
+    elif frames[-1] < expected:
         raise _RunError(
             f"partial: its last evaluation is at {frames[-1]} frames of the {expected} its config "
             "asks for (still running, or stopped early)"
@@ -229,64 +236,138 @@ def _read_run(run: Path, fallback: str) -> tuple[dict[str, Any], pd.DataFrame, l
     return row, curve, notes
 
 
-def _read_marl_eval(run: Path) -> tuple[str, str, int, list[dict[str, Any]], float | None]:
-    """``task, algorithm, seed, steps (by frames), best return`` from ``RUN/RUN.json``."""
+def _read_marl_eval(
+    run: Path,
+) -> tuple[str, str, int, list[dict[str, Any]], float | None, list[str]]:
+    """``task, algorithm, seed, steps (by frames), best return, notes`` from ``RUN/RUN.json``.
+
+    Every value is checked before use: a damaged file raises :class:`_RunError` naming it.
+    """
     path = run / f"{run.name}.json"
     if not path.is_file():
-        others = [p for p in run.glob("*.json") if p.name != EVAL_FILE]
+        others = [p for p in run.glob("*.json") if p.name != EVAL_FILE and p.is_file()]
         if len(others) != 1:
             raise _RunError(f"missing marl-eval json {path.name}")
         path = others[0]
     try:
-        data = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise _RunError(f"corrupt marl-eval json {path.name} (truncated?): {err}") from None
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise _RunError(f"corrupt marl-eval json {path.name}: not UTF-8 text ({err})") from None
+    except (OSError, ValueError, RecursionError) as err:  # ValueError: JSONDecodeError, digits
+        reason = "nested too deeply" if isinstance(err, RecursionError) else str(err)
+        raise _RunError(f"corrupt marl-eval json {path.name} (truncated?): {reason}") from None
+    where = f"marl-eval json {path.name}"
     try:
         ((_env, tasks),) = data.items()
         ((task, algorithms),) = tasks.items()
         ((algorithm, seeds),) = algorithms.items()
         ((seed_key, run_data),) = seeds.items()
-        seed = int(str(seed_key).removeprefix("seed_"))
-        steps = [
-            value
-            for key, value in run_data.items()
-            if key.startswith("step_") and "return" in value and len(value["return"])
-        ]
+        items = list(run_data.items())
     except (AttributeError, TypeError, ValueError) as err:
-        raise _RunError(
-            f"marl-eval json {path.name} is not one env/task/algorithm/seed_N run ({err})"
-        ) from None
+        raise _RunError(f"{where} is not one env/task/algorithm/seed_N run ({err})") from None
+    match = re.fullmatch(r"seed_(-?[0-9]{1,18})", seed_key)
+    if match is None:
+        raise _RunError(f"{where}: seed key {_short(seed_key)} is not seed_N with N an integer")
+    for kind, name in (("task", task), ("algorithm", algorithm)):
+        if not name.strip() or len(name) > MAX_NAME or name == "COMBINED":
+            raise _RunError(
+                f"{where}: {kind} name {_short(name)} must be 1 to {MAX_NAME} characters and "
+                "not COMBINED (the report's all-task column)"
+            )
+    steps: list[dict[str, Any]] = []
+    seen: dict[int, str] = {}
+    for key, value in items:
+        if not key.startswith("step_"):
+            continue
+        if not isinstance(value, dict):
+            raise _RunError(f"{where}: {_short(key)} is a {type(value).__name__}, not a mapping")
+        returns = value.get("return")
+        if returns is None or returns == []:
+            continue  # a step that logged no episode
+        frames = value.get("step_count")
+        if isinstance(frames, bool) or not isinstance(frames, int) or not 0 <= frames < 2**62:
+            raise _RunError(
+                f"{where}: {_short(key)} has step_count={_short(frames)}; it must be a whole "
+                "number of frames >= 0"
+            )
+        if frames in seen:
+            raise _RunError(
+                f"{where}: {_short(key)} and {_short(seen[frames])} are both at {frames} frames"
+            )
+        seen[frames] = key
+        if not _finite_numbers(returns):
+            raise _RunError(
+                f"{where}: {_short(key)} has return={_short(returns)}; it must be a list of "
+                "finite numbers, one per episode"
+            )
+        steps.append({"step_count": frames, "return": [float(r) for r in returns]})
     if not steps:
-        raise _RunError(f"marl-eval json {path.name} holds no evaluation step yet")
+        raise _RunError(f"{where} holds no evaluation step yet")
     steps.sort(key=lambda s: s["step_count"])
-    absolute = run_data.get("absolute_metrics", {}).get("return")
-    best = float(absolute[0]) if absolute else None
-    return str(task), str(algorithm), seed, steps, best
+    notes: list[str] = []
+    absolute = run_data.get("absolute_metrics")
+    best_list = absolute.get("return") if isinstance(absolute, dict) else None
+    best = None
+    if best_list is not None and best_list != []:
+        if _finite_numbers(best_list):
+            best = float(best_list[0])
+        else:
+            notes.append(
+                f"{where}: absolute_metrics.return={_short(best_list)} is not a list of finite "
+                "numbers; left out (absolute_return)"
+            )
+    return task, algorithm, int(match.group(1)), steps, best, notes
+
+
+def _finite_numbers(values: Any) -> bool:
+    """Whether ``values`` is a non-empty list of finite numbers (not bools) with a finite mean."""
+    if not isinstance(values, list) or not values:
+        return False
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+        return False
+    try:
+        array = np.asarray(values, dtype=float)
+    except OverflowError:
+        return False
+    with np.errstate(over="ignore"):
+        return bool(np.isfinite(array).all() and np.isfinite(array.mean()))
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, cut to 60 characters for messages."""
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _coalition_flags(run: Path, variant: str) -> tuple[bool | None, bool | None]:
     """Whether the run appended the label and the coalition mean (Table 2's Lbl. and Aggr.)."""
-    config = run / "collab_config.yaml"
+    config = run / RUN_CONFIG
     if config.is_file():
         try:
-            coalition = (yaml.safe_load(config.read_text()) or {}).get("coalition") or {}
+            loaded = yaml.safe_load(config.read_bytes().decode("utf-8"))
+        except (OSError, ValueError, RecursionError, yaml.YAMLError):  # ValueError: not UTF-8
+            loaded = None
+        coalition = (loaded.get("coalition") or {}) if isinstance(loaded, dict) else None
+        if isinstance(coalition, dict):
             layout = str(coalition.get("layout", "auto"))
             on = layout != "none"
             return on and bool(coalition.get("label")), on and bool(coalition.get("aggregate"))
-        except yaml.YAMLError:
-            pass
     known = {"": (False, False), "c": (True, False), "a": (False, True), "ca": (True, True)}
     return known.get(variant, (None, None))
 
 
-def _expected_last_eval(run: Path) -> int | None:
-    """Frames of the last evaluation the run's config asks for; None if unreadable."""
+def _expected_last_eval(run: Path, base: str) -> int | None:
+    """Frames of the last evaluation the run's config asks for, read from its
+    ``collab_config.yaml`` (never from ``config.pkl``: a report runs no pickle); None when the
+    run has no readable one."""
+    from benchmarl.algorithms import algorithm_config_registry
+    from benchmarl.experiment import ExperimentConfig
+
     try:
-        with open(run / "config.pkl", "rb") as f:
-            _task, _task_cfg, algorithm_config, _model, _seed, experiment = (
-                pickle.load(f) for _ in range(6)
-            )
-        on_policy = bool(algorithm_config.on_policy())
+        data = yaml.safe_load((run / RUN_CONFIG).read_text())
+        experiment = ExperimentConfig(**data["experiment"])
+        algorithm = str((data.get("choices") or {}).get("algorithm", base))
+        on_policy = bool(algorithm_config_registry[algorithm].on_policy())
         total = experiment.get_max_n_iters(on_policy) * experiment.collected_frames_per_batch(
             on_policy
         )
@@ -302,13 +383,15 @@ def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:
     if not path.is_file():
         return None, None
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_bytes().decode("utf-8"))
+        if not isinstance(data.get("checkpoint"), str):
+            raise TypeError(f"checkpoint={_short(data.get('checkpoint'))} is not a path")
         checkpoint = run / data["checkpoint"]
-        returns = data["returns"]
-        if not returns:
-            raise ValueError("no returns")
-    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as err:
-        return None, f"{EVAL_FILE} is unreadable ({err}); used the json's evaluation instead"
+        if not _finite_numbers(data.get("returns")):
+            raise ValueError(f"returns={_short(data.get('returns'))} is not a list of numbers")
+    except (OSError, AttributeError, TypeError, ValueError, RecursionError) as err:
+        reason = "nested too deeply" if isinstance(err, RecursionError) else err
+        return None, f"{EVAL_FILE} is unreadable ({reason}); used the json's evaluation instead"
     newest = _newest_checkpoint(run)
     if newest is None and not checkpoint.is_file():
         # A copy of the run without its checkpoints (e.g. results committed as data): nothing
@@ -343,17 +426,27 @@ def _read_timers(run: Path) -> tuple[dict[str, float], list[str]]:
     notes: list[str] = []
     series: dict[str, np.ndarray] = {}
     for name in TIMERS:
+        if not (run / run.name / "scalars" / f"timers_{name}.csv").is_file():
+            notes.append(f"missing scalars/timers_{name}.csv: left out of the time statistics")
+            continue
         try:
             _, series[name] = read_scalar(run, f"timers_{name}")
-        except CollabError:
-            notes.append(f"missing scalars/timers_{name}.csv: left out of the time statistics")
-        except ValueError as err:
+        except CollabError as err:
             notes.append(f"corrupt scalars/timers_{name}.csv ({err}): left out of the time stats")
+            continue
+        if not (np.isfinite(series[name]).all() and (series[name] >= 0).all()):
+            notes.append(
+                f"corrupt scalars/timers_{name}.csv (a time that is negative or not finite): "
+                "left out of the time stats"
+            )
     if notes:
         return values, notes
     n_iter = len(series["iteration_time"])
     if n_iter == 0:
         return values, ["timers_iteration_time.csv is empty: left out of the time statistics"]
+    empty = [n for n in ("collection_time", "training_time") if len(series[n]) == 0]
+    if empty:
+        return values, [f"timers_{empty[0]}.csv is empty: left out of the time statistics"]
     values["n_iterations"] = float(n_iter)
     for name in ("collection_time", "training_time", "iteration_time"):
         values[name] = float(np.mean(series[name]))

@@ -26,6 +26,7 @@ from collabmarl.report.metrics import (
     sample_efficiency,
 )
 from collabmarl.report.normalise import MODES, Normalisation, minmax_bounds, read_bounds
+from collabmarl.runs import check_writable
 
 __all__ = ["COMBINED", "Report", "make_report", "compute"]
 
@@ -83,6 +84,7 @@ def make_report(
         raise CollabError("--normalise fixed needs --bounds FILE.yaml with each task's low/high.")
     if normalisation == "minmax" and bounds is not None:
         raise CollabError("--bounds is only used with --normalise fixed; drop it or add that.")
+    check_writable(out, "--out")
     results = load_results(folders, fallback=fallback)
     if results.runs.empty:
         listed = "; ".join(f"{p.where}: {p.reason}" for p in results.problems)
@@ -164,9 +166,11 @@ def compute(
         table[COMBINED][a]["n_runs"] = int(combined[a][0].size)
         table[COMBINED][a]["seeds"] = combined[a][1]
     improvement: dict[str, dict[str, Any]] = {}
+    # Names may hold " > " themselves: look the pair up instead of splitting the key.
+    pair_names = {f"{a} > {split_algorithm(a)[0]}": (a, split_algorithm(a)[0]) for a in algorithms}
     for where, where_pairs in pairs.items():
         for key, poi in probability_of_improvement(where_pairs, **settings, tick=tick).items():
-            variant, baseline = key.split(" > ")
+            variant, baseline = pair_names[key]
             improvement.setdefault(where, {})[key] = poi.as_dict()
             table[where][variant][f"probability_of_improvement_vs_{baseline}"] = poi.as_dict()
     curve = _curves(curves, runs, tasks, algorithms, notes, settings, tick)

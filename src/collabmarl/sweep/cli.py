@@ -7,7 +7,8 @@ Forms::
     collab benchmark status SWEEP_DIR
     collab benchmark grids                             (the shipped grids and their sizes)
 
-GRID is a shipped grid name (``smoke``, ``paper-cpu``, ``paper``) or a YAML file.
+GRID is a shipped grid name (``smoke``, ``paper-cpu``, ``paper``) or a YAML file. One driver at
+a time per sweep folder: a second ``run`` on a folder in use is refused, naming the first.
 """
 
 from __future__ import annotations
@@ -68,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-retries",
         type=int,
         default=3,
-        help="Ray retries of a run whose worker died (default 3)",
+        help="Ray retries of a run whose worker or node died (default 3)",
     )
     run.add_argument(
         "--override",
@@ -113,6 +114,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from collabmarl.runs import check_writable
+
+    check_writable(args.out, "--out")  # before the lock, torch, BenchMARL and Ray
+    from collabmarl.experiment.preemption import PREEMPTED_EXIT_CODE, Preempted
+    from collabmarl.sweep.status import DriverLock
+
+    # Refuse at once, before torch, BenchMARL and Ray load, if another driver holds the folder.
+    DriverLock.check(args.out)
     from collabmarl.sweep.executors import Executor, LocalExecutor
     from collabmarl.sweep.grid import load_grid
     from collabmarl.sweep.runner import run_sweep
@@ -145,10 +154,24 @@ def _run(args: argparse.Namespace) -> int:
                 progress=not args.no_progress,
             )
     except KeyboardInterrupt:
+        if executor.terminated:
+            print(
+                "\nstopped by SIGTERM; the runs in progress checkpointed their current "
+                f"iteration. Rerun the same command to resume. Status: {args.out}/status.json",
+                file=sys.stderr,
+            )
+            return PREEMPTED_EXIT_CODE
         print(
             f"\ninterrupted; rerun the same command to resume. Status: {args.out}/status.json",
             file=sys.stderr,
         )
         return 130
+    except Preempted as stop:
+        print(
+            f"\nstopped by SIGTERM; {stop.checkpoint} holds the run in progress at {stop.frames} "
+            f"frames. Rerun the same command to resume. Status: {args.out}/status.json",
+            file=sys.stderr,
+        )
+        return PREEMPTED_EXIT_CODE
     print(format_table(status))
     return 1 if status.counts()["failed"] else 0

@@ -23,6 +23,8 @@ class Executor(abc.ABC):
     """Runs runs. Use as a context manager: ``__exit__`` releases whatever it started."""
 
     name: str = "executor"
+    terminated: bool = False
+    """Whether SIGTERM stopped it; the runs in progress then checkpointed their iteration."""
 
     @abc.abstractmethod
     def run(self, runs: Sequence[RunSpec], job: Job) -> Iterator[tuple[RunSpec, dict[str, Any]]]:

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
+import re
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from importlib import resources
@@ -31,6 +33,16 @@ __all__ = ["GridSpec", "Variant", "RunSpec", "expand", "load_grid", "named_grids
 
 COALITION_GROUPS = ("none", "c", "a", "ca", "id")
 _PREFIX = {"none": "", "c": "c-", "a": "a-", "ca": "ca-", "id": "id-"}
+_SETTINGS = ("layout", "encoding", "label", "aggregate")
+# Names become folder names and Hydra overrides: no "/", "..", spaces, "=" or quotes.
+_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}")
+_TASK = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}(/[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99})+")
+MAX_RESOURCES = 1024
+"""Most CPUs or GPUs one run may ask for."""
+MAX_GRID_BYTES = 1_000_000
+"""Largest grid file read; a grid is a short YAML file."""
+MAX_DEPTH = 32
+"""Deepest nesting of ``[`` and ``{`` in a grid file (PyYAML takes seconds on thousands)."""
 
 
 @dataclass(frozen=True)
@@ -47,16 +59,42 @@ class Variant:
     group (``c-mappo``)."""
 
     def __post_init__(self) -> None:
-        if self.name is not None and "{algorithm}" not in self.name:
+        if self.name is not None and (
+            not isinstance(self.name, str) or "{algorithm}" not in self.name
+        ):
             raise CollabError(
-                f"variant name={self.name!r} must contain {{algorithm}}, e.g. "
+                f"variant name={_brief(self.name)} must contain {{algorithm}}, e.g. "
                 f"{self.name}-{{algorithm}}, so that each algorithm's outputs get their own name."
             )
+        if self.name is not None:
+            try:
+                example = self.name.format(algorithm="mappo")
+            except (IndexError, KeyError, ValueError) as err:
+                raise CollabError(
+                    f"variant name={_brief(self.name)} is not a template with only "
+                    f"{{algorithm}} in braces ({err!r}), e.g. c3-{{algorithm}}."
+                ) from None
+            if not _NAME.fullmatch(example):
+                raise CollabError(
+                    f"variant name={_brief(self.name)} gives {_brief(example)} for mappo; names "
+                    "use letters, digits and _ . + - only, e.g. c3-{algorithm}."
+                )
         if self.group not in COALITION_GROUPS:
             raise CollabError(
-                f"variant coalition={self.group!r} is not a coalition group; "
+                f"variant coalition={_brief(self.group)} is not a coalition group; "
                 f"use one of {', '.join(COALITION_GROUPS)}."
             )
+        keys = [k for k, _ in self.settings]
+        unknown = [k for k in keys if k not in _SETTINGS]
+        if unknown:
+            raise CollabError(
+                f"variant setting {unknown[0]!r} is not a coalition option; use "
+                f"{', '.join(_SETTINGS)} (and name)."
+            )
+        if self.settings:
+            from collabmarl.labeling.config import CoalitionConfig
+
+            CoalitionConfig(**dict(self.settings))  # the same checks as collab train
 
     @classmethod
     def parse(cls, value: str | Mapping[str, Any]) -> Variant:
@@ -70,6 +108,9 @@ class Variant:
                 "{coalition: c, layout: contiguous:3}."
             )
         values = dict(value)
+        bad = [k for k in values if not isinstance(k, str)]
+        if bad:
+            raise CollabError(f"variant key {bad[0]!r} must be a name such as layout.")
         group = str(values.pop("coalition", "c"))
         name = values.pop("name", None)
         return cls(group=group, settings=tuple(sorted(values.items())), name=name)
@@ -162,26 +203,66 @@ class GridSpec:
     def __post_init__(self) -> None:
         for key in ("tasks", "algorithms", "variants", "seeds"):
             values = getattr(self, key)
-            if isinstance(values, str | int) or not values:
+            if not isinstance(values, list | tuple) or not values:
                 raise CollabError(
-                    f"grid {key}={values!r} must be a non-empty list, e.g. {key}: [...]."
+                    f"grid {key}={_brief(values)} must be a non-empty list, e.g. {key}: [...]."
                 )
         for task in self.tasks:
-            if "/" not in task:
+            if isinstance(task, str) and "/" not in task:
                 raise CollabError(f"grid task {task!r} needs its environment, e.g. vmas/{task}.")
+            if not isinstance(task, str) or not _TASK.fullmatch(task):
+                raise CollabError(
+                    f"grid task {_brief(task)} must be a name such as vmas/balance (letters, "
+                    "digits and _ . + - around the /)."
+                )
+        for algorithm in self.algorithms:
+            if not isinstance(algorithm, str) or not _NAME.fullmatch(algorithm):
+                raise CollabError(
+                    f"grid algorithm {_brief(algorithm)} must be a name such as mappo (letters, "
+                    "digits and _ . + -)."
+                )
         for seed in self.seeds:
             if isinstance(seed, bool) or not isinstance(seed, int):
-                raise CollabError(f"grid seed {seed!r} must be an integer.")
-        unknown = set(self.task_overrides) - set(self.tasks)
+                raise CollabError(f"grid seed {_brief(seed)} must be an integer.")
+            if not 0 <= seed < 2**32:
+                raise CollabError(f"grid seed {_brief(seed)} must be between 0 and 2**32 - 1.")
+        for key in ("experiment", "name"):
+            value = getattr(self, key)
+            if not isinstance(value, str) or not _NAME.fullmatch(value):
+                raise CollabError(
+                    f"grid {key}={_brief(value)} must be a name such as cpu (letters, digits "
+                    "and _ . + -)."
+                )
+        _check_overrides(self.overrides, "overrides")
+        if not isinstance(self.task_overrides, Mapping):
+            raise CollabError(
+                f"grid task_overrides={_brief(self.task_overrides)} must be a mapping from task "
+                'to overrides, e.g. {"vmas/passage": ["task.max_steps=100"]}.'
+            )
+        unknown = [t for t in self.task_overrides if t not in self.tasks]
         if unknown:
             raise CollabError(
-                f"grid task_overrides names {sorted(unknown)[0]!r}, which is not in tasks "
+                f"grid task_overrides names {_brief(unknown[0])}, which is not in tasks "
                 f"{self.tasks}."
             )
-        if self.checkpoint_interval is not None and self.checkpoint_interval < 0:
+        for task, overrides in self.task_overrides.items():
+            _check_overrides(overrides, f"task_overrides[{task!r}]")
+        interval = self.checkpoint_interval
+        if interval is not None and (isinstance(interval, bool) or not isinstance(interval, int)):
             raise CollabError(
-                f"grid checkpoint_interval={self.checkpoint_interval} must be >= 0 frames."
+                f"grid checkpoint_interval={_brief(interval)} must be a whole number of frames, "
+                "or null for the preset's."
             )
+        if interval is not None and interval < 0:
+            raise CollabError(f"grid checkpoint_interval={interval} must be >= 0 frames.")
+        for key in ("num_cpus", "num_gpus"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise CollabError(f"grid {key}={_brief(value)} must be a number.")
+            if not math.isfinite(value) or value > MAX_RESOURCES:
+                raise CollabError(
+                    f"grid {key}={value} must be a finite number up to {MAX_RESOURCES}."
+                )
         if self.num_cpus <= 0 or self.num_gpus < 0:
             raise CollabError(
                 f"grid num_cpus={self.num_cpus}, num_gpus={self.num_gpus}: num_cpus must be "
@@ -197,15 +278,22 @@ class GridSpec:
         if not isinstance(data, Mapping):
             raise CollabError(f"a grid must be a YAML mapping, got {type(data).__name__}.")
         known = set(cls.__dataclass_fields__) | {"resources"}
-        unknown = set(data) - known
+        unknown = sorted(_brief(k) for k in data if k not in known)
         if unknown:
             raise CollabError(
-                f"grid key {sorted(unknown)[0]!r} is unknown; valid keys: "
-                f"{', '.join(sorted(known))}."
+                f"grid key {unknown[0]} is unknown; valid keys: {', '.join(sorted(known))}."
             )
+        missing = [k for k in ("tasks", "algorithms") if k not in data]
+        if missing:
+            raise CollabError(f"grid needs {missing[0]}: [...]; it has {sorted(data)}.")
         values = dict(data)
         resources_ = values.pop("resources", None)
         if resources_ is not None:
+            if not isinstance(resources_, Mapping) or set(resources_) - {"num_cpus", "num_gpus"}:
+                raise CollabError(
+                    f"grid resources={_brief(resources_)} must be a mapping with num_cpus "
+                    "and/or num_gpus, e.g. {num_cpus: 1, num_gpus: 0}."
+                )
             values.update(resources_)
         return cls(**values)
 
@@ -282,7 +370,15 @@ def load_grid(source: str | Path) -> GridSpec:
     if path.suffix in (".yaml", ".yml") or path.is_file():
         if not path.is_file():
             raise CollabError(f"grid file {str(source)!r} does not exist.")
-        text = path.read_text()
+        if path.stat().st_size > MAX_GRID_BYTES:
+            raise CollabError(
+                f"grid file {str(source)!r} has {path.stat().st_size:,} bytes; a grid is a short "
+                f"YAML file (at most {MAX_GRID_BYTES:,} bytes)."
+            )
+        try:
+            text = path.read_bytes().decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise CollabError(f"grid {str(source)!r} is not UTF-8 text ({err}).") from None
     else:
         if str(source) not in named_grids():
             raise CollabError(
@@ -290,11 +386,60 @@ def load_grid(source: str | Path) -> GridSpec:
                 f"({', '.join(named_grids())})."
             )
         text = (resources.files("collabmarl.conf") / "grid" / f"{source}.yaml").read_text()
+    depth = _bracket_depth(text)
+    if depth > MAX_DEPTH:
+        raise CollabError(
+            f"grid {str(source)!r} is not valid YAML for a grid: brackets nest {depth} deep "
+            f"(at most {MAX_DEPTH})."
+        )
     try:
-        data = yaml.safe_load(text)
+        data = yaml.safe_load(text)  # safe: no !!python/... tags, no code runs
     except yaml.YAMLError as err:
         raise CollabError(f"grid {str(source)!r} is not valid YAML: {err}") from err
+    except RecursionError:
+        raise CollabError(f"grid {str(source)!r} is not valid YAML: nested too deeply.") from None
+    if data is None:
+        raise CollabError(
+            f"grid {str(source)!r} is empty; a grid needs at least tasks: [...] and "
+            "algorithms: [...]."
+        )
     return GridSpec.from_dict(data)
+
+
+def _bracket_depth(text: str) -> int:
+    """Deepest nesting of ``[``/``{`` over ``]``/``}`` (quotes are not parsed: an upper bound)."""
+    depth = deepest = 0
+    for char in text:
+        if char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth = max(depth - 1, 0)
+    return deepest
+
+
+def _check_overrides(overrides: Any, where: str) -> None:
+    """Hydra overrides: a list of ``KEY=VALUE`` (or ``~KEY``) strings."""
+    if not isinstance(overrides, list | tuple):
+        raise CollabError(
+            f"grid {where}={_brief(overrides)} must be a list of KEY=VALUE strings, e.g. "
+            "[experiment.max_n_frames=60000]."
+        )
+    for override in overrides:
+        if not isinstance(override, str) or not ("=" in override or override.startswith("~")):
+            raise CollabError(
+                f"grid {where} entry {_brief(override)} must be a KEY=VALUE string such as "
+                "experiment.max_n_frames=60000."
+            )
+
+
+def _brief(value: Any) -> str:
+    """``repr(value)`` cut to 60 characters, for messages."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer too long for str()
+        text = f"<{type(value).__name__} too large to show>"
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _hydra_value(value: Any) -> str:

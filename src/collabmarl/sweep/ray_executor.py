@@ -8,6 +8,7 @@ Hygiene of the local instance (:class:`RaySession`):
   (Unix socket paths must stay under 108 characters, so not under the sweep folder), removed at
   shutdown; folders left by a driver that was killed are removed by the next session;
 - a 100 MiB object store (Ray's minimum is 75 MiB); results are small dicts;
+- every port on 127.0.0.1 only (:data:`LOOPBACK_SWITCH`), never the machine's network address;
 - ``ray.shutdown()`` on exit, on Ctrl-C and on SIGTERM;
 - workers at the driver's priority (``RAY_worker_niceness=0``): Ray's default of nice 15 makes
   runs lose every core to any other process, which on a shared machine starves the sweep and
@@ -29,6 +30,7 @@ import os
 import secrets
 import shutil
 import signal
+import socket
 import tempfile
 import time
 import traceback
@@ -40,13 +42,38 @@ from typing import Any
 from collabmarl.errors import CollabError
 from collabmarl.sweep.executors import Executor, crash_result
 from collabmarl.sweep.grid import RunSpec
-from collabmarl.sweep.worker import Job, execute_run
+from collabmarl.sweep.status import RunFiles, read_json
+from collabmarl.sweep.worker import Job, execute_run, is_locked
 
 __all__ = ["RaySession", "RayExecutor", "OBJECT_STORE_BYTES", "TEMP_PREFIX"]
 
 OBJECT_STORE_BYTES = 100 * 1024 * 1024
+LOOPBACK = "127.0.0.1"
+LOOPBACK_SWITCH = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+"""On Linux, Ray binds the machine's network address and rewrites ``127.0.0.1`` into it; with
+its multi-node switch off (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``, as on macOS and Windows) it
+keeps ``127.0.0.1``. Every instance this package starts itself listens on loopback only."""
 TEMP_PREFIX = "collab-ray-"
 _TOKEN = secrets.token_hex(32)  # one per driver process: Ray's C++ loader caches the token
+
+
+class EnvPatch:
+    """Environment variables set for a while, then put back as they were."""
+
+    def __init__(self) -> None:
+        self._saved: dict[str, str | None] = {}
+
+    def set(self, key: str, value: str) -> None:
+        self._saved.setdefault(key, os.environ.get(key))
+        os.environ[key] = value
+
+    def restore(self) -> None:
+        for key, value in self._saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+        self._saved.clear()
 
 
 class RaySession:
@@ -77,7 +104,7 @@ class RaySession:
         self.worker_niceness = worker_niceness
         self.temp_dir: Path | None = None
         self.owned = False
-        self._env: dict[str, str | None] = {}
+        self._env = EnvPatch()
 
     @property
     def local(self) -> bool:
@@ -89,7 +116,7 @@ class RaySession:
 
         if ray.is_initialized():  # an instance this process already holds: use it, leave it
             return self
-        self._setenv("RAY_USAGE_STATS_ENABLED", "0")
+        self._env.set("RAY_USAGE_STATS_ENABLED", "0")
         if self.address is not None:
             ray.init(address=self.address, log_to_driver=False, logging_level=logging.WARNING)
             self.owned = True
@@ -101,8 +128,12 @@ class RaySession:
         (self.temp_dir / "owner.pid").write_text(str(os.getpid()))
         token_set = {"RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH"} & set(os.environ)
         if os.environ.get("RAY_AUTH_MODE", "token") != "disabled" and not token_set:
-            self._setenv("RAY_AUTH_TOKEN", _TOKEN)
-        self._setenv("RAY_worker_niceness", str(self.worker_niceness))
+            self._env.set("RAY_AUTH_TOKEN", _TOKEN)
+        self._env.set("RAY_worker_niceness", str(self.worker_niceness))
+        self._env.set(LOOPBACK_SWITCH, "0")  # for the processes Ray starts
+        import ray._private.ray_constants as constants
+
+        switch, constants.ENABLE_RAY_CLUSTER = constants.ENABLE_RAY_CLUSTER, False
         try:
             ray.init(
                 num_cpus=self.num_cpus,
@@ -112,10 +143,13 @@ class RaySession:
                 log_to_driver=False,
                 logging_level=logging.WARNING,
                 _temp_dir=str(self.temp_dir),
+                _node_ip_address=LOOPBACK,
             )
         except BaseException:
             self._cleanup()
             raise
+        finally:
+            constants.ENABLE_RAY_CLUSTER = switch
         self.owned = True
         return self
 
@@ -132,16 +166,7 @@ class RaySession:
         if self.temp_dir is not None:
             shutil.rmtree(self.temp_dir, ignore_errors=True)
             self.temp_dir = None
-        for key, value in self._env.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-        self._env.clear()
-
-    def _setenv(self, key: str, value: str) -> None:
-        self._env.setdefault(key, os.environ.get(key))
-        os.environ[key] = value
+        self._env.restore()
 
     def __enter__(self) -> RaySession:
         return self.start()
@@ -158,8 +183,9 @@ class RaySession:
 class RayExecutor(Executor):
     """Each run is one ``ray.remote`` task asking for the run's ``num_cpus`` and ``num_gpus``.
 
-    A task whose worker process dies is retried up to ``max_retries`` times by Ray; the retry
-    resumes from the run's newest checkpoint (see :func:`~collabmarl.sweep.worker.execute_run`).
+    A task whose worker process or node dies is retried up to ``max_retries`` times by Ray, on
+    any node that fits; the retry resumes from the run's newest checkpoint (see
+    :func:`~collabmarl.sweep.worker.execute_run`; node loss: ``tests/sweep/test_cluster.py``).
     An exception inside a run is not retried: the run is recorded as failed.
     """
 
@@ -171,20 +197,25 @@ class RayExecutor(Executor):
         *,
         max_retries: int = 3,
         poll_s: float = 1.0,
+        grace_s: float = 300.0,
     ):
         if max_retries < 0:
             raise CollabError(f"--max-retries={max_retries} must be >= 0.")
         self.session = session if session is not None else RaySession()
         self.max_retries = max_retries
         self.poll_s = poll_s
-        self._pending: list[Any] = []
+        self.grace_s = grace_s
+        """After a SIGTERM, how long runs in progress get to checkpoint their iteration."""
+        self._pending: dict[Any, RunSpec] = {}
+        self._job: Job | None = None
         self._previous_sigterm: Any = None
 
     def __enter__(self) -> RayExecutor:
-        self.session.start()
-        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+        before = signal.getsignal(signal.SIGTERM)
+        self.session.start()  # ray.init installs a SIGTERM handler of its own that just exits
+        if before is signal.SIG_DFL:
             try:
-                self._previous_sigterm = signal.signal(signal.SIGTERM, _sigterm_to_interrupt)
+                self._previous_sigterm = signal.signal(signal.SIGTERM, self._on_sigterm)
             except ValueError:  # not the main thread: leave signals alone
                 self._previous_sigterm = None
         return self
@@ -208,6 +239,7 @@ class RayExecutor(Executor):
         import ray
 
         task = ray.remote(execute_run)
+        self._job = job
         refs = {}
         for run in runs:
             options: dict[str, Any] = {
@@ -219,7 +251,7 @@ class RayExecutor(Executor):
             if run.num_gpus:
                 options["num_gpus"] = run.num_gpus
             refs[task.options(**options).remote(run, job)] = run
-        self._pending = list(refs)
+        self._pending = dict(refs)
         while refs:
             ready, _ = ray.wait(list(refs), num_returns=1, timeout=self.poll_s)
             for ref in ready:
@@ -227,25 +259,61 @@ class RayExecutor(Executor):
                 try:
                     result = ray.get(ref)
                 except Exception:
-                    result = crash_result(traceback.format_exc())
+                    result = _own_record(run, job) or crash_result(traceback.format_exc())
                 yield run, result
-            self._pending = list(refs)
+            self._pending = dict(refs)
 
     def close(self) -> None:
         import ray
 
         if self._pending and ray.is_initialized():
+            if self.terminated:
+                self._checkpoint_running()
             for ref in self._pending:
                 ray.cancel(ref, force=True)
-            self._pending = []
+            self._pending = {}
         if self._previous_sigterm is not None:
             signal.signal(signal.SIGTERM, self._previous_sigterm)
             self._previous_sigterm = None
         self.session.shutdown()
 
+    def _on_sigterm(self, signum: int, frame: FrameType | None) -> None:
+        self.terminated = True  # close() then lets the runs in progress checkpoint
+        raise KeyboardInterrupt(f"signal {signum}")
 
-def _sigterm_to_interrupt(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
+    def _checkpoint_running(self) -> None:
+        """Pass the driver's SIGTERM on to the runs in progress on this host, and wait (at most
+        ``grace_s``) until each has checkpointed its iteration and let go of its lock. Runs on
+        other nodes get their SIGTERM from their own node's scheduler, or lose what their last
+        checkpoint does not hold."""
+        assert self._job is not None
+        host, waiting = socket.gethostname(), []
+        for run in self._pending.values():
+            files = RunFiles.of(self._job.sweep_dir, run.run_id)
+            attempts = files.read_attempts()
+            if not attempts or attempts[-1].get("session") != self._job.session:
+                continue  # not started in this sitting
+            if attempts[-1].get("host") != host:
+                continue
+            try:
+                os.kill(int(attempts[-1]["pid"]), signal.SIGTERM)
+            except ProcessLookupError:
+                continue
+            waiting.append(files.lock)
+        deadline = time.monotonic() + self.grace_s
+        while waiting and time.monotonic() < deadline:
+            waiting = [lock for lock in waiting if is_locked(lock)]
+            time.sleep(0.2)
+
+
+def _own_record(run: RunSpec, job: Job) -> dict[str, Any] | None:
+    """The run's own ``result.json`` when its latest attempt wrote one before its task ended
+    in an error (a run stopped by SIGTERM records itself as pending, then re-raises)."""
+    files = RunFiles.of(job.sweep_dir, run.run_id)
+    result, attempts = read_json(files.result), files.read_attempts()
+    if result and attempts and result.get("start", -1) >= attempts[-1]["start"]:
+        return dict(result)
+    return None
 
 
 def _remove_stale_temp_dirs(root: str) -> None:

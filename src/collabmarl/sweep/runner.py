@@ -21,7 +21,7 @@ from collabmarl.errors import CollabError
 from collabmarl.runs import atomic_write_json
 from collabmarl.sweep.executors import Executor
 from collabmarl.sweep.grid import GridSpec, RunSpec, expand
-from collabmarl.sweep.status import RunFiles, SweepStatus
+from collabmarl.sweep.status import DriverLock, RunFiles, SweepStatus
 from collabmarl.sweep.worker import Job
 
 __all__ = ["run_sweep", "frame_budgets", "select_runs"]
@@ -50,13 +50,44 @@ def run_sweep(
 
     Raises:
         CollabError: if a run's config does not compose (a wrong algorithm, task or override)
-            or cannot be scheduled; nothing runs then.
+            or cannot be scheduled, or if another live driver holds ``sweep_dir`` (see
+            :class:`~collabmarl.sweep.status.DriverLock`); nothing runs then.
     """
     sweep_dir = Path(sweep_dir).resolve()
     runs = expand(grid)
     budgets = frame_budgets(runs)
     executor.check(runs)
     sweep_dir.mkdir(parents=True, exist_ok=True)
+    driver = DriverLock(sweep_dir).acquire()  # a second live driver is refused here
+    try:
+        if driver.stale is not None:
+            print(
+                f"note: {driver.path} names driver {driver.stale.describe()}, which is "
+                "gone; its lock was free, taking over.",
+                file=stream or sys.stderr,
+            )
+        return _sitting(
+            grid, sweep_dir, runs, budgets, executor, driver,
+            retry_failed=retry_failed, progress=progress, stream=stream, refresh_s=refresh_s,
+        )  # fmt: skip
+    finally:
+        driver.release()
+
+
+def _sitting(
+    grid: GridSpec,
+    sweep_dir: Path,
+    runs: list[RunSpec],
+    budgets: dict[str, int],
+    executor: Executor,
+    driver: DriverLock,
+    *,
+    retry_failed: bool,
+    progress: bool,
+    stream: IO[str] | None,
+    refresh_s: float,
+) -> SweepStatus:
+    """One sitting of the sweep, by the driver that holds the folder's lock."""
     (sweep_dir / "grid.yaml").write_text(yaml.safe_dump(grid.to_dict(), sort_keys=False))
 
     session = uuid.uuid4().hex[:12]
@@ -79,6 +110,7 @@ def run_sweep(
                 status.sync([r.run_id for r in todo], session=session)
                 status.save()
                 display.update()
+            driver.beat()
 
     ticker = threading.Thread(target=refresh, name="sweep-status", daemon=True)
     ticker.start()

@@ -3,6 +3,7 @@
 Layout of ``SWEEP_DIR``::
 
     grid.yaml                 the grid, as data
+    driver.lock               held by the one live driver (see :class:`DriverLock`)
     status.json               every run: state, attempts, timings, frames, error (the driver's)
     runs/<run_id>/            the run's experiment.save_folder
         <benchmarl run>/      BenchMARL's own run folder (config.pkl, checkpoints/, csv, json)
@@ -18,11 +19,15 @@ is replaced atomically, so a reader never sees half of one.
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import json
 import os
+import socket
+import sys
 import time
 from collections.abc import Iterable
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +40,17 @@ __all__ = [
     "RunStatus",
     "SweepStatus",
     "RunFiles",
+    "DriverRecord",
+    "DriverLock",
+    "read_driver",
     "read_json",
     "format_table",
 ]
 
 STATES = ("pending", "running", "done", "failed")
+DRIVER_LOCK = "driver.lock"
+HEARTBEAT_STALE_S = 60.0
+"""A driver record of another host whose heartbeat is older than this is taken as dead."""
 
 
 def read_json(path: str | Path) -> Any:
@@ -224,6 +235,206 @@ class SweepStatus:
         return done, total
 
 
+@dataclass(frozen=True)
+class DriverRecord:
+    """Who drives a sweep, as written into ``driver.lock``."""
+
+    host: str
+    pid: int
+    started: float
+    heartbeat: float
+    """Unix time of the holder's last rewrite of the record (every second while it runs)."""
+    pid_start: int | None = None
+    """Start time of the process (``/proc/PID/stat``), so that a reused pid is not taken as it."""
+
+    @classmethod
+    def mine(cls) -> DriverRecord:
+        now = time.time()
+        return cls(socket.gethostname(), os.getpid(), now, now, _start_time(os.getpid()))
+
+    def alive(self) -> bool:
+        """On this host: whether the process still runs. On another host, where that cannot be
+        seen: whether its heartbeat is younger than :data:`HEARTBEAT_STALE_S`."""
+        if self.host != socket.gethostname():
+            return time.time() - self.heartbeat < HEARTBEAT_STALE_S
+        if self.pid_start is not None and sys.platform == "linux":
+            return _start_time(self.pid) == self.pid_start
+        try:
+            os.kill(self.pid, 0)
+        except ProcessLookupError:
+            return False
+        except PermissionError:
+            pass
+        return True
+
+    def describe(self) -> str:
+        started = time.strftime("%Y-%m-%d %H:%M:%S", time.localtime(self.started))
+        return f"pid {self.pid} on host {self.host} (started {started})"
+
+
+class DriverLock:
+    """The one driver of a sweep folder: an exclusive ``flock`` on ``SWEEP/driver.lock``, held
+    for the sitting's lifetime, with a :class:`DriverRecord` of the holder in the file.
+
+    A second driver is refused with a :class:`~collabmarl.errors.CollabError` naming the
+    holder's host and pid. The OS releases a flock when its holder dies, however it dies, so a
+    killed driver never blocks the next one: its record stays in the file, but the lock is free;
+    the next driver takes over and keeps the old record in :attr:`stale`.
+
+    On a network filesystem, flock may not reach across hosts (NFS mounted with ``nolock`` or
+    ``local_lock=flock``) or may not work at all (``ENOLCK``). The record is therefore checked
+    too, even when the flock was granted: a record of this host whose process is gone is stale;
+    one of another host counts as live while its heartbeat is younger than
+    :data:`HEARTBEAT_STALE_S` seconds. A clean exit empties the record.
+    """
+
+    def __init__(self, sweep_dir: str | Path):
+        self.path = Path(sweep_dir).resolve() / DRIVER_LOCK
+        self.stale: DriverRecord | None = None
+        self._fd: int | None = None
+        self._record: DriverRecord | None = None
+
+    @classmethod
+    def check(cls, sweep_dir: str | Path) -> None:
+        """Raise if a live driver holds ``sweep_dir``; takes nothing (for an early refusal)."""
+        path = Path(sweep_dir).resolve() / DRIVER_LOCK
+        if not path.is_file():
+            return
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            got = _flock(fd, fcntl.LOCK_SH)
+            record = _read_record(fd)
+            if got:
+                fcntl.flock(fd, fcntl.LOCK_UN)
+            _refuse_if_live(path, record, held=got is False)
+        finally:
+            os.close(fd)
+
+    def acquire(self) -> DriverLock:
+        """Take the lock and write this process's record.
+
+        Raises:
+            CollabError: if another live driver holds it.
+        """
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            got = _flock(fd, fcntl.LOCK_EX)
+            previous = _read_record(fd)
+            _refuse_if_live(self.path, previous, held=got is False, mine_ok=True)
+        except BaseException:
+            os.close(fd)  # closing releases a granted flock
+            raise
+        self._fd, self.stale = fd, previous
+        self._record = DriverRecord.mine()
+        self._write(self._record)
+        return self
+
+    def beat(self) -> None:
+        """Rewrite the record's heartbeat (the runner calls it every second)."""
+        if self._fd is not None and self._record is not None:
+            self._record = replace(self._record, heartbeat=time.time())
+            self._write(self._record, sync=False)
+
+    def release(self) -> None:
+        """Empty the record and let go of the lock."""
+        if self._fd is None:
+            return
+        try:
+            os.ftruncate(self._fd, 0)
+        finally:
+            os.close(self._fd)  # releases the flock
+            self._fd = None
+
+    def _write(self, record: DriverRecord, *, sync: bool = True) -> None:
+        assert self._fd is not None
+        # Fixed width, written in place: a reader never sees the file empty or half-written.
+        os.pwrite(self._fd, json.dumps(asdict(record)).ljust(511).encode() + b"\n", 0)
+        if sync:
+            os.fsync(self._fd)
+
+    def __enter__(self) -> DriverLock:
+        return self.acquire()
+
+    def __exit__(self, *exc: object) -> None:
+        self.release()
+
+
+def read_driver(sweep_dir: str | Path) -> DriverRecord | None:
+    """The record in ``SWEEP/driver.lock``: the live driver's, or a dead one's left behind
+    (tell them apart with :meth:`DriverRecord.alive`); None when the file holds none."""
+    path = Path(sweep_dir) / DRIVER_LOCK
+    if not path.is_file():
+        return None
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        return _read_record(fd)
+    finally:
+        os.close(fd)
+
+
+def _flock(fd: int, mode: int, wait_s: float = 1.0) -> bool | None:
+    """True when granted, False when another holds it (after ``wait_s``: a status probe may
+    hold a shared lock for an instant), None when the filesystem does not support flock."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            fcntl.flock(fd, mode | fcntl.LOCK_NB)
+            return True
+        except BlockingIOError:
+            if time.monotonic() > deadline:
+                return False
+            time.sleep(0.1)
+        except OSError as err:
+            if err.errno in (errno.ENOLCK, errno.EOPNOTSUPP, errno.ENOSYS, errno.EINVAL):
+                return None
+            raise
+
+
+def _read_record(fd: int) -> DriverRecord | None:
+    try:
+        data = json.loads(os.pread(fd, 4096, 0).decode() or "null")
+        return None if data is None else DriverRecord(**data)
+    except (ValueError, TypeError):
+        return None
+
+
+def _refuse_if_live(
+    path: Path, record: DriverRecord | None, *, held: bool, mine_ok: bool = False
+) -> None:
+    """Raise if the lock is held, or if the record names a live driver (``mine_ok``: other
+    than this process, whose lock was just granted)."""
+    sweep = path.parent
+    if held:
+        who = "a driver whose record is not written yet" if record is None else record.describe()
+        gone = record is not None and record.host == socket.gethostname() and not record.alive()
+        hint = " (that process is gone: a child it forked may hold the lock)" if gone else ""
+        raise CollabError(
+            f"sweep folder {sweep} is in use by another driver: {who} holds the lock "
+            f"{path}{hint}. Two drivers would run the same runs twice; wait for it to finish "
+            f"(collab benchmark status {sweep}), or stop it and rerun this command, which "
+            "resumes the sweep."
+        )
+    mine = record is not None and (record.host, record.pid) == (socket.gethostname(), os.getpid())
+    if record is not None and record.alive() and not (mine and mine_ok):
+        raise CollabError(
+            f"sweep folder {sweep} is in use by another driver: {record.describe()}, last "
+            f"heartbeat {time.time() - record.heartbeat:.0f} s ago, is recorded in {path}, and "
+            "this filesystem's flock does not show it (flock may not reach across hosts). "
+            "Stop that driver and rerun; if it is already gone, delete the lock file or wait "
+            f"until its heartbeat is {HEARTBEAT_STALE_S:.0f} s old."
+        )
+
+
+def _start_time(pid: int) -> int | None:
+    """Start time of a process in clock ticks since boot, or None (gone, or not Linux)."""
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    return int(text[text.rindex(")") + 2 :].split()[19])
+
+
 def format_table(status: SweepStatus) -> str:
     """A plain-text table of every run, then the counts per state."""
     if not status.runs:
@@ -246,6 +457,11 @@ def format_table(status: SweepStatus) -> str:
         age = time.time() - status.updated
         note = "" if age < 30 else "; if no driver is running, rerun the sweep to resume"
         lines.append(f"status written {_duration(age)} ago{note}")
+    driver = read_driver(status.sweep_dir)
+    if driver is not None:
+        beat = f", heartbeat {_duration(time.time() - driver.heartbeat)} ago"
+        state = "running" if driver.alive() else "gone; its lock is free, the next run takes over"
+        lines.append(f"driver: {driver.describe()}{beat}, {state}")
     for r in status.runs.values():
         if r.state == "failed" and r.error:
             last = r.error.strip().splitlines()[-1]

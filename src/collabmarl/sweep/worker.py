@@ -3,7 +3,10 @@
 :func:`execute_run` is what every executor calls, in-process or in a Ray worker. It never
 raises for a run that fails: it records the traceback in ``result.json`` and returns it, so that
 one bad run cannot stop the others. Only the death of its process (a crash, SIGKILL) stops it
-without a record; the executor then retries it, and the retry resumes from the checkpoint.
+without a record; the executor then retries it, and the retry resumes from the checkpoint. A
+SIGTERM checkpoints the iteration in progress and raises
+:class:`~collabmarl.experiment.preemption.Preempted`, also without a record: the run is not
+failed, and its next attempt resumes from that checkpoint.
 """
 
 from __future__ import annotations
@@ -25,12 +28,13 @@ from benchmarl.experiment.callback import Callback
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import build_experiment, compose_config
+from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
 from collabmarl.runs import atomic_write_json
 from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.status import RunFiles
 
-__all__ = ["Job", "execute_run", "resume_point"]
+__all__ = ["Job", "execute_run", "is_locked", "resume_point"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,10 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
 
     Returns the ``result.json`` record: ``state`` is ``done`` or ``failed`` (with ``error``,
     the traceback), plus timings, frames and the BenchMARL run folder.
+
+    Raises:
+        Preempted: after a SIGTERM, once the iteration in progress is checkpointed; the record
+            then says ``pending``, with the checkpoint under ``preempted``.
     """
     files = RunFiles.of(job.sweep_dir, run.run_id)
     files.folder.mkdir(parents=True, exist_ok=True)
@@ -60,14 +68,27 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
             record.update(_train(run, job, files, start))
             record["state"] = "done"
             record["error"] = None
+        except Preempted as stop:
+            # Not failed: pending, so that the next sitting (or Ray's retry) resumes from it.
+            record.update(state="pending", error=None, preempted=_preempted(stop, files))
+            _finish(record, files, start)
+            raise
         except Exception:
             record["state"] = "failed"
             record["error"] = traceback.format_exc()
             print(record["error"])
-        record["finished"] = time.time()
-        record["elapsed_s"] = record["finished"] - start
-        atomic_write_json(files.result, record)
+        _finish(record, files, start)
     return record
+
+
+def _finish(record: dict[str, Any], files: RunFiles, start: float) -> None:
+    record["finished"] = time.time()
+    record["elapsed_s"] = record["finished"] - start
+    atomic_write_json(files.result, record)
+
+
+def _preempted(stop: Preempted, files: RunFiles) -> dict[str, Any]:
+    return {"checkpoint": str(stop.checkpoint.relative_to(files.folder)), "frames": stop.frames}
 
 
 def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
@@ -125,7 +146,8 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> dict[str, A
     experiment.callbacks.append(progress)
     start_iter = experiment.n_iters_performed
     progress.write()
-    experiment.run()
+    with preemptible(experiment):
+        experiment.run()
     progress.write()
     return {
         "run_folder": str(experiment.folder_name),
@@ -159,6 +181,19 @@ class _Progress(Callback):  # type: ignore[misc]
                 "time": time.time(),
             },
         )
+
+
+def is_locked(path: Path) -> bool:
+    """Whether a live process holds the advisory lock on ``path`` (see :func:`_exclusive`)."""
+    if not path.is_file():
+        return False
+    with open(path) as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+    return False
 
 
 @contextlib.contextmanager
