@@ -24,7 +24,8 @@ EVAL_RETURN = "eval_reward_episode_reward_mean"
 
 
 def random_policy_return(task: str = "balance", n_envs: int = 60, seed: int = 0) -> float:
-    """Mean episode return of uniform random actions on a VMAS task (one episode per env)."""
+    """Mean episode return of uniform random actions on a VMAS task (one episode per env), as
+    BenchMARL defines it: the reward summed over the episode, averaged over agents."""
     import torch
     import vmas
 
@@ -40,7 +41,8 @@ def random_policy_return(task: str = "balance", n_envs: int = 60, seed: int = 0)
             for a in env.agents
         ]
         _, rewards, dones, _ = env.step(actions)
-        total += torch.where(alive, rewards[0], torch.zeros(()))
+        reward = torch.stack([r.reshape(n_envs) for r in rewards]).mean(0)  # over agents
+        total += torch.where(alive, reward, torch.zeros(()))
         alive &= ~dones
         if not alive.any():
             break
