@@ -59,7 +59,7 @@ def test_variant_mapping_gives_coalition_overrides_and_name():
         "coalition.label=false",
         "coalition.layout=[0,0,1,1]",
     )
-    assert variant.algorithm_name("mappo") == "c-mappo"
+    assert variant.algorithm_name("mappo") == "mappo"  # no label, no aggregate: plain MAPPO
     named = Variant.parse({"coalition": "id", "name": "id1-{algorithm}"})
     assert named.algorithm_name("qmix") == "id1-qmix"
     assert named.overrides("qmix") == ("coalition=id", "coalition.name=id1-qmix")
@@ -142,3 +142,45 @@ def test_load_grid_errors(tmp_path):
     bad.write_text("- vmas/balance\n")
     with pytest.raises(CollabError, match="a grid must be a YAML mapping, got list"):
         load_grid(bad)
+
+
+VARIANT_KINDS = [
+    ("none", "mappo"),
+    ("c", "c-mappo"),
+    ("a", "a-mappo"),
+    ("ca", "ca-mappo"),
+    ("id", "id-mappo"),
+    ({"coalition": "c", "label": False}, "mappo"),
+    ({"coalition": "c", "aggregate": True}, "ca-mappo"),
+    ({"coalition": "c", "layout": "none"}, "mappo"),
+    ({"coalition": "c", "encoding": "onehot", "layout": "individual"}, "id-mappo"),
+    ({"coalition": "id", "aggregate": True}, "ida-mappo"),
+    ({"coalition": "c", "layout": "roundrobin:2", "name": "cshuf-{algorithm}"}, "cshuf-mappo"),
+]
+
+
+@pytest.mark.parametrize(("variant", "expected"), VARIANT_KINDS)
+def test_run_id_training_name_and_report_row_agree(variant, expected):
+    """The sweep's run id, the algorithm name the run trains under (what every BenchMARL output
+    and so the report's row carries) and the report's split of it agree for every kind."""
+    from collabmarl.experiment.build import coalition_config, compose_config
+    from collabmarl.experiment.task import make_task
+    from collabmarl.report.loading import split_algorithm
+
+    grid = GridSpec(tasks=["vmas/balance"], algorithms=["mappo"], variants=[variant], seeds=[0])
+    (run,) = expand(grid)
+    spec = compose_config(run.overrides)
+    task_config = {str(k): v for k, v in spec.cfg.task.items()}
+    task = make_task(spec.task_name, task_config, coalition_config(spec.cfg))
+    trained_as = task.coalition.algorithm_name("mappo")
+    assert (run.variant, trained_as) == (expected, expected)
+    assert run.run_id.startswith(f"{expected}_balance_s0_")
+    assert split_algorithm(trained_as)[0] == "mappo"
+
+
+def test_task_default_layouts_are_never_none_or_individual():
+    """What lets a variant be named before its task is known (CoalitionConfig._kind)."""
+    from collabmarl.experiment.task import _task_coalitions
+
+    kinds = {entry["layout"].split(":")[0] for entry in _task_coalitions().values()}
+    assert kinds and not kinds & {"none", "individual", "auto"}

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from functools import cache
+from importlib import resources
 from typing import Any
+
+import yaml
 
 from collabmarl.errors import CollabError
 from collabmarl.labeling.spec import Layout, parse_layout
 
-__all__ = ["ENCODINGS", "CoalitionConfig"]
+__all__ = ["ENCODINGS", "CoalitionConfig", "coalition_groups"]
 
 ENCODINGS = ("scalar", "onehot")
 
@@ -59,14 +64,24 @@ class CoalitionConfig:
     @property
     def enabled(self) -> bool:
         """Whether COLLAB changes the observation at all."""
-        return self.parsed_layout[0] != "none" and (self.label or self.aggregate)
+        return self._kind != "none" and (self.label or self.aggregate)
+
+    @property
+    def _kind(self) -> str:
+        # layout=auto stands for a task's default, which is never none or individual
+        # (conf/task_coalitions.yaml; a test checks it), so the variant is known before the task.
+        return "auto" if self.layout == "auto" else self.parsed_layout[0]
 
     @property
     def variant(self) -> str:
-        """The variant prefix: ``""``, ``c``, ``a``, ``ca`` or ``id`` (one-hot agent ID)."""
+        """The variant prefix: ``""``, ``c``, ``a``, ``ca`` or ``id`` (one-hot agent ID).
+
+        >>> CoalitionConfig(label=False).variant, CoalitionConfig(aggregate=True).variant
+        ('', 'ca')
+        """
         if not self.enabled:
             return ""
-        if self.label and self.parsed_layout[0] == "individual" and self.encoding == "onehot":
+        if self.label and self._kind == "individual" and self.encoding == "onehot":
             return "ida" if self.aggregate else "id"
         return ("c" if self.label else "") + ("a" if self.aggregate else "")
 
@@ -84,10 +99,32 @@ class CoalitionConfig:
 
     def with_layout(self, layout: Any) -> CoalitionConfig:
         """A copy with ``layout`` replaced (and parsed)."""
-        return CoalitionConfig(
-            layout=layout,
-            encoding=self.encoding,
-            label=self.label,
-            aggregate=self.aggregate,
-            name=self.name,
-        )
+        return dataclasses.replace(self, layout=layout)
+
+    @classmethod
+    def from_group(cls, group: str, **settings: Any) -> CoalitionConfig:
+        """The config of a ``coalition=`` group (``conf/coalition/<group>.yaml``), then
+        ``settings``, as ``collab train coalition=GROUP coalition.KEY=VALUE`` composes it."""
+        if group not in coalition_groups():
+            raise CollabError(
+                f"coalition={group!r} is not a coalition group; use one of "
+                f"{', '.join(coalition_groups())}."
+            )
+        return cls(**{**_group_values(group), **settings})
+
+
+@cache
+def coalition_groups() -> tuple[str, ...]:
+    """The ``coalition=`` groups: the files of ``conf/coalition/``."""
+    folder = resources.files("collabmarl.conf") / "coalition"
+    return tuple(sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml")))
+
+
+@cache
+def _group_values(group: str) -> dict[str, Any]:
+    text = (resources.files("collabmarl.conf") / "coalition" / f"{group}.yaml").read_text()
+    values = yaml.safe_load(text) or {}
+    merged: dict[str, Any] = {}
+    for parent in values.pop("defaults", []):  # Hydra's defaults list: parents, then _self_
+        merged.update(values if parent == "_self_" else _group_values(parent))
+    return merged if merged else values

@@ -20,6 +20,7 @@ import pandas as pd
 import yaml
 
 from collabmarl.errors import CollabError
+from collabmarl.labeling.config import CoalitionConfig, coalition_groups
 from collabmarl.report.evaluate import EVAL_FILE, checkpoint_fingerprint
 from collabmarl.runs import RUN_CONFIG, find_runs, read_scalar
 
@@ -352,8 +353,11 @@ def _coalition_flags(run: Path, variant: str) -> tuple[bool | None, bool | None]
             layout = str(coalition.get("layout", "auto"))
             on = layout != "none"
             return on and bool(coalition.get("label")), on and bool(coalition.get("aggregate"))
-    known = {"": (False, False), "c": (True, False), "a": (False, True), "ca": (True, True)}
-    return known.get(variant, (None, None))
+    group = variant or "none"  # without the file: the group the name prefix stands for
+    if group not in coalition_groups():
+        return None, None
+    coalition = CoalitionConfig.from_group(group)
+    return coalition.enabled and coalition.label, coalition.enabled and coalition.aggregate
 
 
 def _expected_last_eval(run: Path, base: str) -> int | None:

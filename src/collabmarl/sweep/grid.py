@@ -28,11 +28,10 @@ from typing import Any
 import yaml
 
 from collabmarl.errors import CollabError
+from collabmarl.labeling.config import CoalitionConfig, coalition_groups
 
 __all__ = ["GridSpec", "Variant", "RunSpec", "expand", "load_grid", "named_grids"]
 
-COALITION_GROUPS = ("none", "c", "a", "ca", "id")
-_PREFIX = {"none": "", "c": "c-", "a": "a-", "ca": "ca-", "id": "id-"}
 _SETTINGS = ("layout", "encoding", "label", "aggregate")
 # Names become folder names and Hydra overrides: no "/", "..", spaces, "=" or quotes.
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}")
@@ -79,10 +78,10 @@ class Variant:
                     f"variant name={_brief(self.name)} gives {_brief(example)} for mappo; names "
                     "use letters, digits and _ . + - only, e.g. c3-{algorithm}."
                 )
-        if self.group not in COALITION_GROUPS:
+        if self.group not in coalition_groups():
             raise CollabError(
                 f"variant coalition={_brief(self.group)} is not a coalition group; "
-                f"use one of {', '.join(COALITION_GROUPS)}."
+                f"use one of {', '.join(coalition_groups())}."
             )
         keys = [k for k, _ in self.settings]
         unknown = [k for k in keys if k not in _SETTINGS]
@@ -92,9 +91,7 @@ class Variant:
                 f"{', '.join(_SETTINGS)} (and name)."
             )
         if self.settings:
-            from collabmarl.labeling.config import CoalitionConfig
-
-            CoalitionConfig(**dict(self.settings))  # the same checks as collab train
+            self.coalition()  # the same checks as collab train
 
     @classmethod
     def parse(cls, value: str | Mapping[str, Any]) -> Variant:
@@ -125,7 +122,12 @@ class Variant:
         """The name the run's outputs carry, e.g. ``c-mappo``."""
         if self.name is not None:
             return self.name.format(algorithm=algorithm)
-        return f"{_PREFIX[self.group]}{algorithm}"
+        return self.coalition().algorithm_name(algorithm)
+
+    def coalition(self) -> CoalitionConfig:
+        """The coalition config that ``collab train`` composes for this variant, whose
+        :meth:`~CoalitionConfig.algorithm_name` every output of the run carries."""
+        return CoalitionConfig.from_group(self.group, **dict(self.settings))
 
 
 @dataclass(frozen=True)
