@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from collabmarl.errors import CollabError
-from collabmarl.video import as_frames, count_frames, read_video, write_gif, write_mp4
+from collabmarl.video import as_frames, read_video, write_gif, write_mp4
 
 
 def _frames(t=5, h=31, w=47):
@@ -27,7 +27,6 @@ def test_gif_round_trip_is_close(tmp_path):
     back = read_video(write_gif(frames, tmp_path / "v.gif", fps=10))
     assert back.shape == frames.shape
     assert np.abs(back.astype(int) - frames).mean() < 3
-    assert count_frames(tmp_path / "v.gif") == 4
 
 
 def test_frame_checks_name_the_problem(tmp_path):

@@ -15,7 +15,7 @@ import numpy as np
 
 from collabmarl.errors import CollabError
 
-__all__ = ["as_frames", "write_mp4", "write_gif", "read_video", "count_frames"]
+__all__ = ["as_frames", "write_mp4", "write_gif", "read_video"]
 
 
 def as_frames(frames: Any) -> np.ndarray:
@@ -100,8 +100,3 @@ def read_video(path: str | Path) -> np.ndarray:
     if not frames:
         raise CollabError(f"{path} holds no video frames")
     return np.stack(frames)
-
-
-def count_frames(path: str | Path) -> int:
-    """Number of frames in a GIF or MP4, by decoding it."""
-    return int(read_video(path).shape[0])

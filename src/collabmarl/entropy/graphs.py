@@ -7,7 +7,7 @@ accelerations are central finite differences with the given ``dt``.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 
 from collabmarl.errors import CollabError
 
-__all__ = ["GraphConfig", "interaction_graph", "proximity_graph", "finite_difference"]
+__all__ = ["GraphConfig", "interaction_graph", "proximity_graph"]
 
 Kernel = Literal["gaussian", "inverse"]
 
@@ -130,15 +130,6 @@ def interaction_graph(
     if cfg.window > 1:
         w = _windowed(w, cfg.window, cfg.reduce)
     return w
-
-
-def finite_difference(values: np.ndarray, dt: float) -> np.ndarray:
-    """Central differences along axis 0 (one-sided at the ends), as :func:`numpy.gradient`.
-
-    >>> finite_difference(np.array([0.0, 1.0, 4.0]), 1.0).tolist()
-    [1.0, 2.0, 3.0]
-    """
-    return np.gradient(values, dt, axis=0)
 
 
 def proximity_graph(
@@ -303,7 +294,8 @@ def _derived(
             f"{name} were not given and one frame has no finite differences; pass {name} or "
             "set their weight to 0"
         )
-    return finite_difference(source if source is not None else pos, float(dt))
+    # central differences along time, one-sided at the ends
+    return np.gradient(source if source is not None else pos, float(dt), axis=0)
 
 
 def _windowed(w: np.ndarray, window: int, reduce: str) -> np.ndarray:
@@ -314,8 +306,3 @@ def _windowed(w: np.ndarray, window: int, reduce: str) -> np.ndarray:
         counts = np.minimum(np.arange(1, w.shape[0] + 1), window).astype(np.float64)
         out /= counts[:, None, None]
     return out
-
-
-def config_dict(cfg: GraphConfig) -> dict[str, Any]:
-    """The config as plain data (for the timeline's metadata)."""
-    return asdict(cfg)

@@ -99,11 +99,6 @@ class CollabExperiment(Experiment):
     def algorithm_name(self, value: str) -> None:
         self._base_algorithm_name = value
 
-    @property
-    def base_algorithm_name(self) -> str:
-        """The BenchMARL algorithm, e.g. ``mappo`` for ``c-mappo``."""
-        return self._base_algorithm_name
-
 
 class _PyAVVideo:
     """``log_video(name, video [1, T, C, H, W] uint8, step)`` for a TorchRL logger, via PyAV."""

@@ -12,7 +12,6 @@ import numpy as np
 
 __all__ = [
     "PALETTE",
-    "label_color",
     "distinct_palette",
     "overlay_geoms",
     "caption",
@@ -42,15 +41,6 @@ HALO_PALETTE: tuple[tuple[float, float, float], ...] = (
     (0.95, 0.55, 0.55),  # salmon
 )
 """Community halo colours, kept apart from the label colours so the two never read as one."""
-
-
-def label_color(label: int) -> tuple[float, float, float]:
-    """The colour of a coalition label (cycling after eight).
-
-    >>> label_color(0) == PALETTE[0], label_color(8) == PALETTE[0]
-    (True, True)
-    """
-    return PALETTE[int(label) % len(PALETTE)]
 
 
 def distinct_palette(

@@ -195,11 +195,7 @@ class _Display:
             self.update()
 
     def _frames(self) -> tuple[int, int]:
-        runs = [self.status.runs[i] for i in self.ids]
-        done = sum(r.max_frames or 0 for r in runs if r.state == "done") + sum(
-            min(r.frames, r.max_frames or r.frames) for r in runs if r.state != "done"
-        )
-        return done, sum(r.max_frames or 0 for r in runs)
+        return self.status.frames(self.ids)
 
     def update(self) -> None:
         if self.bar is None:

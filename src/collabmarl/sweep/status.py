@@ -228,11 +228,14 @@ class SweepStatus:
         """Runs per state."""
         return {s: sum(r.state == s for r in self.runs.values()) for s in STATES}
 
-    def frames(self) -> tuple[int, int]:
-        """Frames done and frames budgeted, over every run with a known budget."""
-        done = sum(min(r.frames, r.max_frames or r.frames) for r in self.runs.values())
-        total = sum(r.max_frames or 0 for r in self.runs.values())
-        return done, total
+    def frames(self, run_ids: Iterable[str] | None = None) -> tuple[int, int]:
+        """Frames done and frames budgeted over ``run_ids`` (default: every run). A done run
+        counts its whole budget; the others their progress, capped at the budget."""
+        runs = [self.runs[i] for i in (self.runs if run_ids is None else run_ids)]
+        done = sum(r.max_frames or 0 for r in runs if r.state == "done") + sum(
+            min(r.frames, r.max_frames or r.frames) for r in runs if r.state != "done"
+        )
+        return done, sum(r.max_frames or 0 for r in runs)
 
 
 @dataclass(frozen=True)
