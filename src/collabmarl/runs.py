@@ -19,6 +19,7 @@ __all__ = [
     "add_trust_pickles",
     "atomic_write_json",
     "check_writable",
+    "checkpoints",
     "find_runs",
     "read_scalar",
 ]
@@ -37,6 +38,20 @@ def add_trust_pickles(parser: argparse.ArgumentParser) -> None:
         "their checkpoints as full pickles: only for runs from someone you trust, since a "
         "pickle can run any code",
     )
+
+
+def checkpoints(run: str | Path) -> list[Path]:
+    """A run's ``checkpoints/checkpoint_<frames>.pt`` files, newest (most frames) first.
+
+    >>> checkpoints("no/such/run")
+    []
+    """
+    found = []
+    for path in (Path(run) / "checkpoints").glob("checkpoint_*.pt"):
+        frames = path.stem.removeprefix("checkpoint_")
+        if frames.isdigit():
+            found.append((int(frames), path))
+    return [path for _, path in sorted(found, reverse=True)]
 
 
 def find_runs(folder: str | Path) -> list[Path]:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import torch
@@ -15,6 +14,7 @@ from collabmarl.experiment.build import load_run
 from collabmarl.experiment.collab import CollabExperiment
 from collabmarl.experiment.task import CollabVmasTask
 from collabmarl.labeling import resolve_labels
+from collabmarl.runs import checkpoints, find_runs
 
 __all__ = ["latest_checkpoint", "load_trained", "policy_rollout"]
 
@@ -27,7 +27,7 @@ def latest_checkpoint(source: str | Path) -> Path:
         return source
     if not source.is_dir():
         raise CollabError(f"run folder {str(source)!r} does not exist.")
-    runs = sorted(p.parent for p in source.rglob("config.pkl"))
+    runs = find_runs(source)
     if not runs:
         raise CollabError(
             f"{source} holds no run: expected a config.pkl written by collab train or BenchMARL."
@@ -35,13 +35,13 @@ def latest_checkpoint(source: str | Path) -> Path:
     if len(runs) > 1:
         names = ", ".join(r.name for r in runs[:4])
         raise CollabError(f"{source} holds {len(runs)} runs ({names}, ...); pass one run folder.")
-    checkpoints = list((runs[0] / "checkpoints").glob("checkpoint_*.pt"))
-    if not checkpoints:
+    found = checkpoints(runs[0])
+    if not found:
         raise CollabError(
             f"run {runs[0]} has no checkpoint; train it with experiment.checkpoint_at_end=true "
             "or experiment.checkpoint_interval=N."
         )
-    return max(checkpoints, key=lambda p: int(re.sub(r"\D", "", p.stem) or 0))
+    return found[0]
 
 
 def load_trained(source: str | Path, *, trust_pickles: bool = False) -> CollabExperiment:

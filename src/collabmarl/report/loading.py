@@ -22,7 +22,7 @@ import yaml
 from collabmarl.errors import CollabError
 from collabmarl.labeling.config import CoalitionConfig, coalition_groups
 from collabmarl.report.evaluate import EVAL_FILE, checkpoint_fingerprint
-from collabmarl.runs import RUN_CONFIG, find_runs, read_scalar
+from collabmarl.runs import RUN_CONFIG, checkpoints, find_runs, read_scalar
 
 __all__ = [
     "FALLBACKS",
@@ -396,7 +396,7 @@ def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:
     except (OSError, AttributeError, TypeError, ValueError, RecursionError) as err:
         reason = "nested too deeply" if isinstance(err, RecursionError) else err
         return None, f"{EVAL_FILE} is unreadable ({reason}); used the json's evaluation instead"
-    newest = _newest_checkpoint(run)
+    newest = next(iter(checkpoints(run)), None)
     if newest is None and not checkpoint.is_file():
         # A copy of the run without its checkpoints (e.g. results committed as data): nothing
         # to check the evaluation against, so it is taken as recorded, and the report says so.
@@ -415,13 +415,6 @@ def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:
             "collab evaluate (used the json's evaluation instead)"
         )
     return data, None
-
-
-def _newest_checkpoint(run: Path) -> Path | None:
-    found = list((run / "checkpoints").glob("checkpoint_*.pt"))
-    if not found:
-        return None
-    return max(found, key=lambda p: int("".join(c for c in p.stem if c.isdigit()) or 0))
 
 
 def _read_timers(run: Path) -> tuple[dict[str, float], list[str]]:

@@ -30,7 +30,7 @@ from collabmarl.errors import CollabError
 from collabmarl.experiment.build import build_experiment, compose_config
 from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
-from collabmarl.runs import atomic_write_json
+from collabmarl.runs import atomic_write_json, checkpoints, find_runs
 from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.status import RunFiles
 
@@ -99,8 +99,8 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
     fresh start does not leave two runs in one folder. A checkpoint that does not load (its
     writer was killed mid-write) is skipped for the one before it.
     """
-    runs = sorted(p.parent for p in Path(save_folder).glob("*/config.pkl"))
-    with_checkpoints = [r for r in runs if list((r / "checkpoints").glob("checkpoint_*.pt"))]
+    runs = find_runs(save_folder)
+    with_checkpoints = [r for r in runs if checkpoints(r)]
     for stale in set(runs) - set(with_checkpoints):
         shutil.rmtree(stale)
     if not with_checkpoints:
@@ -111,12 +111,7 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
             f"{save_folder} holds {len(with_checkpoints)} runs with checkpoints ({names}); "
             "keep the one to resume and delete the others."
         )
-    checkpoints = sorted(
-        (with_checkpoints[0] / "checkpoints").glob("checkpoint_*.pt"),
-        key=lambda p: int(p.stem.rsplit("_", 1)[-1]),
-        reverse=True,
-    )
-    for checkpoint in checkpoints:
+    for checkpoint in checkpoints(with_checkpoints[0]):
         try:
             return checkpoint, checkpoint_counters(checkpoint)
         except CollabError:
