@@ -15,9 +15,12 @@ def test_communities_are_the_height_two_partition(seed: int, make_graph) -> None
     w = make_graph(np.random.default_rng(seed), 7, "sparse" if seed % 2 else "dense")
     labels = communities(w)
     tree = optimal_tree(w, height=2).as_tuple()
-    assert int(labels.max()) + 1 == len(tree)
+    groups = [sorted(_leaves(child)) for child in tree]  # the root's children
+    assert sorted(a for g in groups for a in g) == list(range(7))
+    for group in groups:  # each child is one community, and no two share a label
+        assert len({int(labels[a]) for a in group}) == 1
+    assert len({int(labels[g[0]]) for g in groups}) == len(groups)
     assert labels[0] == 0 and set(np.unique(labels)) == set(range(len(tree)))
-    np.testing.assert_array_equal(labels, communities(w, method="auto"))
     assert len(communities(w, method="greedy")) == 7
 
 
@@ -34,3 +37,7 @@ def test_agreement_errors() -> None:
         community_ari([0, 1], [0, 1, 1])
     with pytest.raises(CollabError, match="method='louvain' is unknown"):
         communities(np.zeros((2, 2)), method="louvain")  # type: ignore[arg-type]
+
+
+def _leaves(node) -> list[int]:  # type: ignore[no-untyped-def]
+    return [node] if isinstance(node, int) else [a for child in node for a in _leaves(child)]

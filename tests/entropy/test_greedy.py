@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 import scipy.sparse as sp
@@ -49,15 +47,14 @@ def test_sparse_and_dense_agree() -> None:
     assert a.as_tuple() == b.as_tuple() and a.entropy == b.entropy
 
 
-def test_large_sparse_swarm_is_fast_and_valid() -> None:
+def test_large_sparse_swarm_is_valid() -> None:
+    """A 3000-agent swarm: valid communities, the entropy that tree_entropy recomputes, and
+    better than the flat tree (speed is in benchmarks/entropy_speed.py, not here)."""
     rng = np.random.default_rng(2)
     n = 3000
     x = rng.random((n, 2)) * np.sqrt(n * np.pi / 10)  # average degree about 10 at radius 1
     w = proximity_graph(x, radius=1.0, beta=0, gamma=0)
-    t0 = time.perf_counter()
     g = greedy_tree(w)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 5.0
     labels = g.communities()
     assert labels.shape == (n,) and labels[0] == 0
     assert tree_entropy(w, g.as_tuple()) == pytest.approx(g.entropy, abs=1e-9)

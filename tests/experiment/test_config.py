@@ -1,6 +1,7 @@
 import dataclasses
 
 import pytest
+from benchmarl.environments import task_config_registry
 from omegaconf import OmegaConf
 
 from collabmarl.experiment.build import coalition_config, compose_config
@@ -35,8 +36,17 @@ def test_coalition_groups_give_variant_names(group, name):
 
 @pytest.mark.parametrize("task", PAPER_TASKS)
 def test_every_paper_task_has_a_reasoned_default(task):
+    from collabmarl.experiment.task import n_agents_per_group
+    from collabmarl.labeling import resolve_labels
+    from collabmarl.labeling.spec import parse_layout
+
     layout, reason = default_layout(task)
-    assert layout != "none" and len(reason) > 20
+    config = dict(task_config_registry[task].get_from_yaml().config)
+    ((group, n),) = n_agents_per_group(task, config).items()
+    labels = resolve_labels(parse_layout(layout), n, group=group)
+    # a structure the label can express: more than one coalition, fewer than one per agent
+    assert 2 <= len(set(labels.tolist())) < n, (task, layout, labels)
+    assert reason.strip() and not reason.lower().startswith(("todo", "tbd"))
 
 
 @pytest.mark.parametrize("preset", ["paper", "cpu", "smoke"])

@@ -8,6 +8,7 @@ import json
 import shutil
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 from rliable import library as rly
@@ -109,13 +110,23 @@ def test_report_numbers_equal_rliable_on_the_same_scores(report, fake_root):
 
 def test_report_writes_every_table_figure_and_page(report):
     out = report.out
+    rows = [
+        [cell.strip() for cell in line.strip("|").split("|")]
+        for line in (out / "tables" / "table1.md").read_text().splitlines()
+        if line.startswith("|")
+    ]
+    assert rows[0] == ["Metric", "Algorithm", *TASKS, "COMBINED"]
+    assert len(rows) == 2 + 4 * len(ALGORITHMS)  # header, rule, S1-S4 per algorithm
+    assert [r[1] for r in rows[2 : 2 + len(ALGORITHMS)]] == list(ALGORITHMS)
+    table2 = (out / "tables" / "table2.md").read_text().splitlines()
+    assert sum(line.startswith("| ") for line in table2) == 2 + len(ALGORITHMS)  # with header, rule
     for name in ("table1", "table2"):
-        assert (out / "tables" / f"{name}.md").read_text().count("|") > 20
         tex = (out / "tables" / f"{name}.tex").read_text()
         assert r"\textbf{" in tex and r"\underline{" in tex and r"\begin{tabular}" in tex
     for name in FIGURES:
-        for suffix in (".png", ".pdf"):
-            assert (out / "figures" / f"{name}{suffix}").stat().st_size > 5000
+        image = plt.imread(out / "figures" / f"{name}.png")
+        assert image.shape[0] > 200 and image.shape[1] > 200 and image.std() > 0.05
+        assert (out / "figures" / f"{name}.pdf").read_bytes()[:5] == b"%PDF-"
     page = (out / "index.html").read_text()
     assert page.count("data:image/png;base64,") == len(FIGURES)
     assert "minmax" in page and "3 runs (seeds 0,1,2)" in page
