@@ -91,6 +91,14 @@ def test_resume_point_drops_starts_without_checkpoints_and_bad_checkpoints(tmp_p
     checkpoint.write_bytes(b"cut off mid-write")
     checkpoint, state = resume_point(folder)
     assert checkpoint.name == "checkpoint_200.pt" and state["n_iters_performed"] == 1
+    assert not list(done.glob("checkpoints/.*"))  # checkpoints are renamed into place
+    # A start killed while writing its only checkpoint is a start that got nowhere.
+    killed = folder / "mappo_wheel_mlp__dead_01"
+    (killed / "checkpoints").mkdir(parents=True)
+    (killed / "config.pkl").write_bytes(b"")
+    (killed / "checkpoints" / "checkpoint_200.pt").write_bytes(b"cut off")
+    assert resume_point(folder)[0].name == "checkpoint_200.pt"
+    assert not killed.exists()
 
 
 def test_failed_run_is_recorded_and_the_others_finish(tmp_path):

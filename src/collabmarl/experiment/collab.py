@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -71,7 +72,22 @@ class CollabExperiment(Experiment):
         self.config.checkpoint_interval = self.config.collected_frames_per_batch(self.on_policy)
 
     def _save_experiment(self) -> None:
-        super()._save_experiment()
+        """BenchMARL's checkpoint, but written to a temporary file and renamed into place.
+
+        BenchMARL's ``torch.save`` writes ``checkpoint_<frames>.pt`` in place, so a process
+        killed mid-write leaves a truncated file under the final name, which a resume then
+        takes for the newest checkpoint. Keeping ``keep_checkpoints_num`` is BenchMARL's rule.
+        """
+        if self.config.keep_checkpoints_num is not None:
+            while len(self._checkpointed_files) >= self.config.keep_checkpoints_num:
+                self._checkpointed_files.popleft().unlink(missing_ok=False)
+        folder = Path(self.folder_name) / "checkpoints"
+        folder.mkdir(parents=False, exist_ok=True)
+        path = folder / f"checkpoint_{self.total_frames}.pt"
+        partial = folder / f".{path.name}.partial"  # not matched by checkpoint_*.pt
+        torch.save(self.state_dict(), partial)
+        os.replace(partial, path)
+        self._checkpointed_files.append(path)
         done = self.n_iters_performed >= self.config.get_max_n_iters(self.on_policy)
         if self._stop_requested and not done:
             raise Preempted(self._checkpointed_files[-1], self.total_frames)

@@ -95,23 +95,28 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
     """The newest checkpoint of the one BenchMARL run in ``save_folder`` that loads, with its
     ``total_frames`` and ``n_iters_performed``; None when there is none.
 
-    A run folder with no checkpoint is a start that got nowhere: it is removed, so that the
-    fresh start does not leave two runs in one folder. A checkpoint that does not load (its
-    writer was killed mid-write) is skipped for the one before it.
+    A run folder with no checkpoint that loads is a start that got nowhere: it is removed, so
+    that the fresh start does not leave two runs in one folder. A checkpoint that does not load
+    (its writer was killed mid-write) is skipped for the one before it.
     """
     runs = find_runs(save_folder)
-    with_checkpoints = [r for r in runs if checkpoints(r)]
-    for stale in set(runs) - set(with_checkpoints):
+    newest = {run: _newest_that_loads(run) for run in runs}
+    resumable = [run for run in runs if newest[run] is not None]
+    for stale in set(runs) - set(resumable):
         shutil.rmtree(stale)
-    if not with_checkpoints:
+    if not resumable:
         return None
-    if len(with_checkpoints) > 1:
-        names = ", ".join(r.name for r in with_checkpoints)
+    if len(resumable) > 1:
+        names = ", ".join(r.name for r in resumable)
         raise CollabError(
-            f"{save_folder} holds {len(with_checkpoints)} runs with checkpoints ({names}); "
+            f"{save_folder} holds {len(resumable)} runs with checkpoints ({names}); "
             "keep the one to resume and delete the others."
         )
-    for checkpoint in checkpoints(with_checkpoints[0]):
+    return newest[resumable[0]]
+
+
+def _newest_that_loads(run: Path) -> tuple[Path, dict[str, int]] | None:
+    for checkpoint in checkpoints(run):
         try:
             return checkpoint, checkpoint_counters(checkpoint)
         except CollabError:

@@ -1,0 +1,23 @@
+tasks:
+- vmas/balance
+- vmas/discovery
+- vmas/passage
+- vmas/wheel
+algorithms:
+- qmix
+- mappo
+- ippo
+variants:
+- coalition: none
+- coalition: c
+seeds:
+- 0
+- 1
+- 2
+experiment: cpu
+overrides: []
+task_overrides: {}
+checkpoint_interval: 30000
+num_cpus: 1
+num_gpus: 0
+name: reproduction-stage1
