@@ -151,6 +151,26 @@ def stored_spec(run_folder: str | Path) -> TrainSpec:
     """
     run = Path(run_folder)
     path = run / RUN_CONFIG
+    data, task_name, algorithm = _read_run_config(run)
+    spec = compose_config([f"algorithm={algorithm}", f"task={task_name}"])
+    cfg = spec.cfg
+    try:
+        with open_dict(cfg):
+            for group in ("experiment", "algorithm", "task", "coalition"):
+                cfg[group] = OmegaConf.merge(cfg[group], data[group])
+            for group in ("model", "critic_model"):  # any model; BenchMARL reads them as dicts
+                cfg[group] = OmegaConf.create(data[group])
+            cfg.seed = data.get("seed", cfg.seed)
+    except Exception as err:  # OmegaConf's validation errors name the key and the value
+        raise CollabError(
+            f"{path} does not fit the {algorithm}/{task_name} config: {err}"
+        ) from None
+    return TrainSpec(cfg=cfg, task_name=task_name, algorithm=algorithm, overrides=())
+
+
+def _read_run_config(run: Path) -> tuple[dict[str, Any], str, str]:
+    """``RUN/collab_config.yaml`` as data, with the run's task and algorithm names."""
+    path = run / RUN_CONFIG
     try:
         data = yaml.safe_load(path.read_text())
     except FileNotFoundError:
@@ -167,20 +187,7 @@ def stored_spec(run_folder: str | Path) -> TrainSpec:
         task_name, algorithm = str(choices["task"]), str(choices["algorithm"])
     except (KeyError, TypeError):
         raise CollabError(f"{path}: choices must give the task and the algorithm.") from None
-    spec = compose_config([f"algorithm={algorithm}", f"task={task_name}"])
-    cfg = spec.cfg
-    try:
-        with open_dict(cfg):
-            for group in ("experiment", "algorithm", "task", "coalition"):
-                cfg[group] = OmegaConf.merge(cfg[group], data[group])
-            for group in ("model", "critic_model"):  # any model; BenchMARL reads them as dicts
-                cfg[group] = OmegaConf.create(data[group])
-            cfg.seed = data.get("seed", cfg.seed)
-    except Exception as err:  # OmegaConf's validation errors name the key and the value
-        raise CollabError(
-            f"{path} does not fit the {algorithm}/{task_name} config: {err}"
-        ) from None
-    return TrainSpec(cfg=cfg, task_name=task_name, algorithm=algorithm, overrides=())
+    return data, task_name, algorithm
 
 
 def _choices_from_marl_eval(run: Path) -> dict[str, str]:
@@ -305,8 +312,8 @@ def _with_run_choices(overrides: Sequence[str]) -> list[str]:
     folder = Path(restore[-1]).resolve().parent.parent if restore and restore[-1] else None
     if folder is None or given or not (folder / RUN_CONFIG).is_file():
         return list(overrides)
-    spec = stored_spec(folder)
-    return [f"algorithm={spec.algorithm}", f"task={spec.task_name}", *overrides]
+    _, task_name, algorithm = _read_run_config(folder)  # stored_spec composes it later
+    return [f"algorithm={algorithm}", f"task={task_name}", *overrides]
 
 
 def set_threads(threads: Any) -> None:

@@ -42,7 +42,7 @@ from typing import Any
 from collabmarl.errors import CollabError
 from collabmarl.sweep.executors import Executor, crash_result
 from collabmarl.sweep.grid import RunSpec
-from collabmarl.sweep.status import RunFiles, read_json
+from collabmarl.sweep.status import RunFiles
 from collabmarl.sweep.worker import Job, execute_run, is_locked
 
 __all__ = ["RaySession", "RayExecutor", "OBJECT_STORE_BYTES", "TEMP_PREFIX"]
@@ -310,10 +310,8 @@ def _own_record(run: RunSpec, job: Job) -> dict[str, Any] | None:
     """The run's own ``result.json`` when its latest attempt wrote one before its task ended
     in an error (a run stopped by SIGTERM records itself as pending, then re-raises)."""
     files = RunFiles.of(job.sweep_dir, run.run_id)
-    result, attempts = read_json(files.result), files.read_attempts()
-    if result and attempts and result.get("start", -1) >= attempts[-1]["start"]:
-        return dict(result)
-    return None
+    attempts = files.read_attempts()
+    return files.current_result(attempts) if attempts else None
 
 
 def _remove_stale_temp_dirs(root: str) -> None:

@@ -97,6 +97,14 @@ class RunFiles:
             return []
         return [json.loads(line) for line in self.attempts.read_text().splitlines() if line]
 
+    def current_result(self, attempts: list[dict[str, Any]]) -> dict[str, Any] | None:
+        """``result.json`` if it records the latest of ``attempts`` (or there are none); an
+        older attempt's result says nothing about the run now."""
+        result = read_json(self.result)
+        if result is not None and (not attempts or result["start"] >= attempts[-1]["start"]):
+            return dict(result)
+        return None
+
     def append_attempt(self, record: dict[str, Any]) -> None:
         self.folder.mkdir(parents=True, exist_ok=True)
         with open(self.attempts, "a") as f:
@@ -207,7 +215,7 @@ class SweepStatus:
             attempts = files.read_attempts()
             run.attempts = len(attempts)
             progress = read_json(files.progress) or {}
-            result = read_json(files.result)
+            result = files.current_result(attempts)
             if attempts:
                 latest = attempts[-1]
                 run.started = latest["start"]
@@ -215,7 +223,7 @@ class SweepStatus:
                 run.run_folder = latest.get("run_folder", run.run_folder)
             run.frames = int(progress.get("frames", run.frames))
             run.max_frames = progress.get("max_frames", run.max_frames)
-            if result is not None and (not attempts or result["start"] >= attempts[-1]["start"]):
+            if result is not None:
                 run.update(result)
             elif attempts and session is not None and attempts[-1].get("session") == session:
                 run.state = "running"
