@@ -75,6 +75,20 @@ def test_sync_reads_states_from_run_files(tmp_path):
     assert saved["counts"] == {"pending": 2, "running": 0, "done": 1, "failed": 0}
 
 
+def test_a_run_whose_folder_is_gone_counts_no_frames(tmp_path):
+    # status.json still says 90k frames, but the partial run folder was deleted (not committed):
+    # the run starts from scratch, and the sweep's frame count must say so
+    status = SweepStatus.load(tmp_path)
+    status.add(RUNS[:1])
+    status.runs[RUNS[0].run_id].frames = 90_000
+    status.runs[RUNS[0].run_id].max_frames = 180_000
+    status.save()
+    again = SweepStatus.load(tmp_path)
+    again.sync()
+    assert again.runs[RUNS[0].run_id].frames == 0
+    assert again.frames() == (0, 180_000)
+
+
 def test_table_lists_every_run_and_the_last_line_of_each_error(tmp_path):
     status = SweepStatus.load(tmp_path)
     status.add(RUNS)

@@ -204,6 +204,8 @@ class _Display:
         counts = {s: 0 for s in ("done", "running", "pending", "failed")}
         for i in self.ids:
             counts[self.status.runs[i].state] += 1
+        if done < self.bar.n:  # a run restarted behind its last progress: rate counts gains
+            self.bar.initial -= self.bar.n - done
         self.bar.n = done
         self.bar.set_postfix_str(
             f"runs {counts['done']}/{len(self.ids)} done, {counts['running']} running, "

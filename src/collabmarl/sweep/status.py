@@ -221,7 +221,8 @@ class SweepStatus:
                 run.started = latest["start"]
                 run.resumed_from = latest.get("resumed_from")
                 run.run_folder = latest.get("run_folder", run.run_folder)
-            run.frames = int(progress.get("frames", run.frames))
+            # no progress file: the run folder is gone (or never was), so nothing is done yet
+            run.frames = int(progress.get("frames", 0))
             run.max_frames = progress.get("max_frames", run.max_frames)
             if result is not None:
                 run.update(result)
