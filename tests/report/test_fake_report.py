@@ -18,8 +18,8 @@ from collabmarl.cli import main
 from collabmarl.errors import CollabError
 from collabmarl.report import figures
 from collabmarl.report.loading import load_results
-from collabmarl.report.metrics import key_seed
-from collabmarl.report.normalise import minmax_bounds
+from collabmarl.stats.metrics import key_seed
+from collabmarl.stats.normalise import minmax_bounds
 from collabmarl.report.pipeline import _jsonable, compute, make_report
 
 REPS = 100

@@ -17,7 +17,7 @@ from tqdm import tqdm
 from collabmarl.errors import CollabError
 from collabmarl.report import figures, html_page, tables
 from collabmarl.report.loading import TIMERS, Problem, Results, load_results, split_algorithm
-from collabmarl.report.metrics import (
+from collabmarl.stats.metrics import (
     Estimate,
     aggregate_metrics,
     interval_estimates,
@@ -25,7 +25,7 @@ from collabmarl.report.metrics import (
     probability_of_improvement,
     sample_efficiency,
 )
-from collabmarl.report.normalise import MODES, Normalisation, minmax_bounds, read_bounds
+from collabmarl.stats.normalise import MODES, Normalisation, minmax_bounds, read_bounds
 from collabmarl.runs import check_writable
 
 __all__ = ["COMBINED", "Report", "make_report", "compute"]

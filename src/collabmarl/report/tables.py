@@ -12,7 +12,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from collabmarl.report.metrics import METRICS, Estimate
+from collabmarl.stats.metrics import METRICS, Estimate
 
 __all__ = [
     "METRIC_LABELS",

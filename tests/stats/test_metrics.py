@@ -1,4 +1,4 @@
-"""The wrappers give exactly rliable's numbers, seeded; normalisation and table ranking."""
+"""The wrappers give exactly rliable's numbers, seeded; score normalisation."""
 
 # rliable 1.2 draws from the legacy global generator, so these tests seed it directly.
 # ruff: noqa: NPY002
@@ -10,7 +10,7 @@ from rliable import library as rly
 from rliable import metrics as rmetrics
 
 from collabmarl.errors import CollabError
-from collabmarl.report.metrics import (
+from collabmarl.stats.metrics import (
     METRICS,
     aggregate_metrics,
     interval_estimates,
@@ -19,8 +19,7 @@ from collabmarl.report.metrics import (
     probability_of_improvement,
     sample_efficiency,
 )
-from collabmarl.report.normalise import minmax_bounds, read_bounds
-from collabmarl.report.tables import Cell, Table, rank, to_html, to_latex, to_markdown
+from collabmarl.stats.normalise import minmax_bounds, read_bounds
 
 REPS = 200
 
@@ -180,19 +179,3 @@ def test_fixed_bounds_read_both_forms(tmp_path):
     norm = read_bounds(path, ["balance", "wheel"])
     assert norm.mode == "fixed" and norm.bounds == {"balance": (-6.5, 60.0), "wheel": (-5.0, 0.0)}
     assert norm.apply("wheel", -2.5) == 0.5
-
-
-def test_best_bold_second_underlined_in_all_three_renderings():
-    table = Table("cap", ["Metric", "Algorithm", "t"])
-    cells = [Cell("0.20", value=0.2), Cell("0.90", "[0.8, 1.0]", value=0.9),
-             Cell("0.50", value=0.5)]  # fmt: skip
-    rank(cells, lower_is_better=False)
-    for name, cell in zip("abc", cells, strict=True):
-        table.rows.append([Cell("S2 IQM"), Cell(name), cell])
-    md, tex, page = to_markdown(table), to_latex(table), to_html(table)
-    assert "| S2 IQM | b | **0.90** [0.8, 1.0] |" in md and "| c | <u>0.50</u> |" in md
-    assert r"\textbf{0.90} {\scriptsize [0.8, 1.0]}" in tex and r"\underline{0.50}" in tex
-    assert "<b>0.90</b>" in page and "<u>0.50</u>" in page and "<b>0.20" not in page
-    gap = [Cell("0.20", value=0.2), Cell("0.90", value=0.9), Cell("0.20", value=0.2000001)]
-    rank(gap, lower_is_better=True)
-    assert [c.rank for c in gap] == [1, 2, 1]  # equal at the printed precision: a tie
