@@ -37,26 +37,15 @@ import yaml
 COLLAB = str(Path(sys.executable).with_name("collab"))
 
 
-def wait_for(predicate: Callable[[], Any], timeout: float, what: str) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if value := predicate():
-            return value
-        time.sleep(0.1)
-    raise TimeoutError(f"timed out after {timeout} s waiting for {what}")
-
-
-def checkpoint_frames(run_folder: Path) -> int:
-    found = run_folder.glob("*/checkpoints/checkpoint_*.pt")
-    return max((int(p.stem.rsplit("_", 1)[1]) for p in found), default=0)
-
-
 def process_start(pid: int) -> float:
     """Unix time a process started (Linux ``/proc``)."""
-    text = Path(f"/proc/{pid}/stat").read_text()
-    ticks = int(text[text.rindex(")") + 2 :].split()[19])
+    from collabmarl.sweep.status import proc_stat
+
+    fields = proc_stat(pid)
+    if fields is None:
+        raise ProcessLookupError(f"process {pid} is gone: no /proc/{pid}/stat to read")
     uptime = float(Path("/proc/uptime").read_text().split()[0])
-    return time.time() - uptime + ticks / os.sysconf("SC_CLK_TCK")
+    return time.time() - uptime + int(fields[19]) / os.sysconf("SC_CLK_TCK")
 
 
 def _hold(release: str, held: str) -> None:
@@ -78,7 +67,7 @@ def node_loss(
     from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
     from collabmarl.sweep.grid import GridSpec, expand
-    from collabmarl.sweep.local_cluster import LoopbackCluster
+    from collabmarl.sweep.local_cluster import LoopbackCluster, wait_for
     from collabmarl.sweep.ray_executor import RaySession
     from collabmarl.sweep.status import RunFiles, read_json
 
@@ -120,11 +109,11 @@ def node_loss(
             first_node = cluster.node_of(first["pid"])
             release.touch()
             ray.get(holding, timeout=60)
-            wait_for(lambda: checkpoint_frames(files.folder) >= 200, 180, "a checkpoint")
+            wait_for(lambda: files.checkpoint_frames() >= 200, 180, "a checkpoint")
             if watch is not None:
                 watch("kill", cluster, driver.pid)
             frames_at_kill = read_json(files.progress)["frames"]
-            checkpoint_at_kill = checkpoint_frames(files.folder)
+            checkpoint_at_kill = files.checkpoint_frames()
             ended_before_kill = files.result.is_file()
             killed = time.time()
             cluster.kill_node(second)

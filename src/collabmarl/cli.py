@@ -88,7 +88,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             return demo_main(rest)
         if command == "entropy":
-            from collabmarl.entropy.cli import main as entropy_main
+            from collabmarl.analysis.cli import main as entropy_main
 
             return entropy_main(rest)
         if command == "evaluate":

@@ -10,43 +10,19 @@ import shutil
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from collabmarl.errors import CollabError
+from collabmarl.experiment.sources import random_return
 from collabmarl.runs import find_runs, read_scalar
 
 VARIANTS = {"mappo": "coalition=none", "c-mappo": "coalition=c"}
 RETURN = "collection_reward_episode_reward_mean"
 EVAL_RETURN = "eval_reward_episode_reward_mean"
-
-
-def random_policy_return(task: str = "balance", n_envs: int = 60, seed: int = 0) -> float:
-    """Mean episode return of uniform random actions on a VMAS task (one episode per env), as
-    BenchMARL defines it: the reward summed over the episode, averaged over agents."""
-    import torch
-    import vmas
-
-    env = vmas.make_env(task, num_envs=n_envs, device="cpu", continuous_actions=True, seed=seed)
-    generator = torch.Generator().manual_seed(seed)
-    env.reset()
-    total = torch.zeros(n_envs)
-    alive = torch.ones(n_envs, dtype=torch.bool)
-    for _ in range(env.max_steps or 100):
-        actions = [
-            (torch.rand(n_envs, env.get_agent_action_size(a), generator=generator) * 2 - 1)
-            * a.action.u_range_tensor
-            for a in env.agents
-        ]
-        _, rewards, dones, _ = env.step(actions)
-        reward = torch.stack([r.reshape(n_envs) for r in rewards]).mean(0)  # over agents
-        total += torch.where(alive, reward, torch.zeros(()))
-        alive &= ~dones
-        if not alive.any():
-            break
-    return float(total.mean())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -96,16 +72,32 @@ def main(argv: list[str] | None = None) -> int:
         if proc.returncode != 0:
             raise CollabError(f"the {name} run failed; see {runs_dir / (name + '.log')}")
 
-    curves = {name: _curve(runs_dir / name) for name in procs}
-    random_return = random_policy_return(seed=args.seed)
+    summary = summarise({name: runs_dir / name for name in procs}, out, seed=args.seed)
     print()
-    print(_table(curves, random_return))
-    png = out / "learning_curves.png"
-    _plot(curves, random_return, png)
-    print(f"\nlearning curves: {png}")
+    print(summary.table)
+    print(f"\nlearning curves: {summary.png}")
     for name in procs:
         print(f"{name} run folder: {find_runs(runs_dir / name)[0]}")
     return 0
+
+
+@dataclass(frozen=True)
+class Summary:
+    table: str
+    """Markdown: first and final returns of each run, beside the random policy's."""
+    png: Path
+    title: str
+
+
+def summarise(runs: dict[str, Path], out: Path, *, seed: int, episodes: int = 60) -> Summary:
+    """The demo's table and learning-curve figure for its run folders (name to folder), with
+    the return of uniform random actions over ``episodes`` episodes as the floor."""
+    curves = {name: _curve(folder) for name, folder in runs.items()}
+    floor = random_return("vmas/balance", episodes=episodes, seed=seed)
+    title = f"vmas/balance, cpu preset, seed {seed}"
+    png = out / "learning_curves.png"
+    _plot(curves, floor, png, title=title)
+    return Summary(_table(curves, floor), png, title)
 
 
 def _iterations_done(folder: Path) -> int:
@@ -129,12 +121,12 @@ def _curve(folder: Path) -> dict[str, np.ndarray]:
     }
 
 
-def _table(curves: dict[str, dict[str, np.ndarray]], random_return: float) -> str:
+def _table(curves: dict[str, dict[str, np.ndarray]], floor: float) -> str:
     lines = [
         "| policy | first-iteration return | final return (mean of last 3 iterations) "
         "| final evaluation return |",
         "| --- | ---: | ---: | ---: |",
-        f"| random | {random_return:.2f} | | |",
+        f"| random | {floor:.2f} | | |",
     ]
     for name, c in curves.items():
         lines.append(
@@ -144,7 +136,9 @@ def _table(curves: dict[str, dict[str, np.ndarray]], random_return: float) -> st
     return "\n".join(lines)
 
 
-def _plot(curves: dict[str, dict[str, np.ndarray]], random_return: float, path: Path) -> None:
+def _plot(
+    curves: dict[str, dict[str, np.ndarray]], floor: float, path: Path, *, title: str
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -162,10 +156,10 @@ def _plot(curves: dict[str, dict[str, np.ndarray]], random_return: float, path: 
             lw=1,
             label=f"{name} (evaluation)",
         )
-    ax.axhline(random_return, color="grey", ls=":", label="random policy")
+    ax.axhline(floor, color="grey", ls=":", label="random policy")
     ax.set_xlabel("frames")
     ax.set_ylabel("mean episode return")
-    ax.set_title("vmas/balance, cpu preset, seed 0")
+    ax.set_title(title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -1,12 +1,14 @@
 """Reading what BenchMARL writes into a run folder (csv scalars, marl-eval json), and writing
-JSON beside it atomically."""
+JSON beside it atomically; the names of the files collab-marl adds."""
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -15,18 +17,37 @@ import numpy as np
 from collabmarl.errors import CollabError
 
 __all__ = [
+    "EVAL_FILE",
     "RUN_CONFIG",
     "add_trust_pickles",
     "atomic_write_json",
+    "MarlEval",
     "check_writable",
+    "checkpoint_fingerprint",
     "checkpoints",
+    "describe_json_error",
     "find_runs",
+    "read_marl_eval",
     "read_scalar",
 ]
 
 RUN_CONFIG = "collab_config.yaml"
 """The composed config that ``collab train`` writes into every run folder: plain YAML, read with
 ``yaml.safe_load``, from which a run is rebuilt without reading BenchMARL's pickles."""
+
+
+EVAL_FILE = "collab_eval.json"
+"""The final evaluation that ``collab evaluate`` writes beside a run's config: every episode's
+return of the newest checkpoint, with that checkpoint's sha256."""
+
+
+def checkpoint_fingerprint(path: str | Path) -> str:
+    """sha256 of a checkpoint file, so that a stored evaluation is reused only for that file."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def add_trust_pickles(parser: argparse.ArgumentParser) -> None:
@@ -138,3 +159,60 @@ def atomic_write_json(path: str | Path, data: Any) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def describe_json_error(err: BaseException) -> str:
+    """What a failed JSON read reports: ``nested too deeply`` for a RecursionError (whose own
+    message names Python's recursion limit, not the file), else the error's message."""
+    return "nested too deeply" if isinstance(err, RecursionError) else str(err)
+
+
+@dataclass(frozen=True)
+class MarlEval:
+    """A run's marl-eval json, unwrapped: ``environment / task / algorithm / seed_N``."""
+
+    path: Path
+    environment: str
+    task: str
+    algorithm: str
+    seed_key: str
+    """``seed_N`` as written; not checked here."""
+    entry: dict[str, Any]
+    """The seed's ``step_K`` evaluations and ``absolute_metrics``, as written."""
+
+
+def read_marl_eval(run: str | Path) -> MarlEval | None:
+    """The marl-eval json of the run folder ``run``: ``RUN/RUN.json``, or the folder's one other
+    json file (besides ``collab_eval.json``) when the folder was renamed; None if it has neither.
+
+    Raises:
+        CollabError: if the file does not read as UTF-8 JSON (truncated, not text, nested too
+            deeply, a number too long) or is not one ``env/task/algorithm/seed_N`` run's.
+    """
+    run = Path(run)
+    path = run / f"{run.name}.json"
+    if not path.is_file():
+        others = [p for p in run.glob("*.json") if p.name != EVAL_FILE and p.is_file()]
+        if len(others) != 1:
+            return None
+        path = others[0]
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise CollabError(f"corrupt marl-eval json {path.name}: not UTF-8 text ({err})") from None
+    except (OSError, ValueError, RecursionError) as err:  # ValueError: JSONDecodeError, digits
+        raise CollabError(
+            f"corrupt marl-eval json {path.name} (truncated?): {describe_json_error(err)}"
+        ) from None
+    try:
+        ((environment, tasks),) = data.items()
+        ((task, algorithms),) = tasks.items()
+        ((algorithm, seeds),) = algorithms.items()
+        ((seed_key, entry),) = seeds.items()
+        if not isinstance(entry, dict):
+            raise TypeError(f"its seed entry is a {type(entry).__name__}, not a mapping")
+    except (AttributeError, TypeError, ValueError) as err:
+        raise CollabError(
+            f"marl-eval json {path.name} is not one env/task/algorithm/seed_N run ({err})"
+        ) from None
+    return MarlEval(path, environment, task, algorithm, seed_key, entry)

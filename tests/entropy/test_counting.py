@@ -59,13 +59,13 @@ def test_corrected_asymptotic() -> None:
     assert encoding_trees_asymptotic(10) / A000311[9] == pytest.approx(0.956, abs=5e-4)
     ratios = [encoding_trees_asymptotic(n) / A000311[n - 1] for n in (5, 10, 20)]
     assert ratios == sorted(ratios) and ratios[-1] < 1  # tends to 1 from below
-    # As printed (e instead of e^n) it is off by e^(n-1), ERRATA 5.
+    # As printed (e instead of e^n) it is off by e^(n-1), docs/paper-notes.md §5.
     printed = encoding_trees_asymptotic(10) * math.e**9
     assert printed / A000311[9] > 1000
 
 
 def test_wrong_start_of_recurrence_is_not_what_we_compute() -> None:
-    # ERRATA 4: starting from a(1) alone gives 3, 12, ... ; a(3) must be 4.
+    # docs/paper-notes.md §4: starting from a(1) alone gives 3, 12, ... ; a(3) must be 4.
     assert count_encoding_trees(3) == 4
 
 

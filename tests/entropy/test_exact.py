@@ -11,7 +11,9 @@ from hypothesis.extra.numpy import arrays
 from collabmarl.entropy import (
     EXACT_MAX_AGENTS,
     brute_force_minimum,
+    canonical_tree,
     count_encoding_trees,
+    enumerate_trees,
     exhaustive_minimum,
     optimal_tree,
     tree_entropy,
@@ -92,10 +94,144 @@ def test_empty_graph_and_isolated_agents_hang_under_the_root() -> None:
     assert optimal_tree(np.zeros((1, 1))).as_tuple() == (0,)
 
 
-def test_ties_are_broken_deterministically() -> None:
-    w = np.ones((6, 6)) - np.eye(6)
-    first = [optimal_tree(w, h).as_tuple() for h in HEIGHTS]
-    assert first == [optimal_tree(w.copy(), h).as_tuple() for h in HEIGHTS]
+def _mask(agents) -> int:  # type: ignore[no-untyped-def]
+    return sum(1 << int(i) for i in agents)
+
+
+def _symmetric(edges: list[tuple[int, int]], n: int) -> np.ndarray:
+    w = np.zeros((n, n))
+    for i, j in edges:
+        w[i, j] = w[j, i] = 1.0
+    return w
+
+
+def _cycle(n: int, offset: int = 0) -> list[tuple[int, int]]:
+    return [(offset + i, offset + (i + 1) % n) for i in range(n)]
+
+
+def _clique(agents: range) -> list[tuple[int, int]]:
+    return [(i, j) for i in agents for j in agents if i < j]
+
+
+# Graphs with several optimal trees: symmetric ones, and isolated agents, which fit anywhere at
+# no cost. The expected tree comes from enumerating every tree, not from the dynamic programmes.
+TIE_GRAPHS = {
+    "K6": _symmetric(_clique(range(6)), 6),
+    "C5": _symmetric(_cycle(5), 5),
+    "C6": _symmetric(_cycle(6), 6),
+    "C7": _symmetric(_cycle(7), 7),
+    "two triangles": _symmetric(_clique(range(3)) + _clique(range(3, 6)), 6),
+    "three edges": _symmetric([(0, 1), (2, 3), (4, 5)], 6),
+    "C6 and an isolated agent": _symmetric(_cycle(6, offset=1), 7),
+    "C4, K3 and an isolated agent": _symmetric(_cycle(4) + _clique(range(5, 8)), 8),
+}
+# Those with several optimal partitions, and those (no isolated agent, n <= 6 for enumeration)
+# with several optimal binary trees.
+TIES_H2 = ["K6", "C5", "C6", "C7", "C6 and an isolated agent", "C4, K3 and an isolated agent"]
+TIES_HINF = ["K6", "C5", "C6", "two triangles", "three edges"]
+
+
+def _brute_entropy(w: np.ndarray):  # type: ignore[no-untyped-def]
+    """H^T straight from the definition, from vol and cut of every subset of agents."""
+    n = len(w)
+    bits = ((np.arange(1 << n)[:, None] >> np.arange(n)) & 1).astype(float)
+    vol = bits @ w.sum(axis=1)
+    cut = ((bits @ w) * (1.0 - bits)).sum(axis=1)
+
+    def entropy(tree) -> float:  # type: ignore[no-untyped-def]
+        total, stack = 0.0, [tree]
+        while stack:
+            node = stack.pop()
+            if isinstance(node, int):
+                continue
+            parent = _mask(_leaves(node))
+            for child in node:
+                m = _mask(_leaves(child))
+                if cut[m] > 0:
+                    total -= cut[m] / vol[-1] * np.log2(vol[m] / vol[parent])
+                stack.append(child)
+        return total
+
+    return entropy
+
+
+def _partitions(agents: tuple[int, ...]):  # type: ignore[no-untyped-def]
+    """Every set partition, blocks in order of their smallest agent."""
+    if not agents:
+        yield []
+        return
+    first, rest = agents[0], agents[1:]
+    for mask in range(1 << len(rest)):
+        block = (first, *(a for k, a in enumerate(rest) if mask >> k & 1))
+        others = tuple(a for k, a in enumerate(rest) if not mask >> k & 1)
+        for tail in _partitions(others):
+            yield [block, *tail]
+
+
+def _optima(scored: list, best: float) -> list:  # type: ignore[type-arg]
+    return [item for score, item in scored if score <= best + 1e-9]
+
+
+def _permuted(name: str, seed: int) -> np.ndarray:
+    w = TIE_GRAPHS[name]
+    perm = np.random.default_rng(seed).permutation(len(w)) if seed else np.arange(len(w))
+    return w[np.ix_(perm, perm)]
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("name", TIES_H2)
+def test_height_two_tie_rule_picks_the_smallest_masks_among_all_optima(
+    name: str, seed: int
+) -> None:
+    """optimal_tree's documented rule: of all optimal partitions, the blocks (by smallest agent)
+    with the lexicographically smallest masks sum 2^i, whatever the labelling."""
+    w = _permuted(name, seed)
+    entropy = _brute_entropy(w)
+    scored = []
+    for blocks in _partitions(tuple(range(len(w)))):
+        tree = canonical_tree(tuple(b if len(b) > 1 else b[0] for b in blocks))
+        scored.append((entropy(tree), (tuple(_mask(b) for b in blocks), tree)))
+    best = min(score for score, _ in scored)
+    optima = _optima(scored, best)
+    assert len(optima) > 1  # the graph really has ties
+    got = optimal_tree(w, height=2)
+    assert got.entropy == pytest.approx(best, abs=1e-9)
+    assert got.as_tuple() == min(optima, key=lambda item: item[0])[1]
+
+
+def _preorder_masks(tree) -> tuple[int, ...]:  # type: ignore[no-untyped-def]
+    """Masks of the non-root nodes in preorder, children by smallest agent (canonical order)."""
+    out: list[int] = []
+
+    def visit(node) -> None:  # type: ignore[no-untyped-def]
+        if isinstance(node, tuple):
+            for child in node:
+                out.append(_mask(_leaves(child)))
+                visit(child)
+
+    visit(tree)
+    return tuple(out)
+
+
+def _is_binary(tree) -> bool:  # type: ignore[no-untyped-def]
+    return isinstance(tree, int) or (len(tree) == 2 and all(_is_binary(c) for c in tree))
+
+
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("name", TIES_HINF)
+def test_unrestricted_tie_rule_splits_off_the_smallest_mask(name: str, seed: int) -> None:
+    """optimal_tree's documented rule for H^inf: a binary tree in which, at every node, the
+    child holding the smallest agent has the smallest mask among the optimal splits; that is the
+    optimal binary tree whose node masks in canonical preorder are lexicographically smallest."""
+    w = _permuted(name, seed)
+    entropy = _brute_entropy(w)
+    scored = [(entropy(t), t) for t in enumerate_trees(len(w))]
+    best = min(score for score, _ in scored)
+    binary = [t for t in _optima(scored, best) if _is_binary(t)]
+    assert len(binary) > 1
+    got = optimal_tree(w)
+    assert got.entropy == pytest.approx(best, abs=1e-9)
+    assert got.as_tuple() == min(binary, key=_preorder_masks)
 
 
 def test_exact_range_error_names_greedy() -> None:

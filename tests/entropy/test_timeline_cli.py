@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from collabmarl.analysis.cli import main
 from collabmarl.entropy import (
     GraphConfig,
     Trajectory,
@@ -16,11 +17,10 @@ from collabmarl.entropy import (
     interaction_graph,
     load_trajectory,
     optimal_tree,
-    random_rollout,
     save_trajectory,
 )
-from collabmarl.entropy.cli import main
 from collabmarl.errors import CollabError
+from collabmarl.rollout import random_rollout
 
 
 def _traj(seed: int = 0, t_len: int = 30, n: int = 5) -> Trajectory:

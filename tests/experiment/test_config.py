@@ -1,12 +1,12 @@
 import dataclasses
 
 import pytest
-from benchmarl.environments import task_config_registry
 from omegaconf import OmegaConf
 
 from collabmarl.experiment.build import coalition_config, compose_config
 from collabmarl.experiment.task import default_layout
 from collabmarl.labeling import CoalitionConfig
+from collabmarl.scenarios.registry import task_configs
 
 PAPER_TASKS = ["vmas/balance", "vmas/discovery", "vmas/passage", "vmas/wheel", "vmas/football"]
 
@@ -30,7 +30,7 @@ def test_yaml_twin_matches_dataclass_defaults():
 def test_coalition_groups_give_variant_names(group, name):
     coalition = coalition_config(base(f"coalition={group}").cfg)
     if coalition.layout == "auto":
-        coalition = coalition.with_layout(default_layout("vmas/balance")[0])
+        coalition = dataclasses.replace(coalition, layout=default_layout("vmas/balance")[0])
     assert coalition.algorithm_name("mappo") == name
 
 
@@ -41,7 +41,7 @@ def test_every_paper_task_has_a_reasoned_default(task):
     from collabmarl.labeling.spec import parse_layout
 
     layout, reason = default_layout(task)
-    config = dict(task_config_registry[task].get_from_yaml().config)
+    config = dict(task_configs()[task].get_from_yaml().config)
     ((group, n),) = n_agents_per_group(task, config).items()
     labels = resolve_labels(parse_layout(layout), n, group=group)
     # a structure the label can express: more than one coalition, fewer than one per agent

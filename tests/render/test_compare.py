@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from collabmarl.errors import CollabError
+from collabmarl.experiment.sources import random_source, run_source
 from collabmarl.render.cli import build_parser, main, render
-from collabmarl.render.episodes import RenderConfig, random_source, run_source
+from collabmarl.render.episodes import RenderConfig
 from collabmarl.render.output import render_sources
 from collabmarl.video import read_video
 

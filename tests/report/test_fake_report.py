@@ -18,9 +18,9 @@ from collabmarl.cli import main
 from collabmarl.errors import CollabError
 from collabmarl.report import figures
 from collabmarl.report.loading import load_results
+from collabmarl.report.pipeline import _jsonable, compute, make_report
 from collabmarl.stats.metrics import key_seed
 from collabmarl.stats.normalise import minmax_bounds
-from collabmarl.report.pipeline import _jsonable, compute, make_report
 
 REPS = 100
 TASKS = ("balance", "discovery", "wheel")
@@ -141,7 +141,7 @@ def test_report_writes_every_table_figure_and_page(report):
 
 
 def test_figures_drawn_twice_are_the_same_bytes(report, tmp_path):
-    again = figures.write_all(report.metrics, report.results, tmp_path)
+    again = figures.write_all(report.metrics, tmp_path)
     for path in again:
         assert path.read_bytes() == (report.out / "figures" / path.name).read_bytes(), path.name
 

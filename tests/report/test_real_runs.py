@@ -15,7 +15,9 @@ from tensordict import TensorDict
 
 from collabmarl.cli import main
 from collabmarl.errors import CollabError
-from collabmarl.report.evaluate import EVAL_FILE, evaluate_run, rollout_returns
+from collabmarl.report.evaluate import evaluate_run
+from collabmarl.rollout import rollout_returns
+from collabmarl.runs import EVAL_FILE
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 FIGURES = ("fig4_sample_efficiency", "fig6_iteration_time", "performance_profile",

@@ -169,7 +169,7 @@ def probe_trajectory(case: Case, work: Path | None = None) -> Outcome:
 
 def probe_entropy_cli(case: Case, work: Path | None = None) -> Outcome:
     """``collab entropy input.npz|csv --out out`` in-process: exit 2, ``error:``, no ``out``."""
-    from collabmarl.entropy.cli import main
+    from collabmarl.analysis.cli import main
 
     reader = case.reader.removeprefix("entropy-cli-")
     with _fresh(work) as folder:

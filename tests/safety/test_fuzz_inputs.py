@@ -263,13 +263,14 @@ def _fail(*args: Any, **kwargs: Any) -> Any:
 
 def test_cli_commands_refuse_an_unwritable_out_before_any_work(tmp_path, unwritable, monkeypatch,
                                                                capsys):  # fmt: skip
-    import collabmarl.entropy.cli as entropy_cli
+    import collabmarl.analysis.cli as entropy_cli
+    import collabmarl.analysis.entropy as entropy_lib
     import collabmarl.report.pipeline as pipeline
     from collabmarl.entropy.trajectory import Trajectory, save_trajectory
     from collabmarl.report.cli import report_main
 
-    monkeypatch.setattr(entropy_cli, "load_trajectory", _fail)
-    monkeypatch.setattr(entropy_cli, "random_rollout", _fail)
+    monkeypatch.setattr(entropy_lib, "load_trajectory", _fail)
+    monkeypatch.setattr(entropy_lib, "record_rollout", _fail)
     monkeypatch.setattr(pipeline, "load_results", _fail)
     trajectory = save_trajectory(tmp_path / "t.npz", Trajectory(np.zeros((2, 2, 2)), dt=0.1))
     for out in unwritable:

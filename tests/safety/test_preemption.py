@@ -15,10 +15,12 @@ import numpy as np
 import pytest
 import yaml
 
+from collabmarl.errors import CollabError
 from collabmarl.experiment.preemption import PREEMPTED_EXIT_CODE
 from collabmarl.runs import find_runs, read_scalar
 from collabmarl.sweep.grid import GridSpec, expand
-from collabmarl.sweep.status import RunFiles
+from collabmarl.sweep.local_cluster import wait_for
+from collabmarl.sweep.status import RunFiles, read_json
 
 pytestmark = pytest.mark.timeout(420)
 
@@ -43,18 +45,17 @@ def iterations(run: Path) -> np.ndarray:
 
 
 def wait_for_iterations(root: Path, n: int, process: subprocess.Popen, timeout: float = 240):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
+    """The run under ``root``, once it has logged ``n`` iterations; fails if ``process`` ends."""
+
+    def reached() -> Path | None:
         assert process.poll() is None, process.communicate()
         runs = find_runs(root)
-        if runs and (root / runs[0] / runs[0].name / "scalars").is_dir():
-            try:
-                if len(iterations(runs[0])) >= n:
-                    return runs[0]
-            except Exception:  # the csv is being created
-                pass
-        time.sleep(0.2)
-    raise AssertionError(f"no run reached {n} iterations in {timeout} s")
+        try:
+            return runs[0] if runs and len(iterations(runs[0])) >= n else None
+        except CollabError:  # no scalars yet, or the csv is being written
+            return None
+
+    return wait_for(reached, timeout, f"a run under {root} to log {n} iterations")
 
 
 def checkpoints(run: Path) -> list[int]:
@@ -102,12 +103,16 @@ def test_sigterm_to_a_local_sweep_driver_resumes_in_the_next_sitting(tmp_path):
     assert "stopped by SIGTERM" in err
     (saved,) = checkpoints(run)  # checkpoint_interval=0: only the SIGTERM wrote one
     assert 200 * len(iterations(run)) == saved
+    (spec,) = expand(grid)
+    files = RunFiles.of(sweep, spec.run_id)
+    preempted = read_json(files.result)["preempted"]  # relative: the sweep folder may move
+    checkpoint = f"runs/{spec.run_id}/{run.name}/checkpoints/checkpoint_{saved}.pt"
+    assert preempted == {"checkpoint": checkpoint, "frames": saved}
 
     again = collab(*command, "--no-progress")
     _, err = again.communicate(timeout=300)
     assert again.returncode == 0, err
-    (spec,) = expand(grid)
-    attempts = RunFiles.of(sweep, spec.run_id).read_attempts()
+    attempts = files.read_attempts()
     assert [a["resumed_from"] for a in attempts] == [None, saved]
     np.testing.assert_array_equal(iterations(run), np.arange(6))
-    assert os.path.isfile(RunFiles.of(sweep, spec.run_id).result)
+    assert os.path.isfile(files.result)

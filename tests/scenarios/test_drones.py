@@ -10,7 +10,7 @@ import torch
 import vmas
 import yaml
 
-from collabmarl.entropy.cli import main as entropy_main
+from collabmarl.analysis.cli import main as entropy_main
 from collabmarl.experiment.build import train
 from collabmarl.experiment.task import make_task
 from collabmarl.labeling import CoalitionConfig

@@ -5,21 +5,19 @@ from __future__ import annotations
 
 import ipaddress
 import os
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
 
+from collabmarl.sweep.local_cluster import wait_for
+from collabmarl.sweep.status import proc_stat
+
 
 def _stat(pid: int) -> tuple[int, str, int] | None:
     """(parent pid, state, start time) of a process, or None if it is gone."""
-    try:
-        text = Path(f"/proc/{pid}/stat").read_text()
-    except OSError:
-        return None
-    fields = text[text.rindex(")") + 2 :].split()
-    return int(fields[1]), fields[0], int(fields[19])
+    fields = proc_stat(pid)
+    return None if fields is None else (int(fields[1]), fields[0], int(fields[19]))
 
 
 def descendants(root: int) -> dict[int, int]:
@@ -64,6 +62,14 @@ def alive(processes: dict[int, int]) -> dict[int, int]:
     }
 
 
+def wait_gone(processes: dict[int, int], timeout: float = 15) -> None:
+    """Wait until none of ``processes`` runs; fail naming those left behind."""
+    try:
+        wait_for(lambda: not alive(processes), timeout, "the processes to exit")
+    except TimeoutError:
+        raise AssertionError(f"processes left behind: {sorted(alive(processes))}") from None
+
+
 def listening(pids) -> dict[int, list[str]]:
     """TCP sockets in LISTEN state of ``pids``: pid -> ``["ADDRESS:PORT", ...]``."""
     owner = {}
@@ -104,8 +110,8 @@ def is_loopback(address: str) -> bool:
 def procs() -> SimpleNamespace:
     """The process helpers of this file (test modules cannot import conftest)."""
     return SimpleNamespace(
-        descendants=descendants, mentioning=mentioning, alive=alive, listening=listening,
-        is_loopback=is_loopback,
+        descendants=descendants, mentioning=mentioning, alive=alive, wait_gone=wait_gone,
+        listening=listening, is_loopback=is_loopback,
     )  # fmt: skip
 
 
@@ -133,11 +139,8 @@ def ray_session(tmp_path_factory):
             ours = {**descendants(os.getpid()), **mentioning(str(temp_dir))}
             ours = {p: s for p, s in ours.items() if p not in before}
             session.shutdown()
-            deadline = time.monotonic() + 15
-            while alive(ours) and time.monotonic() < deadline:
-                time.sleep(0.2)
     assert ours, "found no Ray process to check: the check itself is broken"
-    assert not alive(ours), f"Ray processes left behind: {sorted(alive(ours))}"
+    wait_gone(ours)
     assert not temp_dir.exists()
     assert not (home / ".ray").exists(), "Ray wrote under $HOME"
     assert "RAY_AUTH_TOKEN" not in os.environ

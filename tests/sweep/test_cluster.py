@@ -7,7 +7,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import os
-import time
 from pathlib import Path
 
 import pytest
@@ -54,11 +53,8 @@ def test_lost_node_run_is_retried_on_the_survivor_from_its_checkpoint(tmp_path, 
     )
 
     # Nothing left behind, nothing written under $HOME, nothing listening beyond loopback.
-    deadline = time.monotonic() + 15
-    while procs.alive(ours) and time.monotonic() < deadline:
-        time.sleep(0.2)
     assert len(ours) > 5, "found too few Ray processes to check: the check itself is broken"
-    assert not procs.alive(ours), f"Ray processes left behind: {sorted(procs.alive(ours))}"
+    procs.wait_gone(ours)
     assert temp_dirs and not any(d.exists() for d in temp_dirs)
     assert not (home / ".ray").exists(), "Ray wrote under $HOME"
     assert "RAY_AUTH_TOKEN" not in os.environ

@@ -22,6 +22,7 @@ from collabmarl.runs import find_runs, read_scalar
 from collabmarl.sweep import status as status_module
 from collabmarl.sweep.cli import main
 from collabmarl.sweep.grid import GridSpec, expand
+from collabmarl.sweep.local_cluster import wait_for
 from collabmarl.sweep.status import (
     DRIVER_LOCK,
     DriverLock,
@@ -122,15 +123,6 @@ def test_status_table_names_the_live_driver_and_a_gone_one(tmp_path):
     assert "gone; its lock is free, the next run takes over" in format_table(status)
 
 
-def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if value := predicate():
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
 def run_driver(command: list[str], timeout: float) -> tuple[int, int, str]:
     """Run a driver to its end: its pid, exit status and stderr."""
     proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -140,11 +132,6 @@ def run_driver(command: list[str], timeout: float) -> tuple[int, int, str]:
         proc.kill()
         proc.wait()
     return proc.pid, proc.returncode, err
-
-
-def newest_checkpoint(sweep: Path, run_id: str) -> int:
-    found = (sweep / "runs" / run_id).glob("*/checkpoints/checkpoint_*.pt")
-    return max((int(p.stem.rsplit("_", 1)[1]) for p in found), default=0)
 
 
 @pytest.mark.timeout(300)
@@ -179,8 +166,7 @@ def test_two_real_drivers_the_second_is_refused_and_a_killed_ones_lock_is_taken_
 
         # Kill the first driver part way through its second run: the first run is done.
         def second_run_part_way() -> bool:
-            checkpoint = newest_checkpoint(sweep, files[1].folder.name)
-            return not files[1].result.is_file() and checkpoint >= 200
+            return not files[1].result.is_file() and files[1].checkpoint_frames() >= 200
 
         wait_for(second_run_part_way, 120, "the second run's first checkpoint")
     finally:

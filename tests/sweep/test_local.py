@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,7 @@ from collabmarl.sweep import executors
 from collabmarl.sweep.executors import LocalExecutor
 from collabmarl.sweep.grid import GridSpec, expand
 from collabmarl.sweep.runner import run_sweep
-from collabmarl.sweep.status import RunFiles, read_json
+from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
 from collabmarl.sweep.worker import resume_point
 
 
@@ -46,6 +47,21 @@ def test_local_sweep_runs_in_process_and_a_rerun_skips_done_runs(tmp_path):
         assert len(files.read_attempts()) == 1
         assert read_json(files.result) == results[run.run_id]
     assert len(find_runs(tmp_path)) == 2
+
+
+def test_a_moved_sweep_folder_finds_its_run_folders_and_skips_its_done_runs(tmp_path):
+    g = grid(variants=["none"])
+    (run,) = expand(g)
+    here, there = tmp_path / "here", tmp_path / "there"
+    run_sweep(g, here, LocalExecutor(), progress=False)
+    shutil.move(here, there)
+    status = SweepStatus.load(there)
+    status.sync()
+    (folder,) = find_runs(there)
+    assert status.run_folder(run.run_id) == folder.resolve()
+    again = run_sweep(g, there, LocalExecutor(), progress=False)
+    assert again.runs[run.run_id].attempts == 1  # done where it was: not run again
+    assert again.run_folder(run.run_id) == folder.resolve()
 
 
 def test_unfinished_run_resumes_and_keeps_its_history_once(tmp_path):

@@ -8,8 +8,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +15,7 @@ import yaml
 
 from collabmarl.runs import find_runs, read_scalar
 from collabmarl.sweep.grid import GridSpec, expand
+from collabmarl.sweep.local_cluster import wait_for
 from collabmarl.sweep.ray_executor import RayExecutor
 from collabmarl.sweep.runner import run_sweep
 from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
@@ -24,26 +23,7 @@ from collabmarl.sweep.worker import is_locked
 
 pytestmark = pytest.mark.timeout(240)
 
-
-def wait_for(predicate, timeout: float, what: str):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        value = predicate()
-        if value:
-            return value
-        time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
-
-
-def checkpoint_frames(sweep: Path, run_id: str) -> int:
-    """Frames of the newest checkpoint on disk, 0 if none."""
-    found = list((sweep / "runs" / run_id).glob("*/checkpoints/checkpoint_*.pt"))
-    return max((int(p.stem.rsplit("_", 1)[1]) for p in found), default=0)
-
-
-def unlocked(sweep: Path, run_id: str) -> bool:
-    """Whether no process holds the run's lock, i.e. no attempt of it is running."""
-    return not is_locked(RunFiles.of(sweep, run_id).lock)
+BENCHMARK = [sys.executable, "-m", "collabmarl.cli", "benchmark"]
 
 
 def test_smoke_grid_finishes_with_right_folders_and_status(ray_session, tmp_path):
@@ -67,7 +47,8 @@ def test_smoke_grid_finishes_with_right_folders_and_status(ray_session, tmp_path
         assert (row.state, row.attempts, row.frames, row.max_frames) == ("done", 1, 200, 200)
         assert row.resumed_from is None and row.finished >= row.started
         (folder,) = find_runs(tmp_path / "runs" / run.run_id)
-        assert row.run_folder == str(folder)
+        assert row.run_folder == f"runs/{run.run_id}/{folder.name}"  # the sweep folder may move
+        assert reloaded.run_folder(run.run_id) == folder
         assert folder.name.startswith(f"{run.variant}_{run.task.split('/')[1]}_mlp")
         assert (folder / "checkpoints" / "checkpoint_200.pt").is_file()
         _, rewards = read_scalar(folder, "collection_reward_reward_mean")
@@ -118,9 +99,9 @@ def test_sigkilled_worker_is_retried_and_resumes_from_its_checkpoint(ray_session
 
     driver = threading.Thread(target=drive)
     driver.start()
-    wait_for(lambda: checkpoint_frames(tmp_path, run.run_id) >= 400, 120, "a checkpoint")
+    wait_for(lambda: files.checkpoint_frames() >= 400, 120, "a checkpoint")
     killed_pid = read_json(files.progress)["pid"]
-    frames_at_kill = checkpoint_frames(tmp_path, run.run_id)
+    frames_at_kill = files.checkpoint_frames()
     os.kill(killed_pid, signal.SIGKILL)
     driver.join(timeout=180)
     assert not driver.is_alive()
@@ -156,20 +137,19 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
     grid_file.write_text(yaml.safe_dump(grid))
     sweep = tmp_path / "sweep"
     command = [
-        sys.executable, "-c", "import sys; from collabmarl.sweep.cli import main; "
-        "sys.exit(main(sys.argv[1:]))", "run", str(grid_file), "--out", str(sweep),
+        *BENCHMARK, "run", str(grid_file), "--out", str(sweep),
         "--address", ray.get_runtime_context().gcs_address, "--no-progress",
     ]  # fmt: skip
     runs = expand(GridSpec.from_dict(grid))
-    results = [RunFiles.of(sweep, r.run_id).result for r in runs]
+    files = {r.run_id: RunFiles.of(sweep, r.run_id) for r in runs}
 
     def mid_grid() -> bool:
         """At least one run done, and one part way: past its first checkpoint, with at least 7
         of its 10 iterations to go, so that it cannot finish before its orphan is killed."""
-        done = [p.is_file() for p in results]
+        done = [f.result.is_file() for f in files.values()]
         partway = [
-            not d and 200 <= checkpoint_frames(sweep, r.run_id) <= 600
-            for r, d in zip(runs, done, strict=True)
+            not d and 200 <= f.checkpoint_frames() <= 600
+            for f, d in zip(files.values(), done, strict=True)
         ]
         return any(done) and any(partway)
 
@@ -181,9 +161,11 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
         first.wait()
     # The driver's tasks outlive it until Ray notices the owner is gone: wait until no attempt
     # holds a run's lock, so that what the second driver finds is what is recorded below.
-    wait_for(lambda: all(unlocked(sweep, r.run_id) for r in runs), 60, "the orphaned runs to stop")
-    finished = {r.run_id: read_json(p) for r, p in zip(runs, results, strict=True) if p.is_file()}
-    checkpoints = {r.run_id: checkpoint_frames(sweep, r.run_id) for r in runs}
+    wait_for(
+        lambda: not any(is_locked(f.lock) for f in files.values()), 60, "the orphaned runs to stop"
+    )
+    finished = {i: read_json(f.result) for i, f in files.items() if f.result.is_file()}
+    checkpoints = {i: f.checkpoint_frames() for i, f in files.items()}
     assert 0 < len(finished) < len(runs), "the driver must die mid-grid"
 
     second = subprocess.run(command, capture_output=True, text=True, timeout=200)
@@ -192,18 +174,16 @@ def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
     resumed = []
     assert all(r.state == "done" for r in status.runs.values())
     for run in runs:
-        attempts = RunFiles.of(sweep, run.run_id).read_attempts()
+        attempts = files[run.run_id].read_attempts()
         if run.run_id in finished:  # skipped: not run again, its record untouched
             assert len(attempts) == 1
-            assert read_json(RunFiles.of(sweep, run.run_id).result) == finished[run.run_id]
+            assert read_json(files[run.run_id].result) == finished[run.run_id]
         elif 0 < checkpoints[run.run_id] < 2000:  # resumed, not restarted from zero
             resumed.append(run.run_id)
             assert attempts[-1]["resumed_from"] >= checkpoints[run.run_id]
     assert resumed
     assert len(find_runs(sweep)) == len(runs)
     table = subprocess.run(
-        [sys.executable, "-c", "import sys; from collabmarl.sweep.cli import main; "
-         "sys.exit(main(['status', sys.argv[1]]))", str(sweep)],
-        capture_output=True, text=True, check=True,
-    ).stdout  # fmt: skip
+        [*BENCHMARK, "status", str(sweep)], capture_output=True, text=True, check=True
+    ).stdout
     assert "3 done" in table and all(r.run_id in table for r in runs)

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import shutil
 import time
+from pathlib import Path
 
 import pytest
 
@@ -87,6 +89,73 @@ def test_a_run_whose_folder_is_gone_counts_no_frames(tmp_path):
     again.sync()
     assert again.runs[RUNS[0].run_id].frames == 0
     assert again.frames() == (0, 180_000)
+
+
+def done_run(sweep: Path, run_id: str, name: str) -> RunFiles:
+    """A done run, recorded as the worker records one, with an empty BenchMARL folder ``name``."""
+    files = RunFiles.of(sweep, run_id)
+    (files.folder / name).mkdir(parents=True)
+    files.append_attempt({"session": "s", "start": 1.0})
+    record = {"start": 1.0, "state": "done", "run_folder": files.record_path(files.folder / name)}
+    files.write_result(record)
+    return files
+
+
+def test_records_hold_run_folders_relative_so_a_moved_sweep_folder_finds_them(tmp_path):
+    here, there = tmp_path / "here", tmp_path / "elsewhere" / "sweep"
+    status = SweepStatus.load(here)
+    status.add(RUNS)
+    for run in RUNS[:2]:
+        done_run(here, run.run_id, f"{run.variant}_balance_mlp__1a2b")
+    status.sync()
+    status.save()
+    stored = f"runs/{RUNS[0].run_id}/mappo_balance_mlp__1a2b"
+    assert read_json(RunFiles.of(here, RUNS[0].run_id).result)["run_folder"] == stored
+    assert read_json(here / "status.json")["runs"][0]["run_folder"] == stored
+
+    there.parent.mkdir()
+    shutil.move(here, there)
+    moved = SweepStatus.load(there)
+    assert moved.run_folder(RUNS[0].run_id) == there.resolve() / stored  # before any sync
+    moved.sync()
+    for run in RUNS[:2]:
+        folder = moved.run_folder(run.run_id)
+        assert folder == there.resolve() / "runs" / run.run_id / f"{run.variant}_balance_mlp__1a2b"
+        assert folder.is_dir()
+    assert moved.run_folder(RUNS[2].run_id) is None  # not run yet
+
+
+def test_old_absolute_run_folders_are_found_by_name_in_the_sweep_or_kept(tmp_path):
+    # Records of a sweep folder written at /elsewhere/sweep (committed on another machine), and
+    # one written here by older code: absolute paths.
+    found, gone, here = (r.run_id for r in RUNS)
+    old = {i: f"/elsewhere/sweep/runs/{i}/mappo_balance_mlp__1a2b" for i in (found, gone)}
+    status = SweepStatus.load(tmp_path)
+    status.add(RUNS)
+    for run_id, path in old.items():
+        status.runs[run_id].run_folder = path
+    status.runs[here].run_folder = str(tmp_path.resolve() / "runs" / here / "mappo_balance_x")
+    status.save()
+    (RunFiles.of(tmp_path, found).folder / "mappo_balance_mlp__1a2b").mkdir(parents=True)
+
+    loaded = SweepStatus.load(tmp_path)
+    assert [loaded.runs[i].run_folder for i in (found, gone, here)] == [
+        f"runs/{found}/mappo_balance_mlp__1a2b",  # the run folder of that name, in this sweep
+        old[gone],  # not here (not committed): kept as it was written, for display
+        f"runs/{here}/mappo_balance_x",  # inside this sweep folder: made relative
+    ]
+    assert loaded.run_folder(found).is_dir()
+    assert loaded.run_folder(gone) == Path(old[gone])
+
+    # the same for an old result.json, read back by sync; the next save stores relative paths
+    files = RunFiles.of(tmp_path, found)
+    files.append_attempt({"session": "s", "start": 1.0})
+    atomic_write_json(files.result, {"start": 1.0, "state": "done", "run_folder": old[found]})
+    loaded.sync()
+    loaded.save()
+    assert read_json(tmp_path / "status.json")["runs"][0]["run_folder"] == (
+        f"runs/{found}/mappo_balance_mlp__1a2b"
+    )
 
 
 def test_table_lists_every_run_and_the_last_line_of_each_error(tmp_path):

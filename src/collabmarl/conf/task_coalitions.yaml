@@ -1,6 +1,6 @@
 # Default coalition layout per task, used when coalition.layout=auto (the default).
-# The paper never lists its coalitions (ERRATA item 8): each default has its reason beside it.
-# Tasks that are not listed fall back to `fallback`.
+# The paper never lists its coalitions (docs/paper-notes.md §8): each default has its reason
+# beside it. Tasks that are not listed fall back to `fallback`.
 vmas/balance:
   layout: contiguous:2
   reason: agents spawn in index order along the line, so the left pair and the right pair must balance the package's torque

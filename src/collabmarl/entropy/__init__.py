@@ -1,10 +1,13 @@
 """Structural-entropy toolkit (paper section 3.3): interaction graphs, exact and greedy optimal
-encoding trees, communities over time, and the ``collab entropy`` command.
+encoding trees, and communities over time. Maths only: it imports no simulator, no plotting and
+no CLI (rollouts live in :mod:`collabmarl.rollout`, the ``collab entropy`` command and its
+figure in :mod:`collabmarl.analysis`).
 
-Modules, bottom up: ``validation`` (input checks), ``tree`` (H^T of a given tree), ``exact``
-(subset DPs), ``counting`` (a(n), enumeration), ``brute`` (brute-force twins), ``greedy`` (large
-swarms), ``graphs`` (eq. 3.5/3.6), ``communities`` (H^2 partition, NMI/ARI), ``trajectory``
-(files, VMAS rollouts), ``timeline``, ``figure``, ``cli``.
+Modules, bottom up: ``validation`` (input checks), ``tree`` (H^T of a given tree), ``kernels``
+(numba kernels of the exact solvers), ``exact`` (subset DPs), ``counting`` (a(n), enumeration),
+``brute`` (brute-force twins), ``greedy`` (large swarms), ``graphs`` (eq. 3.5/3.6),
+``communities`` (H^2 partition, NMI/ARI), ``trajectory`` (the data, and its files),
+``timeline``.
 
 References: Li & Pan (2016), IEEE Trans. Inf. Theory 62(6). doi:10.1109/TIT.2016.2555904
 """
@@ -20,13 +23,7 @@ from collabmarl.entropy.exact import EXACT_MAX_AGENTS, minimum_entropy, optimal_
 from collabmarl.entropy.graphs import GraphConfig, interaction_graph, proximity_graph
 from collabmarl.entropy.greedy import greedy_tree
 from collabmarl.entropy.timeline import entropy_timeline, timeline_json
-from collabmarl.entropy.trajectory import (
-    Trajectory,
-    load_trajectory,
-    random_rollout,
-    record_rollout,
-    save_trajectory,
-)
+from collabmarl.entropy.trajectory import Trajectory, load_trajectory, save_trajectory
 from collabmarl.entropy.tree import EncodingTree, canonical_tree, one_dim_entropy, tree_entropy
 from collabmarl.entropy.validation import tree_height
 
@@ -52,8 +49,6 @@ __all__ = [
     "one_dim_entropy",
     "optimal_tree",
     "proximity_graph",
-    "random_rollout",
-    "record_rollout",
     "save_trajectory",
     "timeline_json",
     "tree_entropy",

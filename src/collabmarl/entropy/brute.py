@@ -13,11 +13,17 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from collabmarl.entropy import _kernels as K
-from collabmarl.entropy.counting import ENUMERATE_MAX_AGENTS, _check_n, enumerate_trees
-from collabmarl.entropy.exact import _check_height
+from collabmarl.entropy import kernels as K
+from collabmarl.entropy.counting import ENUMERATE_MAX_AGENTS, enumerate_trees
 from collabmarl.entropy.tree import EncodingTree, canonical_tree
-from collabmarl.entropy.validation import Tree, check_weights, tree_height, tree_leaves
+from collabmarl.entropy.validation import (
+    Tree,
+    check_agent_count,
+    check_height,
+    check_weights,
+    tree_height,
+    tree_leaves,
+)
 from collabmarl.errors import CollabError
 
 __all__ = ["brute_force_minimum", "exhaustive_minimum", "EXHAUSTIVE_MAX_AGENTS"]
@@ -47,7 +53,7 @@ def brute_force_minimum(
     >>> brute_force_minimum(W).entropy == optimal_tree(W).entropy
     True
     """
-    height = _check_height(height)
+    height = check_height(height)
     w = check_weights(weights, allow_self_loops=allow_self_loops)
     w = w.toarray() if hasattr(w, "toarray") else w
     n = w.shape[0]
@@ -120,7 +126,7 @@ def exhaustive_minimum(weights: Any, *, allow_self_loops: bool = False) -> tuple
     w = check_weights(weights, allow_self_loops=allow_self_loops)
     w = np.ascontiguousarray(w.toarray() if hasattr(w, "toarray") else w)
     n = w.shape[0]
-    _check_n(n, "n")
+    check_agent_count(n)
     if n > EXHAUSTIVE_MAX_AGENTS:
         raise CollabError(
             f"exhaustive_minimum would score a({n}) trees; it is capped at "

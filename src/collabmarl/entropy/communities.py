@@ -2,8 +2,8 @@
 they agree with given coalition labels.
 
 The unrestricted optimum is a full binary hierarchy, not a coalition structure, so communities
-come from H^2 (ERRATA 3). Agreement uses scikit-learn's reference implementations of normalised
-mutual information and the adjusted Rand index.
+come from H^2 (``docs/paper-notes.md`` §3). Agreement uses scikit-learn's reference
+implementations of normalised mutual information and the adjusted Rand index.
 """
 
 from __future__ import annotations

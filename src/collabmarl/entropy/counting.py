@@ -2,7 +2,8 @@
 
 The number a(n) of encoding trees on n agents is Schroeder's fourth problem, OEIS A000311.
 Recurrence 3.7 of the paper is right for n >= 2 only when both a(1) = 1 and a(2) = 1 are given
-(ERRATA 4), and its asymptotic 4.8 needs e^n for e (ERRATA 5).
+(``docs/paper-notes.md`` §4), and its asymptotic 4.8 needs e^n for e (``docs/paper-notes.md``
+§5).
 
 References
 ----------
@@ -15,9 +16,7 @@ import math
 from collections.abc import Iterator
 from functools import lru_cache
 
-import numpy as np
-
-from collabmarl.entropy.validation import Tree, tree_height
+from collabmarl.entropy.validation import Tree, check_agent_count, tree_height
 from collabmarl.errors import CollabError
 
 __all__ = [
@@ -48,7 +47,7 @@ def count_encoding_trees(n: int) -> int:
     >>> [count_encoding_trees(n) for n in range(1, 8)]
     [1, 1, 4, 26, 236, 2752, 39208]
     """
-    _check_n(n, "n")
+    check_agent_count(n)
     return _table(n)[n]
 
 
@@ -62,14 +61,14 @@ def _table(n: int) -> tuple[int, ...]:
 
 
 def encoding_trees_asymptotic(n: int) -> float:
-    r"""Asymptotic of a(n), eq. 4.8 corrected (ERRATA 5: e^n, not e).
+    r"""Asymptotic of a(n), eq. 4.8 corrected (e^n, not e: ``docs/paper-notes.md`` §5).
 
     .. math:: a(n) \sim \frac{n^{n-1}}{\sqrt{2}\, e^n\, (2\ln 2 - 1)^{n - 1/2}}
 
     >>> round(encoding_trees_asymptotic(10) / count_encoding_trees(10), 3)
     0.956
     """
-    _check_n(n, "n")
+    check_agent_count(n)
     log_a = (
         (n - 1) * math.log(n) - 0.5 * math.log(2) - n - (n - 0.5) * math.log(2 * math.log(2) - 1)
     )
@@ -93,7 +92,7 @@ def enumerate_trees(n: int, *, max_height: int | None = None) -> Iterator[Tree]:
     >>> list(enumerate_trees(3))
     [(0, 1, 2), (0, (1, 2)), ((0, 1), 2), ((0, 2), 1)]
     """
-    _check_n(n, "n")
+    check_agent_count(n)
     if n > ENUMERATE_MAX_AGENTS:
         raise CollabError(
             f"enumerate_trees(n={n}) would yield {count_encoding_trees(n)} trees; it is meant for "
@@ -141,8 +140,3 @@ def _set_partitions(items: tuple[int, ...]) -> Iterator[list[tuple[int, ...]]]:
         others = tuple(x for k, x in enumerate(rest) if not (mask >> k) & 1)
         for tail in _set_partitions(others):
             yield [block, *tail]
-
-
-def _check_n(n: object, name: str) -> None:
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-        raise CollabError(f"{name}={n!r} is not a number of agents; use an int >= 1")

@@ -1,10 +1,10 @@
 """Exact minimum structural entropy: H^1, H^2, H^k and H^inf by dynamic programmes over subsets.
 
-ERRATA 3 shows that the unrestricted minimum is reached by a binary tree, so H^inf needs no
-enumeration of the a(n) encoding trees: splitting every set in two costs O(3^n). H^2 is a
-set-partition DP, O(3^n), run per connected component (merging two modules with no edge between
-them never lowers H^2, ERRATA 6). A general height k costs O(4^n) per level. Isolated agents
-change no vol and no g, so they are set aside and hung under the root.
+The unrestricted minimum is always reached by a binary tree (``docs/paper-notes.md`` §3), so
+H^inf needs no enumeration of the a(n) encoding trees: splitting every set in two costs O(3^n).
+H^2 is a set-partition DP, O(3^n), run per connected component (merging two modules with no edge
+between them never lowers H^2, ``docs/paper-notes.md`` §6). A general height k costs O(4^n) per
+level. Isolated agents change no vol and no g, so they are set aside and hung under the root.
 
 References
 ----------
@@ -19,12 +19,12 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
-from collabmarl.entropy import _kernels as K
-from collabmarl.entropy.tree import EncodingTree, _one_dim_unchecked, canonical_tree
-from collabmarl.entropy.validation import Tree, check_weights
+from collabmarl.entropy import kernels as K
+from collabmarl.entropy.tree import EncodingTree, canonical_tree, degree_entropy
+from collabmarl.entropy.validation import Tree, check_height, check_weights
 from collabmarl.errors import CollabError
 
-__all__ = ["optimal_tree", "minimum_entropy", "EXACT_MAX_AGENTS"]
+__all__ = ["optimal_tree", "optimal_tree_unchecked", "minimum_entropy", "EXACT_MAX_AGENTS"]
 
 #: Largest number of non-isolated agents each exact solver accepts, by height
 #: (None: H^inf; 2: per connected component; "k": any other height >= 3).
@@ -47,15 +47,32 @@ def optimal_tree(
     weights : array_like, shape [n, n]
         Symmetric, non-negative, finite weights with a zero diagonal.
     height : int >= 1 or None, default None
-        Height limit; None is unrestricted (H^inf, a binary tree, ERRATA 3).
+        Height limit; None is unrestricted (H^inf, a binary tree, ``docs/paper-notes.md`` §3).
     allow_self_loops : bool, default False
         Drop a non-zero diagonal instead of raising.
 
     Returns
     -------
     EncodingTree
-        ``.entropy`` (bits) and ``.as_tuple()``. Ties between optimal trees are broken
-        deterministically (first in subset order wins); isolated agents hang under the root.
+        ``.entropy`` (bits) and ``.as_tuple()``, in :func:`canonical_tree` form. Isolated agents
+        (degree 0) are children of the root.
+
+    Notes
+    -----
+    **Ties.** The optimal tree is often not unique (``docs/paper-notes.md`` §3); which one is
+    returned depends only on the agents' indices. Write :math:`\mathrm{mask}(S) = \sum_{i \in S}
+    2^i` for a set S of agents and m for the number of non-isolated agents.
+
+    - ``height=1``: the flat tree, the only tree of height 1.
+    - ``height=None``, or ``height >= m - 1``: the non-isolated agents form a binary tree, and at
+      each of its internal nodes S the child that holds S's smallest agent has the smallest mask
+      among the optimal splits of S.
+    - ``height=2`` with m >= 4: of all optimal partitions, the one whose blocks, listed by their
+      smallest agent, give the lexicographically smallest sequence of masks. So a block that can
+      be split at no cost is split, and isolated agents are singletons.
+    - Any other height (3 <= height < m - 1): the same matrix always gives the same tree.
+
+    Relabelling the agents can therefore change which optimal tree comes back, never its entropy.
 
     Raises
     ------
@@ -79,10 +96,10 @@ def optimal_tree(
     >>> optimal_tree(W).entropy <= t.entropy <= optimal_tree(W, height=1).entropy
     True
     """
-    height = _check_height(height)
+    height = check_height(height)
     checked = check_weights(weights, allow_self_loops=allow_self_loops)
     w = checked.toarray() if isinstance(checked, sp.csr_array) else checked
-    return _optimal_unchecked(np.ascontiguousarray(w), height)
+    return optimal_tree_unchecked(np.ascontiguousarray(w), height)
 
 
 def minimum_entropy(
@@ -96,25 +113,45 @@ def minimum_entropy(
     return optimal_tree(weights, height, allow_self_loops=allow_self_loops).entropy
 
 
-def _check_height(height: Any) -> int | None:
-    if height is None:
-        return None
-    if isinstance(height, bool) or not isinstance(height, int | np.integer) or height < 1:
-        raise CollabError(
-            f"height={height!r} is not a tree height; use an int >= 1 (1: flat, 2: communities) "
-            "or None for the unrestricted minimum"
-        )
-    return int(height)
+def optimal_tree_unchecked(w: np.ndarray, height: int | None) -> EncodingTree:
+    r""":func:`optimal_tree` without its input checks, for matrices that are valid already.
 
+    Same minimum, same tree and same tie rule as :func:`optimal_tree`:
 
-def _optimal_unchecked(w: np.ndarray, height: int | None) -> EncodingTree:
+    .. math:: H^k(G) = \min_{T:\ \mathrm{height}(T) \le k} H^T(G)
+
+    Use it in loops over many frames whose weights are valid by construction, e.g. the output of
+    :func:`~collabmarl.entropy.graphs.interaction_graph`; anything else goes through
+    :func:`optimal_tree`.
+
+    Parameters
+    ----------
+    w : numpy.ndarray, shape [n, n]
+        Dense float64 weights as :func:`~collabmarl.entropy.validation.check_weights` returns
+        them: symmetric, non-negative, finite, zero diagonal. Not checked.
+    height : int >= 1 or None
+        As :func:`~collabmarl.entropy.validation.check_height` returns it. Not checked.
+
+    Raises
+    ------
+    CollabError
+        Only when the graph exceeds the exact range :data:`EXACT_MAX_AGENTS`.
+
+    References
+    ----------
+    Li & Pan (2016), IEEE Trans. Inf. Theory 62(6). doi:10.1109/TIT.2016.2555904
+
+    >>> W = np.ones((5, 5)) - np.eye(5)
+    >>> optimal_tree_unchecked(W, 2) == optimal_tree(W, 2)
+    True
+    """
     n = w.shape[0]
     deg = w.sum(axis=1)
     vol_total = float(deg.sum())
     active = np.flatnonzero(deg > 0)
     isolated = [int(i) for i in np.flatnonzero(deg <= 0)]
     if active.size == 0 or height == 1:
-        entropy = _one_dim_unchecked(deg) if active.size else 0.0
+        entropy = degree_entropy(deg) if active.size else 0.0
         return EncodingTree(tuple(range(n)), entropy, n, "exact", height)
     m = active.size
     sub = np.ascontiguousarray(w[np.ix_(active, active)])

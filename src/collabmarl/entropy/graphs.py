@@ -1,8 +1,8 @@
 """Interaction graphs between agents from their dynamics (paper eq. 3.5 and 3.6).
 
 ``gaussian`` (3.5) uses squared norms and ``inverse`` (3.6) plain norms, as printed; edges are
-kept where W > tau, strictly; the diagonal is zero (ERRATA 2). Missing velocities and
-accelerations are central finite differences with the given ``dt``.
+kept where W > tau, strictly; the diagonal is zero (``docs/paper-notes.md`` §2). Missing
+velocities and accelerations are central finite differences with the given ``dt``.
 """
 
 from __future__ import annotations
@@ -95,7 +95,8 @@ def interaction_graph(
     positions : array_like, shape [T, n, d], d in {2, 3}
     velocities, accelerations : array_like [T, n, d], optional
         When missing (and their weight beta/gamma > 0) they are central finite differences of
-        positions/velocities with ``dt``; VMAS stores no accelerations (ERRATA 2).
+        positions/velocities with ``dt``; VMAS stores no accelerations
+        (``docs/paper-notes.md`` §2).
     dt : float, optional
         Time between frames, needed only for finite differences.
     **config

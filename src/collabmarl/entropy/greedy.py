@@ -1,11 +1,12 @@
 """Greedy low-entropy encoding trees for swarms of hundreds to tens of thousands of agents.
 
 Communities are merged on a heap, adjacent pairs only: merging two communities with no edge
-between them never lowers H^2 (ERRATA 6), so on a sparse graph each step costs O(deg log m).
+between them never lowers H^2 (``docs/paper-notes.md`` §6), so on a sparse graph each step
+costs O(deg log m).
 Each candidate's entropy change is O(1) from (vol, g) of the two communities and the cut between
 them. ``height=None`` instead merges root children under a new binary node, whose change is
 :math:`(2 w_{XY} / \\mathrm{vol}\\,G) \\log_2 (\\mathrm{vol}(X \\cup Y) / \\mathrm{vol}\\,G) \\le 0`
-(ERRATA 3), giving a full hierarchy.
+(``docs/paper-notes.md`` §3), giving a full hierarchy.
 
 References
 ----------
@@ -21,9 +22,8 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from collabmarl.entropy.exact import _check_height
-from collabmarl.entropy.tree import EncodingTree, _one_dim_unchecked
-from collabmarl.entropy.validation import Tree, check_weights
+from collabmarl.entropy.tree import EncodingTree, degree_entropy
+from collabmarl.entropy.validation import Tree, check_height, check_weights
 from collabmarl.errors import CollabError
 
 __all__ = ["greedy_tree"]
@@ -73,7 +73,7 @@ def greedy_tree(
     >>> greedy_tree(W).as_tuple()
     ((0, 1), (2, 3))
     """
-    height = _check_height(height)
+    height = check_height(height)
     if height not in (None, 1, 2):
         raise CollabError(
             f"greedy_tree(height={height}) is not available; use height=2 (communities), None "
@@ -84,7 +84,7 @@ def greedy_tree(
     deg = np.asarray(w.sum(axis=1)).ravel()
     vol_g = float(deg.sum())
     if height == 1 or vol_g <= 0:
-        entropy = _one_dim_unchecked(deg) if vol_g > 0 else 0.0
+        entropy = degree_entropy(deg) if vol_g > 0 else 0.0
         return EncodingTree(tuple(range(n)), entropy, n, "greedy", height)
     if height == 2:
         root, entropy = _merge_two(w, deg, vol_g)
@@ -169,7 +169,7 @@ def _merge_binary(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree,
         if a < b
     ]
     heapq.heapify(heap)
-    entropy = _one_dim_unchecked(deg)
+    entropy = degree_entropy(deg)
     while heap:
         delta, a, b, sa, sb = heapq.heappop(heap)
         if not (alive[a] and alive[b]) or stamp[a] != sa or stamp[b] != sb:

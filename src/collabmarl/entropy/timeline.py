@@ -20,11 +20,11 @@ from scipy.sparse.csgraph import connected_components
 from tqdm.auto import tqdm
 
 from collabmarl.entropy.communities import community_ari, community_nmi
-from collabmarl.entropy.exact import EXACT_MAX_AGENTS, _optimal_unchecked
+from collabmarl.entropy.exact import EXACT_MAX_AGENTS, optimal_tree_unchecked
 from collabmarl.entropy.graphs import GraphConfig, interaction_graph
 from collabmarl.entropy.greedy import greedy_tree
 from collabmarl.entropy.trajectory import Trajectory
-from collabmarl.entropy.tree import _one_dim_unchecked
+from collabmarl.entropy.tree import degree_entropy
 from collabmarl.errors import CollabError
 
 __all__ = ["entropy_timeline", "timeline_json", "TIMELINE_COLUMNS", "MAX_GRAPH_CELLS"]
@@ -134,8 +134,8 @@ def _frame_row(
     biggest = int(np.bincount(comp[active]).max()) if active.any() else 0
     exact = biggest <= EXACT_MAX_AGENTS[2] and int(active.sum()) <= EXACT_MAX_AGENTS[None]
     if exact:
-        two = _optimal_unchecked(w, 2)
-        h_inf = _optimal_unchecked(w, None).entropy
+        two = optimal_tree_unchecked(w, 2)
+        h_inf = optimal_tree_unchecked(w, None).entropy
     else:
         two = greedy_tree(w, 2)
         h_inf = greedy_tree(w, None).entropy
@@ -153,7 +153,7 @@ def _frame_row(
         "n_agents": tr.n_agents,
         "n_edges": int(np.count_nonzero(np.triu(w, 1))),
         "vol": float(deg.sum()),
-        "H1": _one_dim_unchecked(deg),
+        "H1": degree_entropy(deg),
         "H2": two.entropy,
         "Hinf": h_inf,
         "method": "exact" if exact else "greedy",

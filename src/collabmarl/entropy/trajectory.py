@@ -1,4 +1,5 @@
-"""Multi-agent trajectories: the data the timeline reads, from files or from VMAS rollouts.
+"""Multi-agent trajectories: the data the timeline reads, from files (rollouts make them in
+:mod:`collabmarl.rollout`).
 
 A trajectory holds positions [T, n, d] and optionally velocities, accelerations, the time step
 and per-agent coalition labels. Files: ``.npz`` with ``positions`` (optional ``velocities``,
@@ -11,7 +12,6 @@ from __future__ import annotations
 import io
 import warnings
 import zipfile
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -25,8 +25,6 @@ __all__ = [
     "Trajectory",
     "load_trajectory",
     "save_trajectory",
-    "record_rollout",
-    "random_rollout",
     "MAX_AGENTS",
     "MAX_VALUES",
     "MAX_ABS",
@@ -381,146 +379,3 @@ def save_trajectory(path: str | Path, trajectory: Trajectory) -> Path:
     p = Path(path)
     np.savez_compressed(p, **arrays)
     return p
-
-
-def _vmas_env(env: Any) -> Any:
-    """The vmas Environment inside a TorchRL wrapper stack (TransformedEnv -> VmasEnv -> _env)."""
-    from vmas.simulator.environment import Environment
-
-    seen = env
-    for _ in range(16):
-        if isinstance(seen, Environment):
-            return seen
-        nxt = getattr(seen, "base_env", None)
-        if nxt is None or nxt is seen:
-            nxt = getattr(seen, "_env", None)
-        if nxt is None:
-            break
-        seen = nxt
-    raise CollabError(
-        f"env of type {type(env).__name__} is not a VMAS environment (nor a TorchRL wrapper of "
-        "one); record positions yourself and build a Trajectory"
-    )
-
-
-def record_rollout(
-    env: Any,
-    policy: Callable[..., Any] | None = None,
-    *,
-    n_steps: int,
-    seed: int | None = None,
-    labels: Sequence[int] | None = None,
-) -> list[Trajectory]:
-    """Roll out ``policy`` in a VMAS env and record agents' positions and velocities.
-
-    Frame 0 is the state after reset, then one frame per step: T = n_steps + 1. Each of the
-    env's vectorised copies becomes one Trajectory (its ``episode``).
-
-    Parameters
-    ----------
-    env : vmas Environment, or a TorchRL ``VmasEnv`` / ``TransformedEnv`` around one
-    policy : callable, optional
-        For a vmas env: ``policy(observations: list[Tensor]) -> list[Tensor]`` (one action tensor
-        [n_envs, action_size] per agent). For a TorchRL env: a TensorDict policy, as
-        ``env.rollout`` takes it. None: uniform random actions within each agent's bounds.
-    n_steps : int
-    seed : int, optional
-        Seeds the env reset and the random policy (a local torch.Generator).
-    labels : sequence of int, optional
-        Coalition label per agent, stored on every trajectory.
-    """
-    import torch
-
-    if isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1:
-        raise CollabError(f"n_steps={n_steps!r} must be an int >= 1")
-    base = _vmas_env(env)
-    frames_pos: list[np.ndarray] = []
-    frames_vel: list[np.ndarray] = []
-
-    # A scenario with 3D state (e.g. vmas/drones) says so by offering positions_3d().
-    state_3d = hasattr(base.scenario, "positions_3d")
-
-    def snap() -> None:
-        if state_3d:
-            frames_pos.append(base.scenario.positions_3d().detach().cpu().numpy())
-            frames_vel.append(base.scenario.velocities_3d().detach().cpu().numpy())
-            return
-        frames_pos.append(np.stack([a.state.pos.detach().cpu().numpy() for a in base.agents], 1))
-        frames_vel.append(np.stack([a.state.vel.detach().cpu().numpy() for a in base.agents], 1))
-
-    if base is not env and policy is not None:
-        from torchrl.envs.utils import step_mdp
-
-        td = env.reset()
-        snap()
-        for _ in range(n_steps):
-            td = env.step(policy(td))
-            snap()
-            td = step_mdp(td)
-    else:
-        gen = torch.Generator().manual_seed(0 if seed is None else int(seed))
-        obs = base.reset(seed=seed)
-        snap()
-        for _ in range(n_steps):
-            actions = policy(obs) if policy is not None else _random_actions(base, gen)
-            obs, _, _, _ = base.step(actions)
-            snap()
-    pos = np.stack(frames_pos)  # [T, n_envs, n, d]
-    vel = np.stack(frames_vel)
-    dt = float(base.scenario.world.dt)
-    lab = None if labels is None else np.asarray(labels)
-    return [Trajectory(pos[:, e], vel[:, e], None, dt, lab, episode=e) for e in range(pos.shape[1])]
-
-
-def _random_actions(base: Any, gen: Any) -> list[Any]:
-    import torch
-
-    actions = []
-    for agent in base.agents:
-        space = base.get_agent_action_space(agent)
-        low = torch.as_tensor(space.low, dtype=torch.float32)
-        high = torch.as_tensor(space.high, dtype=torch.float32)
-        u = torch.rand((base.num_envs, low.numel()), generator=gen)
-        actions.append((low + (high - low) * u).to(base.device))
-    return actions
-
-
-def random_rollout(
-    task: str,
-    *,
-    scenario: Any = None,
-    n_episodes: int = 1,
-    n_steps: int = 100,
-    seed: int = 0,
-    labels: Sequence[int] | None = None,
-    **scenario_kwargs: Any,
-) -> list[Trajectory]:
-    """Uniform random policy on a VMAS scenario (the paper's "initial" baseline).
-
-    ``task`` is ``"vmas/balance"`` or a bare VMAS scenario name (``"discovery"``, ...); the
-    episodes run as vectorised envs on the CPU. ``scenario``, a VMAS ``BaseScenario`` object,
-    replaces the lookup by name (for scenarios that VMAS does not ship).
-    """
-    import vmas
-
-    name = task.split("/", 1)[1] if task.lower().startswith("vmas/") else task
-    if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
-        raise CollabError(f"n_episodes={n_episodes!r} must be an int >= 1")
-    import importlib
-
-    # vmas.scenarios as an attribute is a list of names; the package itself holds the files.
-    folder = Path(str(importlib.import_module("vmas.scenarios").__file__)).parent
-    if scenario is None and not any(folder.rglob(f"{name}.py")):
-        raise CollabError(
-            f"task={task!r}: no VMAS scenario named {name!r}; try vmas/balance, vmas/discovery, "
-            "vmas/passage or vmas/wheel"
-        )
-    env = vmas.make_env(
-        name if scenario is None else scenario,
-        num_envs=n_episodes,
-        device="cpu",
-        continuous_actions=True,
-        seed=seed,
-        **scenario_kwargs,
-    )
-    return record_rollout(env, n_steps=n_steps, seed=seed, labels=labels)

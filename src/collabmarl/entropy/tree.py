@@ -16,7 +16,7 @@ import scipy.sparse as sp
 
 from collabmarl.entropy.validation import Tree, check_tree, check_weights, tree_height, tree_leaves
 
-__all__ = ["EncodingTree", "tree_entropy", "one_dim_entropy", "canonical_tree"]
+__all__ = ["EncodingTree", "tree_entropy", "one_dim_entropy", "degree_entropy", "canonical_tree"]
 
 
 def tree_entropy(weights: Any, tree: Tree, *, allow_self_loops: bool = False) -> float:
@@ -29,8 +29,8 @@ def tree_entropy(weights: Any, tree: Tree, *, allow_self_loops: bool = False) ->
 
     where the sum runs over the non-root nodes :math:`\alpha`, :math:`\alpha^-` is the parent,
     :math:`g_\alpha` the weight of the edges leaving :math:`\alpha` and vol the sum of weighted
-    degrees. Conventions (ERRATA 2): a term with :math:`g_\alpha = 0` is 0, and a graph with no
-    edge has :math:`H = 0`.
+    degrees. Conventions (``docs/paper-notes.md`` §2): a term with :math:`g_\alpha = 0` is 0, and
+    a graph with no edge has :math:`H = 0`.
 
     Parameters
     ----------
@@ -113,14 +113,29 @@ def one_dim_entropy(weights: Any, *, allow_self_loops: bool = False) -> float:
     2.0
     """
     w = check_weights(weights, allow_self_loops=allow_self_loops)
-    return _one_dim_unchecked(np.asarray(w.sum(axis=1)).ravel())
+    return degree_entropy(np.asarray(w.sum(axis=1)).ravel())
 
 
-def _one_dim_unchecked(deg: np.ndarray) -> float:
-    vol = float(deg.sum())
+def degree_entropy(degrees: np.ndarray) -> float:
+    r"""H^1 from the weighted degrees ``d [n]``: Shannon entropy of :math:`d_i / \mathrm{vol}(G)`.
+
+    .. math:: H^1(G) = -\sum_{i:\ d_i > 0} \frac{d_i}{\mathrm{vol}(G)}
+              \log_2 \frac{d_i}{\mathrm{vol}(G)}, \qquad \mathrm{vol}(G) = \sum_i d_i
+
+    An agent with :math:`d_i = 0` contributes 0, and :math:`\mathrm{vol}(G) = 0` gives 0
+    (``docs/paper-notes.md`` §2). The degrees are not checked: pass the row sums of a matrix that
+    :func:`~collabmarl.entropy.validation.check_weights` accepts (finite, non-negative), or use
+    :func:`one_dim_entropy`, which checks the matrix.
+
+    References: Li & Pan, IEEE Trans. Inf. Theory 62(6), 2016. doi:10.1109/TIT.2016.2555904
+
+    >>> degree_entropy(np.array([1.0, 1.0, 2.0, 0.0]))
+    1.5
+    """
+    vol = float(degrees.sum())
     if vol <= 0.0:
         return 0.0
-    p = deg[deg > 0] / vol
+    p = degrees[degrees > 0] / vol
     return float(-np.sum(p * np.log2(p)))
 
 

@@ -14,7 +14,15 @@ import scipy.sparse as sp
 
 from collabmarl.errors import CollabError
 
-__all__ = ["Tree", "check_weights", "check_tree", "tree_height", "tree_leaves"]
+__all__ = [
+    "Tree",
+    "check_agent_count",
+    "check_height",
+    "check_tree",
+    "check_weights",
+    "tree_height",
+    "tree_leaves",
+]
 
 #: An encoding tree as nested tuples of agent indices, e.g. ``((0, 2), (1, 3))``.
 Tree = Any
@@ -29,8 +37,8 @@ def check_weights(
 
     The matrix must be square, finite, non-negative, symmetric (to a relative 1e-9) and, unless
     ``allow_self_loops``, have a zero diagonal. With ``allow_self_loops=True`` the diagonal is
-    dropped: a self-loop changes vol but never g (ERRATA 2), and self-interaction is not
-    cooperation.
+    dropped: a self-loop changes vol but never g, and self-interaction is not cooperation
+    (``docs/paper-notes.md`` §2).
 
     >>> check_weights([[0, 1], [1, 0]]).dtype
     dtype('float64')
@@ -109,6 +117,36 @@ def _check_sparse(weights: Any, *, name: str, allow_self_loops: bool) -> sp.csr_
     w = sp.csr_array((w + w.T) / 2.0)
     w.eliminate_zeros()
     return w
+
+
+def check_height(height: Any) -> int | None:
+    """Validate a tree height limit and return it as a plain ``int``, or None.
+
+    The height of an encoding tree is the depth of its deepest leaf, the root being at depth 0,
+    so the rule is: ``height`` is None (no limit, H^inf) or an integer >= 1 (1: the flat tree of
+    H^1, 2: a partition into communities, H^2); ``bool`` is refused although it is an ``int``.
+    See ``docs/paper-notes.md`` §1.
+
+    >>> check_height(np.int64(2)), check_height(None)
+    (2, None)
+    """
+    if height is None:
+        return None
+    if isinstance(height, bool) or not isinstance(height, int | np.integer) or height < 1:
+        raise CollabError(
+            f"height={height!r} is not a tree height; use an int >= 1 (1: flat, 2: communities) "
+            "or None for the unrestricted minimum"
+        )
+    return int(height)
+
+
+def check_agent_count(n: Any) -> None:
+    """Validate a number of agents ``n``: an integer >= 1 (``bool`` is refused).
+
+    >>> check_agent_count(3)
+    """
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+        raise CollabError(f"n={n!r} is not a number of agents; use an int >= 1")
 
 
 def check_tree(tree: Tree, n: int, *, name: str = "tree") -> Tree:
@@ -210,6 +248,7 @@ def _asymmetric(name: str, i: int, j: int, wij: float, wji: float) -> CollabErro
 
 def _self_loop(name: str, i: int, value: float) -> CollabError:
     return CollabError(
-        f"{name}[{i}, {i}] = {value} is a self-loop; the diagonal must be zero (ERRATA 2), or "
+        f"{name}[{i}, {i}] = {value} is a self-loop; an agent's interaction with itself is not "
+        "cooperation, so the diagonal must be zero (docs/paper-notes.md §2): set it to 0, or "
         "pass allow_self_loops=True to drop it"
     )

@@ -25,13 +25,12 @@ from collabmarl.experiment.collab import CollabExperiment
 from collabmarl.experiment.preemption import preemptible
 from collabmarl.experiment.resume import (
     read_json_history,
-    read_marl_eval,
     restore_json_history,
     truncate_scalars,
 )
 from collabmarl.experiment.task import make_task
 from collabmarl.labeling import CoalitionConfig
-from collabmarl.runs import RUN_CONFIG, check_writable
+from collabmarl.runs import RUN_CONFIG, check_writable, read_marl_eval
 
 __all__ = ["TrainSpec", "build_experiment", "compose_config", "load_run", "stored_spec", "train"]
 
@@ -191,14 +190,16 @@ def _read_run_config(run: Path) -> tuple[dict[str, Any], str, str]:
 
 
 def _choices_from_marl_eval(run: Path) -> dict[str, str]:
-    history = read_marl_eval(run)
-    if history is None:
+    found = read_marl_eval(run)
+    if found is None:
         raise CollabError(
             f"run {run} names neither its task nor its algorithm ({RUN_CONFIG} has no choices "
             "and the marl-eval json is missing); train it again."
         )
-    environment, task, algorithm = history[0]
-    return {"task": f"{environment}/{task}", "algorithm": algorithm.rpartition("-")[2]}
+    return {
+        "task": f"{found.environment}/{found.task}",
+        "algorithm": found.algorithm.rpartition("-")[2],
+    }
 
 
 def load_run(

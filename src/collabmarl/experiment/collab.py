@@ -15,10 +15,10 @@ from collabmarl.errors import CollabError
 from collabmarl.experiment.preemption import Preempted
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabVmasTask
-from collabmarl.scenarios.football import batch_goals, goals_per_episode
+from collabmarl.scenarios.registry import extras_for
 from collabmarl.video import write_mp4
 
-__all__ = ["CollabExperiment", "FootballGoals"]
+__all__ = ["CollabExperiment"]
 
 
 class CollabExperiment(Experiment):
@@ -31,7 +31,8 @@ class CollabExperiment(Experiment):
       trusts), see :func:`~collabmarl.experiment.resume.load_checkpoint`;
     - :meth:`stop_after_iteration` checkpoints and stops at the end of the current iteration
       (what SIGTERM asks for, see :mod:`collabmarl.experiment.preemption`);
-    - videos are written through PyAV, and football gets its goals callback.
+    - videos are written through PyAV, and a task's own callbacks (football's goals, see
+      :func:`~collabmarl.scenarios.registry.extras_for`) are added.
     """
 
     def __init__(
@@ -45,17 +46,16 @@ class CollabExperiment(Experiment):
         self._stop_requested = False
         callbacks = list(callbacks or [])
         task = kwargs["task"] if "task" in kwargs else args[0]
-        if task.name.lower() == "football" and not any(
-            isinstance(c, FootballGoals) for c in callbacks
-        ):
-            callbacks.append(FootballGoals())
+        for extra in extras_for(f"{task.env_name()}/{task.name.lower()}").callbacks:
+            if not any(isinstance(c, extra) for c in callbacks):
+                callbacks.append(extra())
         super().__init__(*args, callbacks=callbacks, **kwargs)
 
     def _setup_logger(self) -> None:
         """BenchMARL's loggers, with videos written as mp4 through PyAV.
 
         TorchRL's CSV logger encodes mp4 with torchvision, which cannot be imported here
-        (``STACK.md``); every logger but wandb (which encodes videos itself) gets a
+        (``docs/stack.md``); every logger but wandb (which encodes videos itself) gets a
         ``log_video`` that writes ``videos/<name>_<step>.mp4`` with PyAV instead, in the folder
         TorchRL would have used.
         """
@@ -134,52 +134,3 @@ class _PyAVVideo:
         folder = getattr(getattr(self.logger, "experiment", None), "log_dir", self.logger.log_dir)
         path = Path(folder) / "videos" / f"{name}_{step}.mp4"
         write_mp4(frames.to(torch.uint8).cpu().numpy(), path, fps=fps)
-
-
-class FootballGoals(Callback):
-    """Goals scored and conceded on VMAS football, in training and in evaluation.
-
-    The shaped return of football is mostly dense shaping, so it can rise while the team never
-    scores. Logged in the scalars as
-
-    - ``collection_<group>_goals_scored_per_episode`` (and ``conceded``) every iteration: goals
-      over the episodes that ended in the collected batch, skipped when none ended;
-    - ``eval_<group>_goals_scored_{min,mean,max}`` (and ``conceded``) at each evaluation;
-
-    and in the marl-eval json as ``goals_scored`` / ``goals_conceded`` (one value per
-    evaluation episode) at the same step as ``return``.
-    """
-
-    @property
-    def group(self) -> str:
-        groups = list(self.experiment.group_map)
-        return next((g for g in groups if g.startswith("agent_blue")), groups[0])
-
-    def on_batch_collected(self, batch: Any) -> None:
-        group = self.group
-        scored, conceded, episodes = batch_goals(batch, group=group)
-        if episodes:
-            self.experiment.logger.log(
-                {
-                    f"collection/{group}/goals_scored_per_episode": scored / episodes,
-                    f"collection/{group}/goals_conceded_per_episode": conceded / episodes,
-                },
-                step=self.experiment.n_iters_performed,
-            )
-
-    def on_evaluation_end(self, rollouts: list[Any]) -> None:
-        experiment = self.experiment
-        group = self.group
-        scored, conceded = goals_per_episode(rollouts, group=group)
-        to_log: dict[str, float] = {}
-        for name, values in (("goals_scored", scored), ("goals_conceded", conceded)):
-            for stat in ("min", "mean", "max"):
-                to_log[f"eval/{group}/{name}_{stat}"] = float(getattr(values, stat)())
-        experiment.logger.log(to_log, step=experiment.n_iters_performed)
-        writer = experiment.logger.json_writer
-        if writer is not None:
-            writer.write(
-                metrics={"goals_scored": scored, "goals_conceded": conceded},
-                total_frames=experiment.total_frames,
-                evaluation_step=experiment.total_frames // experiment.config.evaluation_interval,
-            )

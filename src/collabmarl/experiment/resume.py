@@ -15,7 +15,6 @@ counters, but not the run's logs as they were at the checkpoint:
 
 from __future__ import annotations
 
-import json
 import os
 import pickle
 from pathlib import Path
@@ -24,14 +23,13 @@ from typing import Any
 import torch
 
 from collabmarl.errors import CollabError
-from collabmarl.runs import atomic_write_json
+from collabmarl.runs import atomic_write_json, read_marl_eval
 
 __all__ = [
     "checkpoint_counters",
     "load_checkpoint",
     "truncate_scalars",
     "read_json_history",
-    "read_marl_eval",
     "restore_json_history",
 ]
 
@@ -93,37 +91,10 @@ def truncate_scalars(run_folder: str | Path, n_iters: int) -> None:
             os.replace(tmp, csv)
 
 
-def read_marl_eval(run_folder: str | Path) -> tuple[tuple[str, str, str], dict[str, Any]] | None:
-    """``((environment, task, algorithm), seed entry)`` of the run's marl-eval json
-    (``environment / task / algorithm / seed_N``), or None if there is none or it is not one
-    run's.
-
-    Raises:
-        CollabError: if the file exists but is not JSON (truncated, or not text).
-    """
-    run_folder = Path(run_folder)
-    path = run_folder / f"{run_folder.name}.json"
-    if not path.is_file():
-        return None
-    try:
-        run_data = json.loads(path.read_bytes())
-    except (UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise CollabError(f"marl-eval json {path} is not valid JSON ({err}).") from None
-    names = []
-    for _ in range(4):
-        if not isinstance(run_data, dict) or len(run_data) != 1:
-            return None
-        name, run_data = next(iter(run_data.items()))
-        names.append(str(name))
-    if not isinstance(run_data, dict):
-        return None
-    return (names[0], names[1], names[2]), run_data
-
-
 def read_json_history(run_folder: str | Path) -> dict[str, Any] | None:
     """The one seed's entry of the run's marl-eval json, or None if there is none."""
     found = read_marl_eval(run_folder)
-    return None if found is None else found[1]
+    return None if found is None else found.entry
 
 
 def restore_json_history(experiment: Any, history: dict[str, Any]) -> None:

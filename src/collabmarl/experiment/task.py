@@ -3,21 +3,20 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 from collections.abc import Callable
 from functools import cache
 from importlib import resources
 from typing import Any
 
 import yaml
-from benchmarl.environments import VmasClass, task_config_registry
+from benchmarl.environments import VmasClass
 from torchrl.envs import EnvBase, Transform
 from torchrl.envs.libs.vmas import VmasEnv
 
 from collabmarl.errors import CollabError
 from collabmarl.labeling import CoalitionConfig, CoalitionLabel, resolve_labels
-from collabmarl.scenarios.registry import register, scenario_for
-
-register()  # our own VMAS scenarios (vmas/drones) become BenchMARL tasks
+from collabmarl.scenarios.registry import extras_for, scenario_for, task_configs
 
 __all__ = ["CollabVmasTask", "default_layout", "make_task", "n_agents_per_group"]
 
@@ -84,11 +83,12 @@ class CollabVmasTask(VmasClass):
 
 def n_agents_per_group(task_name: str, config: dict[str, Any]) -> dict[str, int]:
     """Agents per group, read from the config where it says, else from a 1-env probe."""
-    if task_name == "vmas/football":
-        return {"agent_blue": int(config["n_blue_agents"])}
+    from_config = extras_for(task_name).agents
+    if from_config is not None:
+        return from_config(config)
     if "n_agents" in config:
         return {"agents": int(config["n_agents"])}
-    probe = task_config_registry[task_name].get_task(config)
+    probe = task_configs()[task_name].get_task(config)
     env = probe.get_env_fun(num_envs=1, continuous_actions=True, seed=0, device="cpu")()
     try:
         return {group: len(agents) for group, agents in probe.group_map(env).items()}
@@ -102,15 +102,15 @@ def make_task(task_name: str, config: dict[str, Any], coalition: CoalitionConfig
     Raises:
         CollabError: for a non-VMAS task or a layout that does not fit the task's groups.
     """
-    if task_name not in task_config_registry:
+    if task_name not in task_configs():
         raise CollabError(
             f"task={task_name!r} is not a BenchMARL task; use e.g. vmas/balance, vmas/discovery."
         )
-    base = task_config_registry[task_name].get_task(config)
+    base = task_configs()[task_name].get_task(config)
     if not isinstance(base, VmasClass):
         raise CollabError(f"task={task_name!r} is not a VMAS task; COLLAB supports vmas/* tasks.")
     if coalition.layout == "auto":
-        coalition = coalition.with_layout(default_layout(task_name)[0])
+        coalition = dataclasses.replace(coalition, layout=default_layout(task_name)[0])
     if coalition.enabled:
         for group, n in n_agents_per_group(task_name, config).items():
             resolve_labels(coalition.parsed_layout, n, group=group)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from functools import cache
 from importlib import resources
@@ -96,10 +95,6 @@ class CoalitionConfig:
         if self.name:
             return self.name
         return f"{self.variant}-{base}" if self.variant else base
-
-    def with_layout(self, layout: Any) -> CoalitionConfig:
-        """A copy with ``layout`` replaced (and parsed)."""
-        return dataclasses.replace(self, layout=layout)
 
     @classmethod
     def from_group(cls, group: str, **settings: Any) -> CoalitionConfig:

@@ -24,7 +24,15 @@ import numpy as np
 
 from collabmarl.errors import CollabError
 
-__all__ = ["LAYOUT_NAMES", "MAX_AGENTS", "MAX_LABEL", "Layout", "parse_layout", "resolve_labels"]
+__all__ = [
+    "LAYOUT_NAMES",
+    "MAX_AGENTS",
+    "MAX_LABEL",
+    "Layout",
+    "parse_labels",
+    "parse_layout",
+    "resolve_labels",
+]
 
 MAX_LABEL = 9_999
 """Largest coalition label (the one-hot width is ``max(label) + 1``)."""
@@ -168,3 +176,18 @@ def _show(layout: Layout) -> str:
     if kind == "explicit":
         return "[" + ",".join(str(a) for a in arg) + "]"  # type: ignore[union-attr]
     return kind if arg is None else f"{kind}:{arg}"
+
+
+def parse_labels(text: str | None) -> list[int] | None:
+    """A label per agent from ``"0,0,1,1"`` (the ``--labels`` option of ``collab entropy`` and
+    ``collab render``); None when absent.
+
+    >>> parse_labels("0,0,1,1")
+    [0, 0, 1, 1]
+    """
+    if text is None:
+        return None
+    try:
+        return [int(v) for v in text.split(",")]
+    except ValueError as exc:
+        raise CollabError(f"--labels={text!r} must be comma-separated ints, e.g. 0,0,1,1") from exc

@@ -18,8 +18,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from collabmarl.entropy.cli import parse_labels
 from collabmarl.errors import CollabError
+from collabmarl.labeling import parse_labels
 from collabmarl.runs import add_trust_pickles, check_writable
 
 __all__ = ["build_parser", "main", "render"]
@@ -70,7 +70,8 @@ def render(args: argparse.Namespace) -> dict[str, Path]:
     check_writable(args.out, "--out")
     import torch
 
-    from collabmarl.render.episodes import RenderConfig, random_source, run_source
+    from collabmarl.experiment.sources import random_source, run_source
+    from collabmarl.render.episodes import RenderConfig
     from collabmarl.render.output import render_sources, write_compare, write_single
 
     torch.set_num_threads(1)

@@ -1,15 +1,16 @@
 """Roll out a policy (a trained run's, or uniform random) in VMAS and render every step.
 
-A :class:`PolicySource` says what acts and on which task; :func:`render_episodes` runs
-``episodes`` vectorised copies of the env from one seed, so that two sources given the same seed
-start from the same initial states, and returns the frames, returns and trajectories.
+A :class:`~collabmarl.experiment.sources.PolicySource` says what acts and on which task;
+:func:`render_episodes` runs ``episodes`` vectorised copies of the env from one seed, so that two
+sources given the same seed start from the same initial states, and returns the frames, returns
+and trajectories.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -19,10 +20,11 @@ from collabmarl.entropy.communities import communities as find_communities
 from collabmarl.entropy.graphs import GraphConfig, interaction_graph
 from collabmarl.entropy.trajectory import Trajectory
 from collabmarl.errors import CollabError
+from collabmarl.experiment.sources import PolicySource
 from collabmarl.render import draw
+from collabmarl.rollout import agent_states, play, vmas_env
 
-__all__ = ["PolicySource", "RenderConfig", "Rendered", "random_source", "run_source",
-           "render_episodes"]  # fmt: skip
+__all__ = ["RenderConfig", "Rendered", "render_episodes"]
 
 
 @dataclass(frozen=True)
@@ -60,27 +62,6 @@ class RenderConfig:
 
 
 @dataclass
-class PolicySource:
-    """Who acts: a trained run's policy or uniform random actions, on a COLLAB task."""
-
-    title: str
-    """Panel title and caption, e.g. ``random``, ``mappo``, ``c-mappo``."""
-    task_name: str
-    """BenchMARL task name, e.g. ``vmas/balance``."""
-    task: Any
-    """The task (a :class:`~collabmarl.experiment.task.CollabVmasTask`)."""
-    policy: Callable[[Any], Any] | None
-    """A TensorDict policy; None: uniform random actions from a local generator."""
-    continuous_actions: bool
-    labels: np.ndarray | None
-    """Coalition label per agent of the first group (colours), or None."""
-    label_origin: str
-    """Where the labels come from, shown on every frame."""
-    max_steps: int
-    close: Callable[[], None] = lambda: None
-
-
-@dataclass
 class Rendered:
     """Frames and numbers of the rendered episodes of one source."""
 
@@ -100,110 +81,6 @@ class Rendered:
         return [int(f.shape[0]) for f in self.frames]
 
 
-def _task_default_labels(task: Any, n_agents: int, group: str) -> tuple[np.ndarray | None, str]:
-    from collabmarl.labeling import resolve_labels
-
-    coalition = task.coalition
-    if not coalition.enabled:
-        return None, "none"
-    return resolve_labels(coalition.parsed_layout, n_agents, group=group), "task default"
-
-
-def random_source(
-    task_name: str,
-    *,
-    labels: list[int] | None = None,
-    task_config: dict[str, Any] | None = None,
-) -> PolicySource:
-    """Uniform random actions on ``task_name``; agents are coloured by ``labels``, else by the
-    task's default coalition layout (``conf/task_coalitions.yaml``)."""
-    from benchmarl.environments import task_config_registry
-
-    from collabmarl.experiment.task import make_task, n_agents_per_group
-    from collabmarl.labeling import CoalitionConfig
-
-    if task_name not in task_config_registry:
-        raise CollabError(
-            f"--task={task_name!r} is not a BenchMARL task; use e.g. vmas/balance, "
-            "vmas/discovery, vmas/football or collab/drones."
-        )
-    config = dict(task_config_registry[task_name].get_from_yaml().config)
-    config.update(task_config or {})
-    task = make_task(task_name, config, CoalitionConfig())
-    (group, n_agents), *_ = n_agents_per_group(task_name, config).items()
-    if labels is not None:
-        if len(labels) != n_agents:
-            raise CollabError(
-                f"--labels={','.join(map(str, labels))} has {len(labels)} labels but group "
-                f"{group!r} of {task_name} has {n_agents} agents; give {n_agents}."
-            )
-        lab: np.ndarray | None = np.asarray(labels, dtype=np.int64)
-        origin = "given"
-    else:
-        lab, origin = _task_default_labels(task, n_agents, group)
-    return PolicySource("random", task_name, task, None, True, lab, origin,
-                        int(config["max_steps"]))  # fmt: skip
-
-
-def run_source(
-    path: str | Path, *, title: str | None = None, trust_pickles: bool = False
-) -> PolicySource:
-    """The trained policy of a run folder (or checkpoint), acting deterministically."""
-    from collabmarl.experiment.rollout import load_trained
-    from collabmarl.experiment.task import CollabVmasTask
-    from collabmarl.labeling import resolve_labels
-
-    experiment = load_trained(path, trust_pickles=trust_pickles)
-    task = experiment.task
-    (group, agents), *_ = experiment.group_map.items()
-    task_name = f"{experiment.environment_name}/{experiment.task_name}"
-    labels, origin = None, "none: the run has no labels"
-    if isinstance(task, CollabVmasTask) and task.coalition.enabled:
-        labels = resolve_labels(task.coalition.parsed_layout, len(agents), group=group)
-        origin = "the run's labels"
-    elif isinstance(task, CollabVmasTask):
-        from collabmarl.experiment.task import default_layout
-
-        labels = resolve_labels(
-            task.coalition.with_layout(default_layout(task_name)[0]).parsed_layout,
-            len(agents),
-            group=group,
-        )
-        origin = "task default, unseen by the policy"
-    return PolicySource(
-        title or experiment.algorithm_name,
-        task_name,
-        task,
-        experiment.policy,
-        experiment.continuous_actions,
-        labels,
-        origin,
-        int(experiment.max_steps),
-        experiment.close,
-    )
-
-
-def _vmas_env(env: Any) -> Any:
-    from vmas.simulator.environment import Environment
-
-    seen = env
-    for _ in range(8):
-        if isinstance(seen, Environment):
-            return seen
-        seen = getattr(seen, "base_env", None) if hasattr(seen, "base_env") else seen._env
-    raise CollabError(f"env of type {type(env).__name__} does not wrap a VMAS environment")
-
-
-def _random_actions(env: Any, groups: list[str], gen: torch.Generator) -> dict[Any, torch.Tensor]:
-    actions = {}
-    for group in groups:
-        spec = env.full_action_spec[group, "action"]
-        low, high = spec.space.low, spec.space.high
-        u = torch.rand(spec.shape, generator=gen)
-        actions[group, "action"] = low + (high - low) * u
-    return actions
-
-
 def render_episodes(source: PolicySource, config: RenderConfig) -> Rendered:
     """Roll out ``source`` for ``config.episodes`` episodes and render each step.
 
@@ -211,129 +88,157 @@ def render_episodes(source: PolicySource, config: RenderConfig) -> Rendered:
     deterministic for trained policies and drawn from a generator seeded by ``config.seed``
     for random ones.
     """
-    from torchrl.envs import Compose, TransformedEnv
-    from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
-
     steps = config.steps if config.steps is not None else source.max_steps
-    n_env = config.episodes
-    env = source.task.get_env_fun(
-        num_envs=n_env, continuous_actions=source.continuous_actions, seed=config.seed,
-        device="cpu",
-    )()  # fmt: skip
-    env = TransformedEnv(env, Compose(*source.task.get_env_transforms(env)))
-    base = _vmas_env(env)
-    scenario = base.scenario
-    group_map = source.task.group_map(env)
-    groups = list(group_map)
+    env = source.env(config.episodes, config.seed)
+    base = vmas_env(env)
+    groups = source.task.group_map(env)
     by_name = {a.name: a for a in base.agents}
-    members = [by_name[name] for name in group_map[groups[0]]]
+    members = [by_name[name] for name in next(iter(groups.values()))]
     labels = source.labels
     if labels is not None and len(labels) != len(members):
-        raise CollabError(f"{len(labels)} labels for {len(members)} agents of {groups[0]!r}")
+        raise CollabError(
+            f"{len(labels)} labels for {len(members)} agents of {next(iter(groups))!r}"
+        )
+    colors = _paint(base, members, labels)
+    _fit_viewer(base.scenario, config.size)
+    scene = _Scene(base, members, colors, source, config, steps)
+    try:
+        with scene.overlay():
+            for t, td in enumerate(play(env, source.policy, steps=steps, seed=config.seed)):
+                if t == 0:
+                    base.render(mode="rgb_array", env_index=0)  # VMAS picks EGL (headless) here
+                else:
+                    scene.add_rewards(td, list(groups))
+                scene.snap()
+                scene.render_all(t)
+                if t > 0:
+                    scene.alive &= ~td["next", "done"].reshape(-1).cpu().numpy()
+                    if not scene.alive.any():
+                        break
+    finally:
+        env.close()
+    return scene.result()
+
+
+RGB = tuple[float, float, float]
+
+
+def _paint(base: Any, members: list[Any], labels: np.ndarray | None) -> list[RGB]:
+    """Colour ``members`` by label (a palette distinct from the other entities' colours), or
+    keep their own colours; opaque, and without lidar rays that would hide the colours."""
     others = [e.color for e in base.world.entities if e not in members]
     palette = draw.distinct_palette(others)
-    colors = [
-        palette[int(labels[i]) % len(palette)] if labels is not None else tuple(a.color)[:3]
+    colors: list[RGB] = [
+        palette[int(labels[i]) % len(palette)] if labels is not None else _rgb(a.color)
         for i, a in enumerate(members)
     ]
     for agent, color in zip(members, colors, strict=True):
         agent.color = color
         # VMAS draws agents at alpha 0.5 and has no setter; opaque discs keep label colours true.
         agent._alpha = 0.9
-        for sensor in agent.sensors or []:  # lidar rays would hide the agents' colours
+        for sensor in agent.sensors or []:
             sensor._render = False
+    return colors
+
+
+def _rgb(color: Any) -> RGB:
+    red, green, blue = tuple(float(c) for c in color)[:3]
+    return red, green, blue
+
+
+def _fit_viewer(scenario: Any, size: int) -> None:
+    """Scale the scenario's viewer so that its longest side is ``size`` pixels (at least 64)."""
     w, h = scenario.viewer_size
-    scale = config.size / max(w, h)
+    scale = size / max(w, h)
     scenario.viewer_size = (max(64, int(round(w * scale))), max(64, int(round(h * scale))))
-    pos3d: Callable[[], np.ndarray] | None = getattr(scenario, "positions_3d", None)
-    radius = float(max(a.shape.circumscribed_radius() for a in members))
-    dt = float(scenario.world.dt)
 
-    history: list[np.ndarray] = []  # [n_env, n, d] positions of the group's agents
-    vel_history: list[np.ndarray] = []
-    overlay: dict[int, list[Any]] = {}
-    original_extra = scenario.extra_render
-    scenario.extra_render = lambda env_index=0: (
-        original_extra(env_index) + overlay.get(env_index, [])
-    )
 
-    def snap() -> None:
-        if pos3d is not None:
-            p, v = scenario.positions_3d(), scenario.velocities_3d()
-        else:
-            p = torch.stack([a.state.pos for a in members], 1)
-            v = torch.stack([a.state.vel for a in members], 1)
-        history.append(p.detach().cpu().numpy().astype(np.float64))
-        vel_history.append(v.detach().cpu().numpy().astype(np.float64))
+class _Scene:
+    """The state of a rendering: each episode's frames, returns and agent history."""
 
-    frames: list[list[np.ndarray]] = [[] for _ in range(n_env)]
-    returns = np.zeros(n_env)
-    alive = np.ones(n_env, dtype=bool)
-    label_text = "-" if labels is None else ",".join(str(int(v)) for v in labels)
+    def __init__(self, base: Any, members: list[Any], colors: list[RGB],
+                 source: PolicySource, config: RenderConfig, steps: int):  # fmt: skip
+        self.base, self.members, self.colors = base, members, colors
+        self.source, self.config, self.steps = source, config, steps
+        self.scenario = base.scenario
+        self.is_3d = hasattr(self.scenario, "positions_3d")
+        self.radius = float(max(a.shape.circumscribed_radius() for a in members))
+        self.dt = float(self.scenario.world.dt)
+        n_env = config.episodes
+        self.history: list[np.ndarray] = []  # [n_env, n, d] positions of the group's agents
+        self.vel_history: list[np.ndarray] = []
+        self.frames: list[list[np.ndarray]] = [[] for _ in range(n_env)]
+        self.returns = np.zeros(n_env)
+        self.alive = np.ones(n_env, dtype=bool)
+        self.geoms: dict[int, list[Any]] = {}
+        labels = source.labels
+        self.label_text = "-" if labels is None else ",".join(str(int(v)) for v in labels)
 
-    def render_all(t: int) -> None:
-        for e in map(int, np.flatnonzero(alive)):
+    @contextmanager
+    def overlay(self) -> Iterator[None]:
+        """Draw :attr:`geoms` (trails, halos) over VMAS's own extra geometry while inside."""
+        original = self.scenario.extra_render
+        self.scenario.extra_render = lambda env_index=0: (
+            original(env_index) + self.geoms.get(env_index, [])
+        )
+        try:
+            yield
+        finally:
+            self.scenario.extra_render = original
+
+    def snap(self) -> None:
+        pos, vel = agent_states(self.base, self.members)
+        self.history.append(pos)
+        self.vel_history.append(vel)
+
+    def add_rewards(self, td: Any, groups: list[str]) -> None:
+        n_env = self.config.episodes
+        rewards = [td["next", g, "reward"].reshape(n_env, -1).mean(-1) for g in groups]
+        reward = torch.stack(rewards).mean(0).cpu().numpy()
+        self.returns[self.alive] += reward[self.alive]
+
+    def render_all(self, t: int) -> None:
+        config, history = self.config, self.history
+        for e in map(int, np.flatnonzero(self.alive)):
             trails = [
                 np.stack([hh[e, i, :2] for hh in history[-config.trail - 1 :]])
                 if config.trail
                 else np.zeros((0, 2))
-                for i in range(len(members))
+                for i in range(len(self.members))
             ]
             community: np.ndarray | None = None
             if config.communities:
-                community = _communities(history, vel_history, e, dt, config.graph)
-            overlay[e] = draw.overlay_geoms(
-                trails, colors, radius=radius, centers=history[-1][e, :, :2], community=community
-            )
-            img = np.asarray(base.render(mode="rgb_array", env_index=int(e)), dtype=np.uint8)
-            if pos3d is not None:
-                img = np.concatenate([img, _side(scenario, history, e, colors, config, img)], 1)
-            line1 = f"{source.title}  ep {e}  step {t}/{steps}  return {returns[e]:+.2f}"
-            line2 = f"labels {label_text} ({source.label_origin})"
+                community = _communities(history, self.vel_history, e, self.dt, config.graph)
+            self.geoms[e] = draw.overlay_geoms(
+                trails, self.colors, radius=self.radius, centers=history[-1][e, :, :2],
+                community=community,
+            )  # fmt: skip
+            img = np.asarray(self.base.render(mode="rgb_array", env_index=e), dtype=np.uint8)
+            if self.is_3d:
+                side = _side(self.scenario, history, e, self.colors, config, img)
+                img = np.concatenate([img, side], 1)
+            line1 = (f"{self.source.title}  ep {e}  step {t}/{self.steps}  "
+                     f"return {self.returns[e]:+.2f}")  # fmt: skip
+            line2 = f"labels {self.label_text} ({self.source.label_origin})"
             if community is not None:
                 line2 += f"  communities {_groups(community)}"
-            frames[e].append(draw.caption(img, [line1, line2]))
+            self.frames[e].append(draw.caption(img, [line1, line2]))
 
-    gen = torch.Generator().manual_seed(config.seed)
-    try:
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            td = env.reset()
-            base.render(mode="rgb_array", env_index=0)  # VMAS picks EGL (headless) here
-            snap()
-            render_all(0)
-            for t in range(1, steps + 1):
-                if source.policy is None:
-                    td.update(_random_actions(env, groups, gen))
-                else:
-                    td = source.policy(td)
-                td = env.step(td)
-                rewards = [td["next", g, "reward"].reshape(n_env, -1).mean(-1) for g in groups]
-                reward = torch.stack(rewards).mean(0).cpu().numpy()
-                done = td["next", "done"].reshape(n_env).cpu().numpy()
-                returns[alive] += reward[alive]
-                snap()
-                render_all(t)
-                alive &= ~done
-                if not alive.any():
-                    break
-                td = step_mdp(td)
-    finally:
-        scenario.extra_render = original_extra
-        env.close()
-    pos, vel = np.stack(history), np.stack(vel_history)  # [T, n_env, n, d]
-    trajectories = []
-    for e in range(n_env):
-        n_frames = len(frames[e])
-        trajectories.append(Trajectory(pos[:n_frames, e], vel[:n_frames, e], None, dt,
-                                       labels, episode=e))  # fmt: skip
-    return Rendered(
-        source=source.title,
-        frames=[np.stack(f) for f in frames],
-        returns=[float(r) for r in returns],
-        trajectories=trajectories,
-        labels=None if labels is None else [int(v) for v in labels],
-        colors=[tuple(float(c) for c in col) for col in colors],
-    )
+    def result(self) -> Rendered:
+        pos, vel = np.stack(self.history), np.stack(self.vel_history)  # [T, n_env, n, d]
+        labels = self.source.labels
+        trajectories = [
+            Trajectory(pos[: len(f), e], vel[: len(f), e], None, self.dt, labels, episode=e)
+            for e, f in enumerate(self.frames)
+        ]
+        return Rendered(
+            source=self.source.title,
+            frames=[np.stack(f) for f in self.frames],
+            returns=[float(r) for r in self.returns],
+            trajectories=trajectories,
+            labels=None if labels is None else [int(v) for v in labels],
+            colors=[tuple(float(c) for c in col) for col in self.colors],
+        )
 
 
 def _communities(

@@ -17,8 +17,9 @@ import numpy as np
 
 from collabmarl.entropy.trajectory import save_trajectory
 from collabmarl.errors import CollabError
+from collabmarl.experiment.sources import PolicySource
 from collabmarl.render import draw
-from collabmarl.render.episodes import PolicySource, RenderConfig, Rendered, render_episodes
+from collabmarl.render.episodes import RenderConfig, Rendered, render_episodes
 from collabmarl.video import write_gif, write_mp4
 
 __all__ = ["render_sources", "write_single", "write_compare"]

@@ -63,7 +63,8 @@ def evaluate_main(argv: list[str]) -> int:
     if any(a in ("-h", "--help") for a in argv):
         evaluate_parser().print_help()
         return 0
-    from collabmarl.report.evaluate import EVAL_FILE, evaluate_run
+    from collabmarl.report.evaluate import evaluate_run
+    from collabmarl.runs import EVAL_FILE
 
     try:
         args = evaluate_parser().parse_args(argv)

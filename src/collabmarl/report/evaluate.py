@@ -1,4 +1,4 @@
-"""Final evaluation: the newest checkpoint of a run, many deterministic episodes (ERRATA item 12).
+"""Final evaluation: the newest checkpoint, many deterministic episodes (docs/paper-notes.md §12).
 
 BenchMARL's marl-eval json reports ``absolute_metrics`` as the single best evaluation episode
 ever seen, an optimistic bias. :func:`evaluate_run` re-evaluates the final policy instead and
@@ -7,38 +7,18 @@ stores every episode's return in ``RUN/collab_eval.json``, which reports then pr
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from collabmarl.errors import CollabError
-from collabmarl.runs import atomic_write_json
+from collabmarl.experiment.sources import episode_returns, latest_checkpoint
+from collabmarl.runs import EVAL_FILE, atomic_write_json, checkpoint_fingerprint
 
-__all__ = [
-    "EVAL_FILE",
-    "checkpoint_fingerprint",
-    "episode_returns",
-    "evaluate_run",
-    "rollout_returns",
-]
-
-EVAL_FILE = "collab_eval.json"
-"""Name of the final-evaluation file, beside the run's ``config.pkl``."""
+__all__ = ["evaluate_run"]
 
 FORMAT = 1
-
-
-def checkpoint_fingerprint(path: str | Path) -> str:
-    """sha256 of a checkpoint file, so that a stored evaluation is reused only for that file."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def evaluate_run(
@@ -70,8 +50,6 @@ def evaluate_run(
     Raises:
         CollabError: if ``episodes`` < 1, or the folder holds no run or no checkpoint.
     """
-    from collabmarl.experiment.rollout import latest_checkpoint
-
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise CollabError(f"--episodes {episodes!r} must be a positive integer, e.g. 100.")
     checkpoint = latest_checkpoint(run)
@@ -118,74 +96,3 @@ def evaluate_run(
     }
     atomic_write_json(target, result)
     return result, True
-
-
-def episode_returns(
-    run: Path, *, episodes: int, seed: int, trust_pickles: bool = False
-) -> tuple[list[float], dict[str, list[float]], list[int], dict[str, Any]]:
-    """Roll out the run's trained policy deterministically on ``episodes`` parallel episodes.
-
-    Returns per-episode returns, per-group returns, episode lengths and the run's identity
-    (``task``, ``algorithm``, ``run_seed``, ``frames``).
-    """
-    from torchrl.envs import Compose, TransformedEnv
-    from torchrl.envs.utils import ExplorationType, set_exploration_type
-
-    from collabmarl.experiment.rollout import load_trained
-
-    experiment = load_trained(run, trust_pickles=trust_pickles)
-    try:
-        task = experiment.task
-        with torch.random.fork_rng(), torch.no_grad():
-            env = task.get_env_fun(
-                num_envs=episodes,
-                continuous_actions=experiment.continuous_actions,
-                seed=seed,
-                device="cpu",
-            )()
-            env = TransformedEnv(env, Compose(*task.get_env_transforms(env)))
-            with set_exploration_type(ExplorationType.DETERMINISTIC):
-                td = env.rollout(
-                    max_steps=experiment.max_steps,
-                    policy=experiment.policy,
-                    auto_cast_to_device=True,
-                    break_when_any_done=False,
-                )
-            env.close()
-        total, per_group, lengths = rollout_returns(td, list(experiment.group_map))
-        identity = {
-            "task": task.name.lower(),
-            "algorithm": experiment.algorithm_name,
-            "run_seed": int(experiment.seed),
-            "frames": int(experiment.total_frames),
-        }
-    finally:
-        experiment.close()
-    return (
-        total.tolist(),
-        {g: v.tolist() for g, v in per_group.items()},
-        lengths.tolist(),
-        identity,
-    )
-
-
-def rollout_returns(
-    td: Any, groups: list[str]
-) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor]:
-    """Episode returns of a batched rollout ``td`` of shape ``(episodes, T)``.
-
-    Each episode counts up to and including its first done, as in BenchMARL's evaluation
-    logger: reward summed over time, averaged over the group's agents, then over groups.
-
-    Returns ``(returns (episodes,), {group: returns (episodes,)}, lengths (episodes,))``.
-    """
-    done = td.get(("next", "done")).reshape(td.shape)  # (episodes, T)
-    # alive[t] is True up to and including the first done.
-    alive = (done.long().cumsum(-1) - done.long()) == 0
-    per_group = {}
-    for group in groups:
-        reward = td.get(("next", group, "reward"))  # (episodes, T, n_agents, 1)
-        per_step = reward.reshape(*td.shape, -1).mean(-1)
-        per_group[group] = (per_step * alive).sum(-1)
-    total = torch.stack(list(per_group.values())).mean(0)
-    return total, per_group, alive.sum(-1)

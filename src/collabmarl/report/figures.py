@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from collabmarl.report.loading import Results, split_algorithm  # noqa: E402
+from collabmarl.report.loading import COMBINED, improvement_key, split_algorithm  # noqa: E402
 
 __all__ = [
     "COLUMN",
@@ -57,7 +57,7 @@ def colours(algorithms: list[str]) -> dict[str, Any]:
     return {a: cmap(i % 10) for i, a in enumerate(algorithms)}
 
 
-def write_all(metrics: dict[str, Any], results: Results, folder: Path) -> list[Path]:
+def write_all(metrics: dict[str, Any], folder: Path) -> list[Path]:
     """Draw every figure into ``folder`` as PNG and PDF; returns the files written."""
     folder.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
@@ -89,11 +89,11 @@ def _grid(n: int, *, width: float, height: float) -> tuple[Figure, list[Any]]:
 
 def _panels(metrics: dict[str, Any], by_panel: dict[str, Any]) -> list[str]:
     """The tasks, then ``COMBINED``, that have something to draw in ``by_panel``."""
-    return [t for t in [*metrics["tasks"], "COMBINED"] if by_panel.get(t)]
+    return [t for t in [*metrics["tasks"], COMBINED] if by_panel.get(t)]
 
 
 def _title(panel: str) -> str:
-    return "all tasks" if panel == "COMBINED" else _plain(panel)
+    return "all tasks" if panel == COMBINED else _plain(panel)
 
 
 def _plain(name: str) -> str:
@@ -236,7 +236,7 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     fig, ax = plt.subplots(figsize=(COLUMN, 0.45 + 0.25 * len(rows)))
     ys = np.arange(len(rows))[::-1]
     for y, (_, key, est) in zip(ys, rows, strict=True):
-        c = colour[next(a for a in colour if key == f"{a} > {split_algorithm(a)[0]}")]
+        c = colour[next(a for a in colour if key == improvement_key(a))]
         ax.plot([est["ci_low"], est["ci_high"]], [y, y], color=c, lw=5, alpha=0.45,
                 solid_capstyle="butt")  # fmt: skip
         ax.plot([est["point"]], [y], "|", color="black", ms=9)

@@ -5,14 +5,12 @@ from __future__ import annotations
 import base64
 import html
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from collabmarl.report import tables
+from collabmarl.report.loading import COMBINED
+from collabmarl.report.model import ProblemGroup, Report
 
-if TYPE_CHECKING:
-    from collabmarl.report.pipeline import Report
-
-__all__ = ["write"]
+__all__ = ["render", "write"]
 
 FIGURES = (
     ("fig4_sample_efficiency", "Figure 4: sample efficiency, IQM of normalised return"),
@@ -38,17 +36,42 @@ code{background:#f4f4f4;padding:0 3px}
 
 def write(report: Report) -> Path:
     """Write ``report.out / index.html`` and return its path."""
-    from collabmarl.report.pipeline import COMBINED, build_tables
+    path = report.out / "index.html"
+    path.write_text(render(report), encoding="utf-8")
+    return path
 
-    m = report.metrics
-    settings = m["settings"]
+
+def render(report: Report) -> str:
+    """The page of ``report``, its figures read from ``report.out / figures``."""
     parts = [
+        *_head(report),
+        *_protocol(report),
+        "<h2>Runs and seeds per cell</h2>",
+        _cells_table(report),
+        *(tables.to_html(t) for t in tables.report_tables(report).values()),
+        "<h2>Figures</h2>",
+        *(_figure(report.out, name, caption) for name, caption in FIGURES),
+        *_problems(report),
+        "</body></html>",
+    ]
+    return "\n".join(parts)
+
+
+def _head(report: Report) -> list[str]:
+    m = report.metrics
+    return [
         "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>",
         "<title>collab report</title>",
         f"<style>{CSS}</style></head><body>",
         "<h1>collab report</h1>",
         f"<p>{len(report.results.runs)} runs, tasks {_esc(', '.join(m['tasks']))}; "
         f"algorithms {_esc(', '.join(m['algorithms']))}.</p>",
+    ]
+
+
+def _protocol(report: Report) -> list[str]:
+    settings = report.metrics["settings"]
+    return [
         "<h2>Protocol</h2><ul>",
         f"<li><b>Normalisation:</b> {_esc(report.normalisation.describe())}.</li>",
         f"<li><b>Final score of a run:</b> mean return over the episodes of "
@@ -58,41 +81,14 @@ def write(report: Report) -> Path:
         "<code>absolute</code>: BenchMARL's best-episode-ever absolute_metrics).</li>",
         f"<li><b>Statistics:</b> rliable, {settings['reps']} stratified-bootstrap replications, "
         f"seed {settings['seed']}, {settings['confidence']:.0%} percentile CIs. "
-        f"COMBINED uses, per algorithm, the seeds present on every task.</li></ul>",
-        "<h2>Runs and seeds per cell</h2>",
-        _cells_table(report, COMBINED),
+        f"{COMBINED} uses, per algorithm, the seeds present on every task.</li></ul>",
     ]
-    for table in build_tables(report).values():
-        parts.append(tables.to_html(table))
-    parts.append("<h2>Figures</h2>")
-    for name, caption in FIGURES:
-        png = report.out / "figures" / f"{name}.png"
-        data = base64.b64encode(png.read_bytes()).decode("ascii")
-        parts.append(
-            f"<figure><img alt='{_esc(caption)}' src='data:image/png;base64,{data}'>"
-            f"<figcaption>{_esc(caption)} (<code>figures/{name}.pdf</code>)</figcaption></figure>"
-        )
-    parts.append(f"<h2>Problems ({len(report.problems)})</h2>")
-    if report.problems:
-        parts.append("<ul>")
-        for p in report.problems:
-            cls = " class='excluded'" if p.excluded else ""
-            tag = "excluded" if p.excluded else "note"
-            parts.append(
-                f"<li{cls}><b>{tag}</b> <code>{_esc(p.where)}</code>: {_esc(p.reason)}</li>"
-            )
-        parts.append("</ul>")
-    else:
-        parts.append("<p>None: every run was read in full.</p>")
-    parts.append("</body></html>")
-    path = report.out / "index.html"
-    path.write_text("\n".join(parts), encoding="utf-8")
-    return path
 
 
-def _cells_table(report: Report, combined: str) -> str:
+def _cells_table(report: Report) -> str:
+    """How many runs, of which seeds, each (task or COMBINED, algorithm) cell has."""
     m = report.metrics
-    columns = [*m["tasks"], combined]
+    columns = [*m["tasks"], COMBINED]
     rows = ["<table><thead><tr><th>Algorithm</th>"]
     rows += [f"<th>{_esc(c)}</th>" for c in columns]
     rows.append("</tr></thead><tbody>")
@@ -108,6 +104,31 @@ def _cells_table(report: Report, combined: str) -> str:
         rows.append("</tr>")
     rows.append("</tbody></table>")
     return "".join(rows)
+
+
+def _figure(out: Path, name: str, caption: str) -> str:
+    """The figure's PNG inlined as base64, captioned with the name of its PDF."""
+    data = base64.b64encode((out / "figures" / f"{name}.png").read_bytes()).decode("ascii")
+    return (
+        f"<figure><img alt='{_esc(caption)}' src='data:image/png;base64,{data}'>"
+        f"<figcaption>{_esc(caption)} (<code>figures/{name}.pdf</code>)</figcaption></figure>"
+    )
+
+
+def _problems(report: Report) -> list[str]:
+    """The heading (counting every problem) and one item per distinct note."""
+    heading = f"<h2>Problems ({len(report.problems)})</h2>"
+    groups = report.problem_groups
+    if not groups:
+        return [heading, "<p>None: every run was read in full.</p>"]
+    return [heading, "<ul>", *(_problem_item(g) for g in groups), "</ul>"]
+
+
+def _problem_item(group: ProblemGroup) -> str:
+    cls = " class='excluded'" if group.excluded else ""
+    tag = "excluded" if group.excluded else "note"
+    where = group.label(code=lambda name: f"<code>{_esc(name)}</code>")
+    return f"<li{cls}><b>{tag}</b> {where}: {_esc(group.reason)}</li>"
 
 
 def _esc(text: str) -> str:

@@ -21,22 +21,35 @@ import yaml
 
 from collabmarl.errors import CollabError
 from collabmarl.labeling.config import CoalitionConfig, coalition_groups
-from collabmarl.report.evaluate import EVAL_FILE, checkpoint_fingerprint
-from collabmarl.runs import RUN_CONFIG, checkpoints, find_runs, read_scalar
+from collabmarl.runs import (
+    EVAL_FILE,
+    RUN_CONFIG,
+    checkpoint_fingerprint,
+    checkpoints,
+    describe_json_error,
+    find_runs,
+    read_marl_eval,
+    read_scalar,
+)
 
 __all__ = [
+    "COMBINED",
     "FALLBACKS",
     "TIMERS",
     "Problem",
     "Results",
+    "improvement_key",
     "load_results",
     "split_algorithm",
 ]
 
+COMBINED = "COMBINED"
+"""The report's all-task column, a name that no task or algorithm may have."""
+
 FALLBACKS = ("last", "absolute")
 """Final score of a run without ``collab_eval.json``: ``last``, the mean return of its last
 evaluation step (the final policy), or ``absolute``, BenchMARL's ``absolute_metrics`` (the best
-single evaluation episode ever seen, an optimistic bias, ERRATA item 12)."""
+single evaluation episode ever seen, an optimistic bias, ``docs/paper-notes.md`` §12)."""
 
 TIMERS = ("collection_time", "training_time", "evaluation_time", "iteration_time")
 """BenchMARL's ``timers_*`` csv scalars, in seconds."""
@@ -94,6 +107,15 @@ def split_algorithm(name: str) -> tuple[str, str]:
     """
     variant, sep, base = name.rpartition("-")
     return (base, variant) if sep else (name, "")
+
+
+def improvement_key(variant: str) -> str:
+    """The report's name for ``P(variant > its baseline)``.
+
+    >>> improvement_key("c-mappo")
+    'c-mappo > mappo'
+    """
+    return f"{variant} > {split_algorithm(variant)[0]}"
 
 
 def algorithm_order(names: Iterable[str]) -> list[str]:
@@ -179,105 +201,116 @@ class _RunError(Exception):
 
 
 def _read_run(run: Path, fallback: str) -> tuple[dict[str, Any], pd.DataFrame, list[str]]:
-    task, algorithm, seed, steps, absolute, notes = _read_marl_eval(run)
+    """One row of :attr:`Results.runs`, the run's learning curve and its notes."""
+    task, algorithm, seed, steps, absolute, notes = _read_evaluations(run)
     base, variant = split_algorithm(algorithm)
-    label, aggregate = _coalition_flags(run, variant)
-
-    frames = np.array([s["step_count"] for s in steps], dtype=np.int64)
-    returns = [np.asarray(s["return"], dtype=float) for s in steps]
-    curve = pd.DataFrame(
-        {
-            "run": str(run),
-            "task": task,
-            "algorithm": algorithm,
-            "seed": seed,
-            "frames": frames,
-            "return": [float(r.mean()) for r in returns],
-            "n_episodes": [len(r) for r in returns],
-        }
-    )
-    expected = _expected_last_eval(run, base)
-    if expected is None:
-        notes.append(
-            f"no readable {RUN_CONFIG} (not made by collab train?): whether the run is complete "
-            "was not checked"
-        )
-    elif frames[-1] < expected:
-        raise _RunError(
-            f"partial: its last evaluation is at {frames[-1]} frames of the {expected} its config "
-            "asks for (still running, or stopped early)"
-        )
-
-    last = float(returns[-1].mean())
+    config = _read_config(run)
+    label, aggregate = _coalition_flags(config, variant)
+    curve = _curve(run, task, algorithm, seed, steps)
+    notes.extend(_completeness_notes(config, base, steps[-1]["step_count"]))
+    last = steps[-1]["return"]
     row: dict[str, Any] = {
         "run": str(run), "task": task, "algorithm": algorithm, "base": base,
         "variant": variant, "label": label, "aggregate": aggregate, "seed": seed,
-        "frames": int(frames[-1]), "last_eval_return": last, "absolute_return": absolute,
+        "frames": steps[-1]["step_count"], "last_eval_return": float(np.mean(last)),
+        "absolute_return": absolute,
     }  # fmt: skip
-    evaluation, note = _read_collab_eval(run)
-    if note:
-        notes.append(note)
-    if evaluation is not None:
-        row.update(
-            {
-                "return": float(np.mean(evaluation["returns"])),
-                "return_source": EVAL_FILE,
-                "n_episodes": len(evaluation["returns"]),
-            }
-        )
-    elif fallback == "absolute":
-        if absolute is None:
-            raise _RunError("its marl-eval json has no absolute_metrics.return (fallback=absolute)")
-        row.update({"return": absolute, "return_source": "absolute_metrics", "n_episodes": 1})
-    else:
-        row.update({"return": last, "return_source": "last_eval", "n_episodes": len(returns[-1])})
+    score, note = _final_score(run, fallback, last, absolute)
+    notes.extend([note] if note else [])
+    row.update(score)
     timers, timer_notes = _read_timers(run)
     notes.extend(timer_notes)
     row.update(timers)
     return row, curve, notes
 
 
-def _read_marl_eval(
+def _curve(
+    run: Path, task: str, algorithm: str, seed: int, steps: list[dict[str, Any]]
+) -> pd.DataFrame:
+    """The run's rows of :attr:`Results.curves`: mean return per evaluation step."""
+    return pd.DataFrame(
+        {
+            "run": str(run),
+            "task": task,
+            "algorithm": algorithm,
+            "seed": seed,
+            "frames": np.array([s["step_count"] for s in steps], dtype=np.int64),
+            "return": [float(np.mean(s["return"])) for s in steps],
+            "n_episodes": [len(s["return"]) for s in steps],
+        }
+    )
+
+
+def _completeness_notes(config: dict[str, Any] | None, base: str, last_frames: int) -> list[str]:
+    """A note when whether the run is complete cannot be checked; raises if it is partial."""
+    expected = _expected_last_eval(config, base)
+    if expected is None:
+        return [
+            f"no readable {RUN_CONFIG} (not made by collab train?): whether the run is complete "
+            "was not checked"
+        ]
+    if last_frames < expected:
+        raise _RunError(
+            f"partial: its last evaluation is at {last_frames} frames of the {expected} its "
+            "config asks for (still running, or stopped early)"
+        )
+    return []
+
+
+def _final_score(
+    run: Path, fallback: str, last: list[float], absolute: float | None
+) -> tuple[dict[str, Any], str | None]:
+    """``return, return_source, n_episodes`` of the run (``collab_eval.json`` first, else
+    ``fallback``), and a note on its ``collab_eval.json`` if there is one to make."""
+    evaluation, note = _read_collab_eval(run)
+    if evaluation is not None:
+        returns = evaluation["returns"]
+        score = {"return": float(np.mean(returns)), "return_source": EVAL_FILE,
+                 "n_episodes": len(returns)}  # fmt: skip
+    elif fallback == "absolute":
+        if absolute is None:
+            raise _RunError("its marl-eval json has no absolute_metrics.return (fallback=absolute)")
+        score = {"return": absolute, "return_source": "absolute_metrics", "n_episodes": 1}
+    else:
+        score = {"return": float(np.mean(last)), "return_source": "last_eval",
+                 "n_episodes": len(last)}  # fmt: skip
+    return score, note
+
+
+def _read_evaluations(
     run: Path,
 ) -> tuple[str, str, int, list[dict[str, Any]], float | None, list[str]]:
-    """``task, algorithm, seed, steps (by frames), best return, notes`` from ``RUN/RUN.json``.
-
-    Every value is checked before use: a damaged file raises :class:`_RunError` naming it.
-    """
-    path = run / f"{run.name}.json"
-    if not path.is_file():
-        others = [p for p in run.glob("*.json") if p.name != EVAL_FILE and p.is_file()]
-        if len(others) != 1:
-            raise _RunError(f"missing marl-eval json {path.name}")
-        path = others[0]
+    """``task, algorithm, seed, steps (by frames), best return, notes`` from the run's
+    marl-eval json. Every value is checked before use: a damaged file raises
+    :class:`_RunError` naming it."""
     try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as err:
-        raise _RunError(f"corrupt marl-eval json {path.name}: not UTF-8 text ({err})") from None
-    except (OSError, ValueError, RecursionError) as err:  # ValueError: JSONDecodeError, digits
-        reason = "nested too deeply" if isinstance(err, RecursionError) else str(err)
-        raise _RunError(f"corrupt marl-eval json {path.name} (truncated?): {reason}") from None
-    where = f"marl-eval json {path.name}"
-    try:
-        ((_env, tasks),) = data.items()
-        ((task, algorithms),) = tasks.items()
-        ((algorithm, seeds),) = algorithms.items()
-        ((seed_key, run_data),) = seeds.items()
-        items = list(run_data.items())
-    except (AttributeError, TypeError, ValueError) as err:
-        raise _RunError(f"{where} is not one env/task/algorithm/seed_N run ({err})") from None
-    match = re.fullmatch(r"seed_(-?[0-9]{1,18})", seed_key)
+        found = read_marl_eval(run)
+    except CollabError as err:
+        raise _RunError(str(err)) from None
+    if found is None:
+        raise _RunError(f"missing marl-eval json {run.name}.json")
+    where = f"marl-eval json {found.path.name}"
+    match = re.fullmatch(r"seed_(-?[0-9]{1,18})", found.seed_key)
     if match is None:
-        raise _RunError(f"{where}: seed key {_short(seed_key)} is not seed_N with N an integer")
-    for kind, name in (("task", task), ("algorithm", algorithm)):
-        if not name.strip() or len(name) > MAX_NAME or name == "COMBINED":
+        raise _RunError(
+            f"{where}: seed key {_short(found.seed_key)} is not seed_N with N an integer"
+        )
+    for kind, name in (("task", found.task), ("algorithm", found.algorithm)):
+        if not name.strip() or len(name) > MAX_NAME or name == COMBINED:
             raise _RunError(
                 f"{where}: {kind} name {_short(name)} must be 1 to {MAX_NAME} characters and "
-                "not COMBINED (the report's all-task column)"
+                f"not {COMBINED} (the report's all-task column)"
             )
+    steps = _steps(where, found.entry)
+    best, notes = _best_return(where, found.entry)
+    return found.task, found.algorithm, int(match.group(1)), steps, best, notes
+
+
+def _steps(where: str, entry: dict[str, Any]) -> list[dict[str, Any]]:
+    """The ``step_K`` evaluations that logged episodes, checked, sorted by frames."""
     steps: list[dict[str, Any]] = []
     seen: dict[int, str] = {}
-    for key, value in items:
+    for key, value in entry.items():
         if not key.startswith("step_"):
             continue
         if not isinstance(value, dict):
@@ -304,20 +337,21 @@ def _read_marl_eval(
         steps.append({"step_count": frames, "return": [float(r) for r in returns]})
     if not steps:
         raise _RunError(f"{where} holds no evaluation step yet")
-    steps.sort(key=lambda s: s["step_count"])
-    notes: list[str] = []
-    absolute = run_data.get("absolute_metrics")
-    best_list = absolute.get("return") if isinstance(absolute, dict) else None
-    best = None
-    if best_list is not None and best_list != []:
-        if _finite_numbers(best_list):
-            best = float(best_list[0])
-        else:
-            notes.append(
-                f"{where}: absolute_metrics.return={_short(best_list)} is not a list of finite "
-                "numbers; left out (absolute_return)"
-            )
-    return task, algorithm, int(match.group(1)), steps, best, notes
+    return sorted(steps, key=lambda s: s["step_count"])
+
+
+def _best_return(where: str, entry: dict[str, Any]) -> tuple[float | None, list[str]]:
+    """BenchMARL's ``absolute_metrics.return`` (None if absent), and a note if it is damaged."""
+    absolute = entry.get("absolute_metrics")
+    best = absolute.get("return") if isinstance(absolute, dict) else None
+    if best is None or best == []:
+        return None, []
+    if not _finite_numbers(best):
+        return None, [
+            f"{where}: absolute_metrics.return={_short(best)} is not a list of finite "
+            "numbers; left out (absolute_return)"
+        ]
+    return float(best[0]), []
 
 
 def _finite_numbers(values: Any) -> bool:
@@ -340,19 +374,27 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _coalition_flags(run: Path, variant: str) -> tuple[bool | None, bool | None]:
+def _read_config(run: Path) -> dict[str, Any] | None:
+    """The run's ``collab_config.yaml``; None when it is absent, unreadable or not a mapping."""
+    path = run / RUN_CONFIG
+    if not path.is_file():
+        return None
+    try:
+        loaded = yaml.safe_load(path.read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError, yaml.YAMLError):  # ValueError: not UTF-8
+        return None
+    return loaded if isinstance(loaded, dict) else None
+
+
+def _coalition_flags(
+    config: dict[str, Any] | None, variant: str
+) -> tuple[bool | None, bool | None]:
     """Whether the run appended the label and the coalition mean (Table 2's Lbl. and Aggr.)."""
-    config = run / RUN_CONFIG
-    if config.is_file():
-        try:
-            loaded = yaml.safe_load(config.read_bytes().decode("utf-8"))
-        except (OSError, ValueError, RecursionError, yaml.YAMLError):  # ValueError: not UTF-8
-            loaded = None
-        coalition = (loaded.get("coalition") or {}) if isinstance(loaded, dict) else None
-        if isinstance(coalition, dict):
-            layout = str(coalition.get("layout", "auto"))
-            on = layout != "none"
-            return on and bool(coalition.get("label")), on and bool(coalition.get("aggregate"))
+    coalition = (config.get("coalition") or {}) if config is not None else None
+    if isinstance(coalition, dict):
+        layout = str(coalition.get("layout", "auto"))
+        on = layout != "none"
+        return on and bool(coalition.get("label")), on and bool(coalition.get("aggregate"))
     group = variant or "none"  # without the file: the group the name prefix stands for
     if group not in coalition_groups():
         return None, None
@@ -360,17 +402,17 @@ def _coalition_flags(run: Path, variant: str) -> tuple[bool | None, bool | None]
     return coalition.enabled and coalition.label, coalition.enabled and coalition.aggregate
 
 
-def _expected_last_eval(run: Path, base: str) -> int | None:
-    """Frames of the last evaluation the run's config asks for, read from its
-    ``collab_config.yaml`` (never from ``config.pkl``: a report runs no pickle); None when the
-    run has no readable one."""
+def _expected_last_eval(config: dict[str, Any] | None, base: str) -> int | None:
+    """Frames of the last evaluation the run's ``collab_config.yaml`` asks for (never read
+    from ``config.pkl``: a report runs no pickle); None when it has no usable one."""
     from benchmarl.algorithms import algorithm_config_registry
     from benchmarl.experiment import ExperimentConfig
 
+    if config is None:
+        return None
     try:
-        data = yaml.safe_load((run / RUN_CONFIG).read_text())
-        experiment = ExperimentConfig(**data["experiment"])
-        algorithm = str((data.get("choices") or {}).get("algorithm", base))
+        experiment = ExperimentConfig(**config["experiment"])
+        algorithm = str((config.get("choices") or {}).get("algorithm", base))
         on_policy = bool(algorithm_config_registry[algorithm].on_policy())
         total = experiment.get_max_n_iters(on_policy) * experiment.collected_frames_per_batch(
             on_policy
@@ -394,8 +436,8 @@ def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:
         if not _finite_numbers(data.get("returns")):
             raise ValueError(f"returns={_short(data.get('returns'))} is not a list of numbers")
     except (OSError, AttributeError, TypeError, ValueError, RecursionError) as err:
-        reason = "nested too deeply" if isinstance(err, RecursionError) else err
-        return None, f"{EVAL_FILE} is unreadable ({reason}); used the json's evaluation instead"
+        why = describe_json_error(err)
+        return None, f"{EVAL_FILE} is unreadable ({why}); used the json's evaluation instead"
     newest = next(iter(checkpoints(run)), None)
     if newest is None and not checkpoint.is_file():
         # A copy of the run without its checkpoints (e.g. results committed as data): nothing

@@ -1,12 +1,17 @@
-"""``make_report``: runs in, tables, figures, ``index.html`` and ``metrics.json`` out."""
+"""``make_report``: runs in, tables, figures, ``index.html`` and ``metrics.json`` out.
+
+:func:`compute` makes every number of the report, one section at a time; the renderers
+(:mod:`~collabmarl.report.tables`, :mod:`~collabmarl.report.figures`,
+:mod:`~collabmarl.report.html_page` and :func:`summary`) only read its result.
+"""
 
 from __future__ import annotations
 
 import json
 import math
 import sys
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +21,17 @@ from tqdm import tqdm
 
 from collabmarl.errors import CollabError
 from collabmarl.report import figures, html_page, tables
-from collabmarl.report.loading import TIMERS, Problem, Results, load_results, split_algorithm
+from collabmarl.report.loading import (
+    COMBINED,
+    TIMERS,
+    Problem,
+    Results,
+    improvement_key,
+    load_results,
+    split_algorithm,
+)
+from collabmarl.report.model import Report
+from collabmarl.runs import check_writable
 from collabmarl.stats.metrics import (
     Estimate,
     aggregate_metrics,
@@ -26,28 +41,18 @@ from collabmarl.stats.metrics import (
     sample_efficiency,
 )
 from collabmarl.stats.normalise import MODES, Normalisation, minmax_bounds, read_bounds
-from collabmarl.runs import check_writable
 
-__all__ = ["COMBINED", "Report", "make_report", "compute"]
+__all__ = ["compute", "make_report", "summary"]
 
-COMBINED = "COMBINED"
+SUMMARY_PROBLEMS = 10
+"""How many lines of problems :func:`summary` prints; ``index.html`` lists them all."""
 
-
-@dataclass
-class Report:
-    """What :func:`make_report` computed and wrote."""
-
-    out: Path
-    results: Results
-    normalisation: Normalisation
-    metrics: dict[str, Any]
-    files: list[Path] = field(default_factory=list)
-    summary: str = ""
-
-    @property
-    def problems(self) -> list[Problem]:
-        """Damaged runs and incomplete cells, loading's and the statistics' together."""
-        return [Problem(**p) for p in self.metrics["problems"]]
+Combined = dict[str, tuple[np.ndarray, list[int]]]
+"""``algorithm -> (scores (n_seeds, n_tasks), seeds)``: the runs behind COMBINED."""
+Pairs = dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]
+"""``task or COMBINED -> improvement key -> (variant scores, baseline scores)``."""
+Bootstrap = dict[str, Any]
+"""The keywords of every :mod:`collabmarl.stats.metrics` call: reps, seed, confidence, tick."""
 
 
 def make_report(
@@ -78,12 +83,7 @@ def make_report(
     Raises:
         CollabError: on a bad setting, or when no run can be used (the problems are listed).
     """
-    if normalisation not in MODES:
-        raise CollabError(f"--normalise {normalisation!r} is unknown; use one of {list(MODES)}.")
-    if normalisation == "fixed" and bounds is None:
-        raise CollabError("--normalise fixed needs --bounds FILE.yaml with each task's low/high.")
-    if normalisation == "minmax" and bounds is not None:
-        raise CollabError("--bounds is only used with --normalise fixed; drop it or add that.")
+    _check_normalisation(normalisation, bounds)
     check_writable(out, "--out")
     results = load_results(folders, fallback=fallback)
     if results.runs.empty:
@@ -100,11 +100,20 @@ def make_report(
     out.mkdir(parents=True, exist_ok=True)
     report = Report(out, results, norm, metrics)
     report.files += _write_tables(report)
-    report.files += figures.write_all(report.metrics, results, out / "figures")
+    report.files += figures.write_all(report.metrics, out / "figures")
     report.files.append(_write_json(out / "metrics.json", metrics))
     report.files.append(html_page.write(report))
     report.summary = summary(report)
     return report
+
+
+def _check_normalisation(mode: str, bounds: str | Path | None) -> None:
+    if mode not in MODES:
+        raise CollabError(f"--normalise {mode!r} is unknown; use one of {list(MODES)}.")
+    if mode == "fixed" and bounds is None:
+        raise CollabError("--normalise fixed needs --bounds FILE.yaml with each task's low/high.")
+    if mode == "minmax" and bounds is not None:
+        raise CollabError("--bounds is only used with --normalise fixed; drop it or add that.")
 
 
 def compute(
@@ -117,92 +126,22 @@ def compute(
     progress: bool = False,
 ) -> dict[str, Any]:
     """Every number of the report, as the dictionary that becomes ``metrics.json``."""
-    runs = results.runs.copy()
-    runs["score"] = [norm.apply(t, r) for t, r in zip(runs["task"], runs["return"], strict=True)]
-    curves = results.curves.copy()
-    curves["score"] = [
-        norm.apply(t, r) for t, r in zip(curves["task"], curves["return"], strict=True)
-    ]
+    runs, curves = _scored(results.runs, norm), _scored(results.curves, norm)
     tasks, algorithms = results.tasks, results.algorithms
-    notes: list[Problem] = []
+    notes: list[Problem] = []  # the statistics' problems, after loading's
     combined = _combined_scores(runs, tasks, algorithms, notes)
     pairs = _pairs(runs, tasks, algorithms, combined)
-    per_task = runs.groupby("task")["algorithm"].nunique().sum()
-    n_jobs = 5 * per_task + 3 * len(combined) + sum(len(p) for p in pairs.values())
-    bar = tqdm(total=int(n_jobs), desc="bootstrap", disable=not progress, file=sys.stderr)
-    settings: dict[str, Any] = {"reps": reps, "seed": seed, "confidence": confidence}
-
-    def tick() -> None:
-        bar.update(1)
-
-    table: dict[str, dict[str, dict[str, Any]]] = {t: {} for t in [*tasks, COMBINED]}
-    for task in tasks:
-        cells = {a: c for a, c in runs[runs["task"] == task].groupby("algorithm")}
-        score = {a: c["score"].to_numpy()[:, None] for a, c in cells.items()}
-        for a, est in aggregate_metrics(score, **settings, tick=tick).items():
-            table[task][a] = {k: v.as_dict() for k, v in est.items()}
-            table[task][a]["n_runs"] = len(cells[a])
-            table[task][a]["seeds"] = sorted(int(s) for s in cells[a]["seed"])
-        raw = {a: c["return"].to_numpy()[:, None] for a, c in cells.items()}
-        for a, (p, ci) in interval_estimates(
-            raw, lambda s: np.array([s.mean()]), **settings, tick=tick
-        ).items():
-            table[task][a]["mean_return"] = Estimate(p[0], ci[0, 0], ci[1, 0]).as_dict()
-        timed = {
-            a: c[list(TIMERS)].dropna().to_numpy()
-            for a, c in cells.items()
-            if not c[list(TIMERS)].dropna().empty
-        }
-        for a, (p, ci) in interval_estimates(
-            timed, lambda s: s.mean(axis=0), **settings, tick=tick
-        ).items():
-            for i, name in enumerate(TIMERS):
-                table[task][a][name] = Estimate(p[i], ci[0, i], ci[1, i]).as_dict()
-            table[task][a]["n_timed_runs"] = len(timed[a])
-    for a, est in aggregate_metrics(
-        {a: m for a, (m, _) in combined.items()}, **settings, tick=tick
-    ).items():
-        table[COMBINED][a] = {k: v.as_dict() for k, v in est.items()}
-        table[COMBINED][a]["n_runs"] = int(combined[a][0].size)
-        table[COMBINED][a]["seeds"] = combined[a][1]
-    improvement: dict[str, dict[str, Any]] = {}
-    # Names may hold " > " themselves: look the pair up instead of splitting the key.
-    pair_names = {f"{a} > {split_algorithm(a)[0]}": (a, split_algorithm(a)[0]) for a in algorithms}
-    for where, where_pairs in pairs.items():
-        for key, poi in probability_of_improvement(where_pairs, **settings, tick=tick).items():
-            variant, baseline = pair_names[key]
-            improvement.setdefault(where, {})[key] = poi.as_dict()
-            table[where][variant][f"probability_of_improvement_vs_{baseline}"] = poi.as_dict()
-    curve = _curves(curves, runs, tasks, algorithms, notes, settings, tick)
-    profile_scores = {
-        task: {a: c["score"].to_numpy()[:, None] for a, c in cells.groupby("algorithm")}
-        for task, cells in runs.groupby("task")
-    }
-    profile_scores[COMBINED] = {a: m for a, (m, _) in combined.items()}
-    scores = runs["score"].to_numpy(dtype=float)
-    taus = np.linspace(min(0.0, float(scores.min())), max(1.0, float(scores.max())), 101)
-    profiles = {
-        where: {
-            a: {"tau": taus.tolist(), "fraction": p.tolist(), "ci_low": lo.tolist(),
-                "ci_high": hi.tolist()}
-            for a, (p, lo, hi) in performance_profiles(
-                by_algorithm, taus, **settings, tick=tick
-            ).items()
-        }
-        for where, by_algorithm in profile_scores.items()
-        if by_algorithm
-    }  # fmt: skip
-    bar.close()
+    settings = {"reps": reps, "seed": seed, "confidence": confidence}
+    with _progress(_n_bootstraps(runs, combined, pairs), progress) as tick:
+        boot: Bootstrap = {**settings, "tick": tick}
+        table = {task: _task_cells(runs[runs["task"] == task], boot) for task in tasks}
+        table[COMBINED] = _combined_cells(combined, boot)
+        improvement = _improvement(pairs, boot)
+        _add_improvement(table, improvement, algorithms)
+        curve = _curves(curves, runs, tasks, algorithms, notes, boot)
+        profiles = _profiles(runs, combined, boot)
     return {
-        "settings": {
-            **settings,
-            "bootstrap": "stratified (rliable 1.2), percentile CIs, one seed per entry",
-            "normalisation": {
-                "mode": norm.mode,
-                "source": norm.source,
-                "bounds": {t: list(b) for t, b in norm.bounds.items()},
-            },
-        },
+        "settings": _settings(settings, norm),
         "tasks": tasks,
         "algorithms": algorithms,
         "metrics": table,
@@ -214,9 +153,96 @@ def compute(
     }
 
 
+def _scored(table: pd.DataFrame, norm: Normalisation) -> pd.DataFrame:
+    """A copy of ``table`` (runs or curves) with each row's normalised ``score``."""
+    out = table.copy()
+    out["score"] = [norm.apply(t, r) for t, r in zip(out["task"], out["return"], strict=True)]
+    return out
+
+
+def _n_bootstraps(runs: pd.DataFrame, combined: Combined, pairs: Pairs) -> int:
+    """How many bootstrap calls :func:`compute` makes, for its progress bar: per task cell S1-S4,
+    mean return, times, curve and profile; per COMBINED cell S1-S4, curve and profile; one per
+    pair."""
+    per_task = runs.groupby("task")["algorithm"].nunique().sum()
+    return int(5 * per_task + 3 * len(combined) + sum(len(p) for p in pairs.values()))
+
+
+@contextmanager
+def _progress(total: int, show: bool) -> Iterator[Callable[[], None]]:
+    """A ``tick`` that advances a progress bar (on stderr) over ``total`` bootstrap calls."""
+    bar = tqdm(total=total, desc="bootstrap", disable=not show, file=sys.stderr)
+    try:
+        yield lambda: bar.update(1)
+    finally:
+        bar.close()
+
+
+def _settings(settings: dict[str, Any], norm: Normalisation) -> dict[str, Any]:
+    """The ``settings`` section: the bootstrap's and the normalisation's."""
+    return {
+        **settings,
+        "bootstrap": "stratified (rliable 1.2), percentile CIs, one seed per entry",
+        "normalisation": {
+            "mode": norm.mode,
+            "source": norm.source,
+            "bounds": {t: list(b) for t, b in norm.bounds.items()},
+        },
+    }
+
+
+def _task_cells(runs: pd.DataFrame, boot: Bootstrap) -> dict[str, dict[str, Any]]:
+    """One task's cells, by algorithm: S1-S4 of its scores, its runs and seeds, its mean raw
+    return and its mean seconds per iteration of each timer."""
+    cells = dict(iter(runs.groupby("algorithm")))
+    scores = {a: c["score"].to_numpy()[:, None] for a, c in cells.items()}
+    out = {
+        a: {**_as_dicts(est), "n_runs": len(cells[a]),
+            "seeds": sorted(int(s) for s in cells[a]["seed"])}
+        for a, est in aggregate_metrics(scores, **boot).items()
+    }  # fmt: skip
+    for a, mean in _mean_returns(cells, boot).items():
+        out[a]["mean_return"] = mean
+    for a, timers in _timers(cells, boot).items():
+        out[a].update(timers)
+    return out
+
+
+def _mean_returns(cells: dict[str, pd.DataFrame], boot: Bootstrap) -> dict[str, dict[str, float]]:
+    """Mean raw final return of each algorithm's runs (Table 2)."""
+    raw = {a: c["return"].to_numpy()[:, None] for a, c in cells.items()}
+    found = interval_estimates(raw, lambda s: np.array([s.mean()]), **boot)
+    return {a: Estimate(p[0], ci[0, 0], ci[1, 0]).as_dict() for a, (p, ci) in found.items()}
+
+
+def _timers(cells: dict[str, pd.DataFrame], boot: Bootstrap) -> dict[str, dict[str, Any]]:
+    """Mean seconds per iteration of each timer, over the runs that have them all (Figure 6)."""
+    timed = {a: c[list(TIMERS)].dropna().to_numpy() for a, c in cells.items()}
+    timed = {a: t for a, t in timed.items() if len(t)}
+    out: dict[str, dict[str, Any]] = {}
+    for a, (p, ci) in interval_estimates(timed, lambda s: s.mean(axis=0), **boot).items():
+        out[a] = {name: Estimate(p[i], ci[0, i], ci[1, i]).as_dict()
+                  for i, name in enumerate(TIMERS)}  # fmt: skip
+        out[a]["n_timed_runs"] = len(timed[a])
+    return out
+
+
+def _combined_cells(combined: Combined, boot: Bootstrap) -> dict[str, dict[str, Any]]:
+    """The COMBINED column: S1-S4 over all tasks, of the seeds each algorithm has on all."""
+    estimates = aggregate_metrics({a: m for a, (m, _) in combined.items()}, **boot)
+    return {
+        a: {**_as_dicts(est), "n_runs": int(combined[a][0].size), "seeds": combined[a][1]}
+        for a, est in estimates.items()
+    }
+
+
+def _as_dicts(estimates: dict[str, Estimate]) -> dict[str, dict[str, float]]:
+    return {k: v.as_dict() for k, v in estimates.items()}
+
+
 def _combined_scores(
     runs: pd.DataFrame, tasks: list[str], algorithms: list[str], notes: list[Problem]
-) -> dict[str, tuple[np.ndarray, list[int]]]:
+) -> Combined:
     """``algorithm -> (scores (n_seeds, n_tasks), seeds)``, over the seeds it has on every task."""
     out = {}
     for algorithm in algorithms:
@@ -226,7 +252,7 @@ def _combined_scores(
             notes.append(
                 Problem(
                     f"{COMBINED}/{algorithm}",
-                    f"no run on task(s) {sorted(set(tasks) - present)}: left out of COMBINED",
+                    f"no run on task(s) {sorted(set(tasks) - present)}: left out of {COMBINED}",
                     excluded=False,
                 )
             )
@@ -254,18 +280,15 @@ def _combined_scores(
 
 
 def _pairs(
-    runs: pd.DataFrame,
-    tasks: list[str],
-    algorithms: list[str],
-    combined: dict[str, tuple[np.ndarray, list[int]]],
-) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    runs: pd.DataFrame, tasks: list[str], algorithms: list[str], combined: Combined
+) -> Pairs:
     """Each labeled variant against its baseline (``c-mappo > mappo``), per task and combined."""
-    pairs: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+    pairs: Pairs = {}
     for algorithm in algorithms:
         base, variant = split_algorithm(algorithm)
         if not variant or base not in algorithms:
             continue
-        key = f"{algorithm} > {base}"
+        key = improvement_key(algorithm)
         for task in tasks:
             x = runs[(runs["task"] == task) & (runs["algorithm"] == algorithm)]["score"]
             y = runs[(runs["task"] == task) & (runs["algorithm"] == base)]["score"]
@@ -276,47 +299,89 @@ def _pairs(
     return pairs
 
 
+def _improvement(pairs: Pairs, boot: Bootstrap) -> dict[str, dict[str, Any]]:
+    """``task or COMBINED -> improvement key -> P(variant > baseline)``."""
+    return {
+        where: {key: poi.as_dict() for key, poi in probability_of_improvement(p, **boot).items()}
+        for where, p in pairs.items()
+    }
+
+
+def _add_improvement(
+    table: dict[str, dict[str, dict[str, Any]]],
+    improvement: dict[str, dict[str, Any]],
+    algorithms: list[str],
+) -> None:
+    """Put each ``P(variant > baseline)`` in the variant's cell too, in place."""
+    # Names may hold " > " themselves: look the pair up instead of splitting the key.
+    pair_of = {improvement_key(a): (a, split_algorithm(a)[0]) for a in algorithms}
+    for where, by_key in improvement.items():
+        for key, poi in by_key.items():
+            variant, baseline = pair_of[key]
+            table[where][variant][f"probability_of_improvement_vs_{baseline}"] = dict(poi)
+
+
 def _curves(
     curves: pd.DataFrame,
     runs: pd.DataFrame,
     tasks: list[str],
     algorithms: list[str],
     notes: list[Problem],
-    settings: dict[str, Any],
-    tick: Any,
+    boot: Bootstrap,
 ) -> dict[str, dict[str, Any]]:
     """IQM normalised return against frames, per task and over all tasks (Figure 4)."""
-    used = curves[curves["run"].isin(set(runs["run"]))]
+    pivots = _curve_pivots(curves[curves["run"].isin(set(runs["run"]))], tasks, notes)
+    stacks = {
+        task: {a: (p.to_numpy()[:, None, :], p.columns.to_numpy()) for a, p in by_alg.items()}
+        for task, by_alg in pivots.items()
+    }
+    stacks[COMBINED] = _combined_curve_stacks(pivots, tasks, algorithms, notes)
     out: dict[str, dict[str, Any]] = {}
-    by_algorithm: dict[str, dict[str, pd.DataFrame]] = {}
+    for where, by_alg in stacks.items():
+        scores = {a: s for a, (s, _) in by_alg.items()}
+        for a, (p, lo, hi) in sample_efficiency(scores, **boot).items():
+            out.setdefault(where, {})[a] = _curve_dict(by_alg[a][1], p, lo, hi, len(scores[a]))
+    return out
+
+
+def _curve_pivots(
+    curves: pd.DataFrame, tasks: list[str], notes: list[Problem]
+) -> dict[str, dict[str, pd.DataFrame]]:
+    """``task -> algorithm -> scores (seed x frames)``, at the frames all its runs evaluated."""
+    out: dict[str, dict[str, pd.DataFrame]] = {}
     for task in tasks:
-        score_dict, grids = {}, {}
-        for algorithm, cell in used[used["task"] == task].groupby("algorithm"):
+        out[task] = {}
+        for algorithm, cell in curves[curves["task"] == task].groupby("algorithm"):
             pivot = cell.pivot(index="seed", columns="frames", values="score").dropna(axis=1)
             if pivot.shape[1] == 0:
                 notes.append(Problem(f"{task}/{algorithm}", "no evaluation frames shared by all "
                                      "its runs: no learning curve", excluded=False))  # fmt: skip
                 continue
-            score_dict[algorithm] = pivot.to_numpy()[:, None, :]
-            grids[algorithm] = pivot.columns.to_numpy()
-            by_algorithm.setdefault(str(algorithm), {})[task] = pivot
-        for a, (p, lo, hi) in sample_efficiency(score_dict, **settings, tick=tick).items():
-            out.setdefault(task, {})[a] = _curve_dict(grids[a], p, lo, hi, len(score_dict[a]))
-    score_dict, grids = {}, {}
+            out[task][str(algorithm)] = pivot
+    return out
+
+
+def _combined_curve_stacks(
+    pivots: dict[str, dict[str, pd.DataFrame]],
+    tasks: list[str],
+    algorithms: list[str],
+    notes: list[Problem],
+) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``algorithm -> (scores (seed, task, frames), frames)``, over the seeds and frames its
+    curves share on every task."""
+    out = {}
     for algorithm in algorithms:
-        pivots = by_algorithm.get(algorithm, {})
-        if set(pivots) != set(tasks):
+        mine = {t: pivots[t][algorithm] for t in tasks if algorithm in pivots[t]}
+        if len(mine) != len(tasks):
             continue
-        seeds = sorted(set.intersection(*(set(p.index) for p in pivots.values())))
-        frames = sorted(set.intersection(*(set(p.columns) for p in pivots.values())))
+        seeds = sorted(set.intersection(*(set(p.index) for p in mine.values())))
+        frames = sorted(set.intersection(*(set(p.columns) for p in mine.values())))
         if not seeds or not frames:
             reason = "tasks share no seed or evaluation frames: no aggregated learning curve"
             notes.append(Problem(f"{COMBINED}/{algorithm}", reason, excluded=False))
             continue
-        stack = np.stack([pivots[t].loc[seeds, frames].to_numpy() for t in tasks], axis=1)
-        score_dict[algorithm], grids[algorithm] = stack, np.asarray(frames)
-    for a, (p, lo, hi) in sample_efficiency(score_dict, **settings, tick=tick).items():
-        out.setdefault(COMBINED, {})[a] = _curve_dict(grids[a], p, lo, hi, len(score_dict[a]))
+        stack = np.stack([mine[t].loc[seeds, frames].to_numpy() for t in tasks], axis=1)
+        out[algorithm] = (stack, np.asarray(frames))
     return out
 
 
@@ -330,7 +395,29 @@ def _curve_dict(frames: np.ndarray, p: np.ndarray, lo: np.ndarray, hi: np.ndarra
     }
 
 
+def _profiles(runs: pd.DataFrame, combined: Combined, boot: Bootstrap) -> dict[str, Any]:
+    """Performance profiles per task and over all tasks, on one grid of thresholds tau that
+    spans [0, 1] and every score."""
+    by_where = {
+        task: {a: c["score"].to_numpy()[:, None] for a, c in cells.groupby("algorithm")}
+        for task, cells in runs.groupby("task")
+    }
+    by_where[COMBINED] = {a: m for a, (m, _) in combined.items()}
+    scores = runs["score"].to_numpy(dtype=float)
+    taus = np.linspace(min(0.0, float(scores.min())), max(1.0, float(scores.max())), 101)
+    return {
+        where: {
+            a: {"tau": taus.tolist(), "fraction": p.tolist(), "ci_low": lo.tolist(),
+                "ci_high": hi.tolist()}
+            for a, (p, lo, hi) in performance_profiles(by_algorithm, taus, **boot).items()
+        }
+        for where, by_algorithm in by_where.items()
+        if by_algorithm
+    }  # fmt: skip
+
+
 def _jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars as Python numbers and NaN or infinity as None (null)."""
     if isinstance(value, dict):
         return {str(k): _jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
@@ -347,46 +434,12 @@ def _write_json(path: Path, data: dict[str, Any]) -> Path:
     return path
 
 
-def build_tables(report: Report) -> dict[str, tables.Table]:
-    """Tables 1 and 2 of the report."""
-    m = report.metrics
-    estimates = {
-        col: {
-            a: {k: Estimate(v["point"], v["ci_low"], v["ci_high"])
-                for k, v in cell.items() if isinstance(v, dict)}
-            for a, cell in per_alg.items()
-        }
-        for col, per_alg in m["metrics"].items()
-    }  # fmt: skip
-    runs = report.results.runs
-    flags = {
-        a: (_flag(c["label"]), _flag(c["aggregate"]))
-        for a, c in runs.groupby("algorithm").first().iterrows()
-    }
-    t1 = tables.table1(
-        estimates,
-        m["algorithms"],
-        [*m["tasks"], COMBINED],
-        normalisation=report.normalisation.mode,
-        confidence=m["settings"]["confidence"],
-    )
-    t2 = tables.table2(
-        estimates, flags, m["algorithms"], m["tasks"], confidence=m["settings"]["confidence"]
-    )
-    return {"table1": t1, "table2": t2}
-
-
-def _flag(value: Any) -> bool | None:
-    return (
-        None if value is None or (isinstance(value, float) and math.isnan(value)) else bool(value)
-    )
-
-
 def _write_tables(report: Report) -> list[Path]:
+    """``tables/table1.md``, ``.tex`` and the same of table 2."""
     folder = report.out / "tables"
     folder.mkdir(parents=True, exist_ok=True)
     files = []
-    for name, table in build_tables(report).items():
+    for name, table in tables.report_tables(report).items():
         for suffix, render in ((".md", tables.to_markdown), (".tex", tables.to_latex)):
             path = folder / f"{name}{suffix}"
             path.write_text(render(table))
@@ -417,12 +470,18 @@ def summary(report: Report) -> str:
             )
     for key, est in m["probability_of_improvement"].get(COMBINED, {}).items():
         lines.append(f"  P({key}) = {est['point']:.3f} [{est['ci_low']:.3f}, {est['ci_high']:.3f}]")
-    problems = report.problems
-    lines.append(f"problems: {len(problems)}" + (" (listed in index.html)" if problems else ""))
-    for p in problems[:10]:
-        lines.append(f"  {'EXCLUDED' if p.excluded else 'note'}: {p.where}: {p.reason}")
-    if len(problems) > 10:
-        lines.append(f"  ... and {len(problems) - 10} more")
+    lines += _summary_problems(report)
     lines.append(f"wrote {report.out / 'index.html'}, {report.out / 'metrics.json'}, "
                  f"{len(report.files)} files in all")  # fmt: skip
     return "\n".join(lines)
+
+
+def _summary_problems(report: Report) -> list[str]:
+    """How many problems, then the first :data:`SUMMARY_PROBLEMS` distinct notes."""
+    n, groups = len(report.problems), report.problem_groups
+    lines = [f"problems: {n}" + (" (listed in index.html)" if n else "")]
+    for g in groups[:SUMMARY_PROBLEMS]:
+        lines.append(f"  {'EXCLUDED' if g.excluded else 'note'}: {g.label()}: {g.reason}")
+    if len(groups) > SUMMARY_PROBLEMS:
+        lines.append(f"  ... and {len(groups) - SUMMARY_PROBLEMS} more")
+    return lines

@@ -11,13 +11,19 @@ import html
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
 
+from collabmarl.report.loading import COMBINED, split_algorithm
 from collabmarl.stats.metrics import METRICS, Estimate
+
+if TYPE_CHECKING:
+    from collabmarl.report.model import Report
 
 __all__ = [
     "METRIC_LABELS",
     "Cell",
     "Table",
+    "report_tables",
     "table1",
     "table2",
     "to_html",
@@ -100,6 +106,41 @@ def _shown(cell: Cell) -> float:
         return cell.value
 
 
+def report_tables(report: Report) -> dict[str, Table]:
+    """Tables 1 and 2 of ``report``, by file name (``table1``, ``table2``)."""
+    m = report.metrics
+    estimates = {
+        col: {
+            a: {k: Estimate(v["point"], v["ci_low"], v["ci_high"])
+                for k, v in cell.items() if isinstance(v, dict)}
+            for a, cell in per_alg.items()
+        }
+        for col, per_alg in m["metrics"].items()
+    }  # fmt: skip
+    flags = {
+        a: (_flag(c["label"]), _flag(c["aggregate"]))
+        for a, c in report.results.runs.groupby("algorithm").first().iterrows()
+    }
+    confidence = m["settings"]["confidence"]
+    return {
+        "table1": table1(
+            estimates,
+            m["algorithms"],
+            [*m["tasks"], COMBINED],
+            normalisation=report.normalisation.mode,
+            confidence=confidence,
+        ),
+        "table2": table2(estimates, flags, m["algorithms"], m["tasks"], confidence=confidence),
+    }
+
+
+def _flag(value: Any) -> bool | None:
+    """A run's label or aggregate flag; None (shown ``?``) when it is not known."""
+    return (
+        None if value is None or (isinstance(value, float) and math.isnan(value)) else bool(value)
+    )
+
+
 def table1(
     estimates: Mapping[str, Mapping[str, Mapping[str, Estimate]]],
     algorithms: Sequence[str],
@@ -149,8 +190,6 @@ def table2(
     ``estimates[task][algorithm]`` holds ``mean_return`` and ``iteration_time``; ``flags`` maps
     an algorithm to (label, aggregate). Ranks compare the variants of one base algorithm.
     """
-    from collabmarl.report.loading import split_algorithm
-
     header = ["Algorithm", "Lbl.", "Aggr."]
     for task in tasks:
         header += [f"{task} return", f"{task} s/iter"]

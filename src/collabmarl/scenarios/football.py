@@ -12,10 +12,11 @@ from collections.abc import Sequence
 from typing import Any
 
 import torch
+from benchmarl.experiment.callback import Callback
 
 from collabmarl.errors import CollabError
 
-__all__ = ["goals", "goals_per_episode", "batch_goals"]
+__all__ = ["FootballGoals", "agents_per_group", "batch_goals", "goals", "goals_per_episode"]
 
 
 def goals(sparse_reward: torch.Tensor) -> tuple[int, int]:
@@ -68,3 +69,58 @@ def batch_goals(batch: Any, group: str = "agent_blue") -> tuple[int, int, int]:
     scored, conceded = goals(sparse)
     episodes = int(batch.get(("next", "done")).sum())
     return scored, conceded, episodes
+
+
+def agents_per_group(config: dict[str, Any]) -> dict[str, int]:
+    """Agents per group of VMAS football, from the task config: the blue team's group, the one
+    whose labels and goals collab-marl reports."""
+    return {"agent_blue": int(config["n_blue_agents"])}
+
+
+class FootballGoals(Callback):
+    """Goals scored and conceded on VMAS football, in training and in evaluation.
+
+    The shaped return of football is mostly dense shaping, so it can rise while the team never
+    scores. Logged in the scalars as
+
+    - ``collection_<group>_goals_scored_per_episode`` (and ``conceded``) every iteration: goals
+      over the episodes that ended in the collected batch, skipped when none ended;
+    - ``eval_<group>_goals_scored_{min,mean,max}`` (and ``conceded``) at each evaluation;
+
+    and in the marl-eval json as ``goals_scored`` / ``goals_conceded`` (one value per
+    evaluation episode) at the same step as ``return``.
+    """
+
+    @property
+    def group(self) -> str:
+        groups = list(self.experiment.group_map)
+        return next((g for g in groups if g.startswith("agent_blue")), groups[0])
+
+    def on_batch_collected(self, batch: Any) -> None:
+        group = self.group
+        scored, conceded, episodes = batch_goals(batch, group=group)
+        if episodes:
+            self.experiment.logger.log(
+                {
+                    f"collection/{group}/goals_scored_per_episode": scored / episodes,
+                    f"collection/{group}/goals_conceded_per_episode": conceded / episodes,
+                },
+                step=self.experiment.n_iters_performed,
+            )
+
+    def on_evaluation_end(self, rollouts: list[Any]) -> None:
+        experiment = self.experiment
+        group = self.group
+        scored, conceded = goals_per_episode(rollouts, group=group)
+        to_log: dict[str, float] = {}
+        for name, values in (("goals_scored", scored), ("goals_conceded", conceded)):
+            for stat in ("min", "mean", "max"):
+                to_log[f"eval/{group}/{name}_{stat}"] = float(getattr(values, stat)())
+        experiment.logger.log(to_log, step=experiment.n_iters_performed)
+        writer = experiment.logger.json_writer
+        if writer is not None:
+            writer.write(
+                metrics={"goals_scored": scored, "goals_conceded": conceded},
+                total_frames=experiment.total_frames,
+                evaluation_step=experiment.total_frames // experiment.config.evaluation_interval,
+            )

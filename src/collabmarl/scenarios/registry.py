@@ -1,4 +1,5 @@
-"""collab-marl's own VMAS scenarios as BenchMARL tasks (``vmas/drones``).
+"""collab-marl's own VMAS scenarios as BenchMARL tasks (``vmas/drones``), and what a task
+brings beside its env (:func:`extras_for`: football's goals callback).
 
 BenchMARL finds a task by name in ``task_config_registry`` and builds its env with
 ``VmasEnv(scenario=name)``, which only knows VMAS's built-in scenarios. :func:`register` adds
@@ -9,6 +10,8 @@ our names to the registry (their configs are read from ``collabmarl/conf/task/vm
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
@@ -16,7 +19,17 @@ import yaml
 from benchmarl.environments import VmasClass, task_config_registry
 from benchmarl.environments.common import Task, TaskClass
 
-__all__ = ["CollabScenarios", "SCENARIOS", "register", "scenario_for"]
+from collabmarl.scenarios import football
+
+__all__ = [
+    "EXTRAS",
+    "SCENARIOS",
+    "CollabScenarios",
+    "TaskExtras",
+    "extras_for",
+    "scenario_for",
+    "task_configs",
+]
 
 SCENARIOS = {"drones": "collabmarl.scenarios.drones"}
 """Task name (``vmas/<name>``) to the module holding its VMAS ``Scenario`` class."""
@@ -43,10 +56,35 @@ class CollabScenarios(Task):
         return self.get_task(config=config)
 
 
-def register() -> None:
-    """Put ``vmas/drones`` (and any other of :data:`SCENARIOS`) in BenchMARL's registry."""
+def task_configs() -> dict[str, Task]:
+    """BenchMARL's task registry (name to task), with ours (``vmas/drones``, and any other of
+    :data:`SCENARIOS`) added: every lookup of a task by name goes through here."""
     for task in list(CollabScenarios.__members__.values()):
         task_config_registry.setdefault(f"vmas/{task.name.lower()}", task)
+    return task_config_registry
+
+
+@dataclass(frozen=True)
+class TaskExtras:
+    """What a task brings beside its env."""
+
+    callbacks: tuple[type[Any], ...] = ()
+    """BenchMARL callbacks that every experiment on the task gets (one instance each)."""
+    agents: Callable[[dict[str, Any]], dict[str, int]] | None = None
+    """Agents per group read from the task config; None: ``n_agents`` or a 1-env probe."""
+
+
+EXTRAS = {
+    "vmas/football": TaskExtras(
+        callbacks=(football.FootballGoals,), agents=football.agents_per_group
+    )
+}
+"""Tasks that bring more than their env, by BenchMARL task name."""
+
+
+def extras_for(task_name: str) -> TaskExtras:
+    """The :class:`TaskExtras` of ``task_name`` (such as ``vmas/football``); none for others."""
+    return EXTRAS.get(task_name.lower(), TaskExtras())
 
 
 def scenario_for(name: str) -> Any | None:

@@ -1,8 +1,8 @@
 """Per-task normalisation of returns: ``minmax`` over the report (marl-eval) or ``fixed`` bounds.
 
 marl-eval scales each task by the min and max return over every algorithm and run in the
-report, so adding an algorithm rescales the others (ERRATA item 11). ``fixed`` bounds from a
-YAML file, e.g. a random policy as 0 and a reference return as 1, do not move.
+report, so adding an algorithm rescales the others (``docs/paper-notes.md`` §11). ``fixed``
+bounds from a YAML file, e.g. a random policy as 0 and a reference return as 1, do not move.
 """
 
 from __future__ import annotations

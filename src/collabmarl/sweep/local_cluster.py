@@ -14,6 +14,9 @@ given as a node or cluster address into it. With Ray's multi-node switch off, as
 Windows (``RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0``), it keeps ``127.0.0.1``. The cluster turns the
 switch off in this process and in the environment of everything it starts, for its lifetime;
 :meth:`LoopbackCluster.driver_env` gives the environment for a driver process of its own.
+
+:func:`wait_for` is how the tests and benchmarks that drive a sweep from outside (a cluster's,
+or a driver process's) wait for it to reach the point where they act.
 """
 
 from __future__ import annotations
@@ -21,22 +24,24 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import tempfile
+import time
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, TypeVar
 
 from collabmarl.sweep.ray_executor import (
-    _TOKEN,
     LOOPBACK,
     LOOPBACK_SWITCH,
     OBJECT_STORE_BYTES,
-    TEMP_PREFIX,
     EnvPatch,
-    _remove_stale_temp_dirs,
+    fresh_temp_dir,
+    token_auth,
+    token_env,
 )
+from collabmarl.sweep.status import proc_stat
 
-__all__ = ["LoopbackCluster", "LOOPBACK"]
+__all__ = ["LoopbackCluster", "LOOPBACK", "wait_for"]
 
 
 class LoopbackCluster:
@@ -69,9 +74,7 @@ class LoopbackCluster:
         import ray._private.utils
         from ray.cluster_utils import Cluster
 
-        _remove_stale_temp_dirs(self.temp_root)
-        self.temp_dir = Path(tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=self.temp_root))
-        (self.temp_dir / "owner.pid").write_text(str(os.getpid()))
+        self.temp_dir = fresh_temp_dir(self.temp_root)
         for key, value in self.driver_env(inherit=False).items():
             self._env.set(key, value)
         self._switch = constants.ENABLE_RAY_CLUSTER
@@ -88,7 +91,7 @@ class LoopbackCluster:
                     "include_dashboard": False,
                     "temp_dir": str(self.temp_dir),
                 },
-                enable_token_auth=os.environ.get("RAY_AUTH_MODE", "token") != "disabled",
+                enable_token_auth=token_auth(),
             )
         except BaseException:
             self.shutdown()
@@ -116,11 +119,10 @@ class LoopbackCluster:
         while pid > 1:
             if pid in raylets:
                 return raylets[pid]
-            try:
-                text = Path(f"/proc/{pid}/stat").read_text()
-            except OSError:
+            fields = proc_stat(pid)
+            if fields is None:
                 return None
-            pid = int(text[text.rindex(")") + 2 :].split()[1])
+            pid = int(fields[1])
         return None
 
     def nodes(self) -> list[Any]:
@@ -133,9 +135,7 @@ class LoopbackCluster:
         env.update(
             {LOOPBACK_SWITCH: "0", "RAY_USAGE_STATS_ENABLED": "0", "RAY_worker_niceness": "0"}
         )
-        token_set = {"RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH"} & set(os.environ)
-        if os.environ.get("RAY_AUTH_MODE", "token") != "disabled" and not token_set:
-            env["RAY_AUTH_TOKEN"] = _TOKEN
+        env.update(token_env())
         env.pop("RAY_ADDRESS", None)
         return env
 
@@ -174,3 +174,21 @@ class LoopbackCluster:
         tb: TracebackType | None,
     ) -> None:
         self.shutdown()
+
+
+T = TypeVar("T")
+
+
+def wait_for(predicate: Callable[[], T], timeout: float, what: str) -> T:
+    """Poll ``predicate`` every 0.1 s until it returns something true, and return that: how
+    the tests and benchmarks wait for a sweep they drive from outside to reach a point.
+
+    Raises:
+        TimeoutError: naming ``what``, when ``timeout`` seconds pass first.
+    """
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if value := predicate():
+            return value
+        time.sleep(0.1)
+    raise TimeoutError(f"timed out after {timeout} s waiting for {what}")

@@ -45,7 +45,18 @@ from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.status import RunFiles
 from collabmarl.sweep.worker import Job, execute_run, is_locked
 
-__all__ = ["RaySession", "RayExecutor", "OBJECT_STORE_BYTES", "TEMP_PREFIX"]
+__all__ = [
+    "RaySession",
+    "RayExecutor",
+    "EnvPatch",
+    "fresh_temp_dir",
+    "token_auth",
+    "token_env",
+    "LOOPBACK",
+    "LOOPBACK_SWITCH",
+    "OBJECT_STORE_BYTES",
+    "TEMP_PREFIX",
+]
 
 OBJECT_STORE_BYTES = 100 * 1024 * 1024
 LOOPBACK = "127.0.0.1"
@@ -123,12 +134,9 @@ class RaySession:
             return self
         if self.num_cpus is not None and self.num_cpus < 1:
             raise CollabError(f"--num-cpus={self.num_cpus} must be at least 1.")
-        _remove_stale_temp_dirs(self.temp_root)
-        self.temp_dir = Path(tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=self.temp_root))
-        (self.temp_dir / "owner.pid").write_text(str(os.getpid()))
-        token_set = {"RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH"} & set(os.environ)
-        if os.environ.get("RAY_AUTH_MODE", "token") != "disabled" and not token_set:
-            self._env.set("RAY_AUTH_TOKEN", _TOKEN)
+        self.temp_dir = fresh_temp_dir(self.temp_root)
+        for key, value in token_env().items():
+            self._env.set(key, value)
         self._env.set("RAY_worker_niceness", str(self.worker_niceness))
         self._env.set(LOOPBACK_SWITCH, "0")  # for the processes Ray starts
         import ray._private.ray_constants as constants
@@ -312,6 +320,29 @@ def _own_record(run: RunSpec, job: Job) -> dict[str, Any] | None:
     files = RunFiles.of(job.sweep_dir, run.run_id)
     attempts = files.read_attempts()
     return files.current_result(attempts) if attempts else None
+
+
+def token_auth() -> bool:
+    """Whether Ray instances started here use token authentication (off only with
+    ``RAY_AUTH_MODE=disabled``)."""
+    return os.environ.get("RAY_AUTH_MODE", "token") != "disabled"
+
+
+def token_env() -> dict[str, str]:
+    """``RAY_AUTH_TOKEN`` for an instance this process starts: this process's token, unless
+    authentication is off or the user set a token (``RAY_AUTH_TOKEN``, ``RAY_AUTH_TOKEN_PATH``);
+    then nothing."""
+    token_set = {"RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH"} & set(os.environ)
+    return {"RAY_AUTH_TOKEN": _TOKEN} if token_auth() and not token_set else {}
+
+
+def fresh_temp_dir(root: str) -> Path:
+    """A new ``ROOT/collab-ray-XXXXXXXX`` for a Ray instance, marked with this process's pid;
+    the folders of earlier instances whose process is gone are removed first."""
+    _remove_stale_temp_dirs(root)
+    folder = Path(tempfile.mkdtemp(prefix=TEMP_PREFIX, dir=root))
+    (folder / "owner.pid").write_text(str(os.getpid()))
+    return folder
 
 
 def _remove_stale_temp_dirs(root: str) -> None:

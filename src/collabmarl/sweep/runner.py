@@ -18,7 +18,6 @@ from typing import IO, Any
 import yaml
 
 from collabmarl.errors import CollabError
-from collabmarl.runs import atomic_write_json
 from collabmarl.sweep.executors import Executor
 from collabmarl.sweep.grid import GridSpec, RunSpec, expand
 from collabmarl.sweep.status import DriverLock, RunFiles, SweepStatus
@@ -122,11 +121,7 @@ def _sitting(
                 if "start" not in result:  # the worker died without its own record
                     attempts = files.read_attempts()
                     start = attempts[-1]["start"] if attempts else time.time()
-                    atomic_write_json(
-                        files.result,
-                        {**result, "start": start, "finished": time.time(),
-                         "elapsed_s": time.time() - start},
-                    )  # fmt: skip
+                    files.write_result({**result, "start": start})
                 status.sync([run.run_id], session=session)
                 status.save()
                 display.update()
@@ -201,9 +196,7 @@ class _Display:
         if self.bar is None:
             return
         done, _ = self._frames()
-        counts = {s: 0 for s in ("done", "running", "pending", "failed")}
-        for i in self.ids:
-            counts[self.status.runs[i].state] += 1
+        counts = self.status.counts(self.ids)
         if done < self.bar.n:  # a run restarted behind its last progress: rate counts gains
             self.bar.initial -= self.bar.n - done
         self.bar.n = done

@@ -12,6 +12,10 @@ Layout of ``SWEEP_DIR``::
         result.json           written by the worker when the run ends: done or failed
         log.txt               the run's stdout and stderr
 
+Paths in the records (a run's ``run_folder``, a preempted run's checkpoint) are relative to
+``SWEEP_DIR``, so that a sweep folder that is moved, or committed and cloned elsewhere, still
+names its own files (older sweeps recorded absolute paths: see :meth:`RunFiles.record_path`).
+
 The per-run files are written by whichever process runs the run, so a driver that was killed
 loses nothing: the next driver reads them back with :meth:`SweepStatus.sync`. Every JSON file
 is replaced atomically, so a reader never sees half of one.
@@ -32,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from collabmarl.errors import CollabError
-from collabmarl.runs import atomic_write_json
+from collabmarl.runs import atomic_write_json, checkpoints
 from collabmarl.sweep.grid import RunSpec
 
 __all__ = [
@@ -44,6 +48,7 @@ __all__ = [
     "DriverLock",
     "read_driver",
     "read_json",
+    "proc_stat",
     "format_table",
 ]
 
@@ -66,10 +71,15 @@ class RunFiles:
     """Paths of one run's files inside a sweep folder."""
 
     folder: Path
+    """``SWEEP_DIR/runs/<run_id>``, absolute."""
 
     @classmethod
     def of(cls, sweep_dir: str | Path, run_id: str) -> RunFiles:
         return cls(Path(sweep_dir).resolve() / "runs" / run_id)
+
+    @property
+    def sweep_dir(self) -> Path:
+        return self.folder.parents[1]
 
     @property
     def attempts(self) -> Path:
@@ -91,6 +101,24 @@ class RunFiles:
     def lock(self) -> Path:
         return self.folder / ".lock"
 
+    def record_path(self, path: str | Path | None) -> str | None:
+        """``path`` as a record holds it: relative to the sweep folder.
+
+        A relative path is kept. An absolute one inside the sweep folder (what the worker has)
+        is made relative. An absolute one elsewhere is an older record of a sweep folder that
+        was moved, or committed on another machine: it is taken for the entry of the same name
+        in this run's folder (``runs/<run_id>/NAME``) when there is one, and otherwise kept as
+        it is, for display: where the run was written.
+        """
+        if path is None or not Path(path).is_absolute():
+            return None if path is None else str(path)
+        inside = Path(path).resolve()
+        if not inside.is_relative_to(self.sweep_dir):
+            inside = self.folder / Path(path).name
+            if not inside.exists():
+                return str(path)
+        return inside.relative_to(self.sweep_dir).as_posix()
+
     def read_attempts(self) -> list[dict[str, Any]]:
         """Every attempt's start record, oldest first."""
         if not self.attempts.is_file():
@@ -98,12 +126,27 @@ class RunFiles:
         return [json.loads(line) for line in self.attempts.read_text().splitlines() if line]
 
     def current_result(self, attempts: list[dict[str, Any]]) -> dict[str, Any] | None:
-        """``result.json`` if it records the latest of ``attempts`` (or there are none); an
-        older attempt's result says nothing about the run now."""
+        """``result.json`` if it records the latest of ``attempts`` (or there are none), with
+        its ``run_folder`` as :meth:`record_path` gives it; an older attempt's result says
+        nothing about the run now."""
         result = read_json(self.result)
-        if result is not None and (not attempts or result["start"] >= attempts[-1]["start"]):
-            return dict(result)
-        return None
+        if result is None or (attempts and result["start"] < attempts[-1]["start"]):
+            return None
+        if "run_folder" in result:
+            result["run_folder"] = self.record_path(result["run_folder"])
+        return dict(result)
+
+    def write_result(self, record: dict[str, Any]) -> None:
+        """Write ``record``, which holds its attempt's ``start``, as ``result.json``, once it
+        is stamped (in place) with ``finished`` and ``elapsed_s``."""
+        record["finished"] = time.time()
+        record["elapsed_s"] = record["finished"] - record["start"]
+        atomic_write_json(self.result, record)
+
+    def checkpoint_frames(self) -> int:
+        """Frames of the newest checkpoint the run has on disk, 0 when it has none."""
+        newest = [found[0] for run in self.folder.glob("*") if (found := checkpoints(run))]
+        return max((int(p.stem.removeprefix("checkpoint_")) for p in newest), default=0)
 
     def append_attempt(self, record: dict[str, Any]) -> None:
         self.folder.mkdir(parents=True, exist_ok=True)
@@ -139,7 +182,8 @@ class RunStatus:
     resumed_from: int | None = None
     """Frames of the checkpoint the latest attempt resumed from; None when it started at zero."""
     run_folder: str | None = None
-    """BenchMARL's run folder."""
+    """BenchMARL's run folder, relative to the sweep folder (:meth:`SweepStatus.run_folder`
+    resolves it); absolute only when an older record's folder is not in the sweep folder."""
     error: str | None = None
     """The traceback of a failed run."""
 
@@ -183,8 +227,15 @@ class SweepStatus:
             run = RunStatus(
                 **{k: v for k, v in item.items() if k in RunStatus.__dataclass_fields__}
             )
+            run.run_folder = RunFiles.of(sweep_dir, run.run_id).record_path(run.run_folder)
             status.runs[run.run_id] = run
         return status
+
+    def run_folder(self, run_id: str) -> Path | None:
+        """The BenchMARL run folder of ``run_id``, as a path; None while no record names one
+        (the run has not ended yet, or failed before BenchMARL made it)."""
+        stored = self.runs[run_id].run_folder
+        return None if stored is None else self.sweep_dir / stored
 
     def save(self) -> None:
         self.updated = time.time()
@@ -217,10 +268,8 @@ class SweepStatus:
             progress = read_json(files.progress) or {}
             result = files.current_result(attempts)
             if attempts:
-                latest = attempts[-1]
-                run.started = latest["start"]
-                run.resumed_from = latest.get("resumed_from")
-                run.run_folder = latest.get("run_folder", run.run_folder)
+                run.started = attempts[-1]["start"]
+                run.resumed_from = attempts[-1].get("resumed_from")
             # no progress file: the run folder is gone (or never was), so nothing is done yet
             run.frames = int(progress.get("frames", 0))
             run.max_frames = progress.get("max_frames", run.max_frames)
@@ -233,9 +282,10 @@ class SweepStatus:
             else:
                 run.state = "pending"
 
-    def counts(self) -> dict[str, int]:
-        """Runs per state."""
-        return {s: sum(r.state == s for r in self.runs.values()) for s in STATES}
+    def counts(self, run_ids: Iterable[str] | None = None) -> dict[str, int]:
+        """Runs per state, over ``run_ids`` (default: every run)."""
+        runs = [self.runs[i] for i in (self.runs if run_ids is None else run_ids)]
+        return {s: sum(r.state == s for r in runs) for s in STATES}
 
     def frames(self, run_ids: Iterable[str] | None = None) -> tuple[int, int]:
         """Frames done and frames budgeted over ``run_ids`` (default: every run). A done run
@@ -438,13 +488,21 @@ def _refuse_if_live(
         )
 
 
-def _start_time(pid: int) -> int | None:
-    """Start time of a process in clock ticks since boot, or None (gone, or not Linux)."""
+def proc_stat(pid: int) -> list[str] | None:
+    """The fields of ``/proc/PID/stat`` after the command name (which may hold spaces and
+    parentheses): ``[0]`` the state, ``[1]`` the parent pid, ``[19]`` the start time in clock
+    ticks since boot. None when the process is gone, or on a system without ``/proc``."""
     try:
         text = Path(f"/proc/{pid}/stat").read_text()
     except OSError:
         return None
-    return int(text[text.rindex(")") + 2 :].split()[19])
+    return text[text.rindex(")") + 2 :].split()
+
+
+def _start_time(pid: int) -> int | None:
+    """Start time of a process in clock ticks since boot, or None (gone, or not Linux)."""
+    fields = proc_stat(pid)
+    return None if fields is None else int(fields[19])
 
 
 def format_table(status: SweepStatus) -> str:

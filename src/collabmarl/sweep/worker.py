@@ -53,7 +53,8 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
     """Train ``run`` into ``SWEEP_DIR/runs/<run_id>``, resuming from its newest checkpoint.
 
     Returns the ``result.json`` record: ``state`` is ``done`` or ``failed`` (with ``error``,
-    the traceback), plus timings, frames and the BenchMARL run folder.
+    the traceback), plus timings, frames and the BenchMARL run folder (relative to the sweep
+    folder).
 
     Raises:
         Preempted: after a SIGTERM, once the iteration in progress is checkpointed; the record
@@ -71,24 +72,18 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
         except Preempted as stop:
             # Not failed: pending, so that the next sitting (or Ray's retry) resumes from it.
             record.update(state="pending", error=None, preempted=_preempted(stop, files))
-            _finish(record, files, start)
+            files.write_result(record)
             raise
         except Exception:
             record["state"] = "failed"
             record["error"] = traceback.format_exc()
             print(record["error"])
-        _finish(record, files, start)
+        files.write_result(record)
     return record
 
 
-def _finish(record: dict[str, Any], files: RunFiles, start: float) -> None:
-    record["finished"] = time.time()
-    record["elapsed_s"] = record["finished"] - start
-    atomic_write_json(files.result, record)
-
-
 def _preempted(stop: Preempted, files: RunFiles) -> dict[str, Any]:
-    return {"checkpoint": str(stop.checkpoint.relative_to(files.folder)), "frames": stop.frames}
+    return {"checkpoint": files.record_path(stop.checkpoint), "frames": stop.frames}
 
 
 def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
@@ -150,7 +145,7 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> dict[str, A
         experiment.run()
     progress.write()
     return {
-        "run_folder": str(experiment.folder_name),
+        "run_folder": files.record_path(experiment.folder_name),
         "frames": int(experiment.total_frames),
         "max_frames": int(max_frames),
         "start_iter": int(start_iter),

@@ -1,4 +1,4 @@
-# ID-X: the one-hot agent ID, the default of EPyMARL, Mava and JaxMARL (ERRATA item 9).
+# ID-X: the one-hot agent ID, the default of EPyMARL, Mava and JaxMARL (docs/paper-notes.md §9).
 defaults:
   - c
   - _self_

@@ -7,7 +7,7 @@ import pytest
 from collabmarl.cli import main
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import train
-from collabmarl.experiment.rollout import latest_checkpoint, policy_rollout
+from collabmarl.experiment.sources import latest_checkpoint, policy_rollout
 from collabmarl.runs import read_scalar
 
 

@@ -9,27 +9,16 @@ Outputs, written atomically: ``timeline.csv``, ``timeline.json`` (optionally
 from __future__ import annotations
 
 import argparse
-import os
-import shutil
 import sys
-import tempfile
-from dataclasses import asdict
 from pathlib import Path
-from typing import Any
 
-from collabmarl.entropy.figure import plot_timeline
+from collabmarl.analysis.entropy import collect_trajectories, write_entropy
 from collabmarl.entropy.graphs import GraphConfig
-from collabmarl.entropy.timeline import entropy_timeline, timeline_json, write_table
-from collabmarl.entropy.trajectory import (
-    Trajectory,
-    load_trajectory,
-    random_rollout,
-    save_trajectory,
-)
 from collabmarl.errors import CollabError
+from collabmarl.labeling import parse_labels
 from collabmarl.runs import add_trust_pickles, check_writable
 
-__all__ = ["main", "build_parser", "parse_labels"]
+__all__ = ["build_parser", "main"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,94 +69,16 @@ def _run(args: argparse.Namespace) -> None:
         tau=args.tau, window=args.window, reduce=args.reduce,
     )  # fmt: skip
     labels = parse_labels(args.labels)
-    trajs, origin = _inputs(args, labels)
-    table = entropy_timeline(
-        trajs, graph=graph, labels=labels, progress=not args.no_progress and None
-    )
-    # A file name is plain text in the title: "$" would start matplotlib mathtext.
-    title = f"{origin}: structural entropy".replace("$", r"\$")
-    fig = plot_timeline(table, trajs[0], graph=graph, title=title)
-    meta = {"source": origin, "graph": asdict(graph), "episodes": len(trajs),
-            "frames": int(len(table)), "n_agents": trajs[0].n_agents}  # fmt: skip
-    out: Path = args.out
-    if out.exists() and not out.is_dir():
-        raise CollabError(f"--out {out} exists and is not a folder")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".collab-entropy-", dir=out.parent))
-    try:
-        write_table(table, tmp, parquet=args.parquet)
-        (tmp / "timeline.json").write_text(timeline_json(table, meta))
-        fig.savefig(tmp / "entropy.png", dpi=120)
-        if args.random:
-            save_trajectory(tmp / "trajectory.npz", trajs[0])
-        out.mkdir(exist_ok=True)
-        for f in sorted(tmp.iterdir()):
-            os.replace(f, out / f.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
-    _summary(table, origin, out)
-
-
-def _inputs(args: argparse.Namespace, labels: list[int] | None) -> tuple[list[Trajectory], str]:
-    if args.random:
-        if args.source is not None:
-            raise CollabError(f"give either --random or a source, not both (source={args.source})")
-        extra = _task_config(args.task)
-        if args.n_agents is not None:
-            extra["n_agents"] = args.n_agents
-        trajs = random_rollout(args.task, scenario=_our_scenario(args.task),
-                               n_episodes=args.episodes, n_steps=args.steps,
-                               seed=args.seed, labels=labels, **extra)  # fmt: skip
-        return trajs, f"{args.task} (random policy)"
-    if args.source is None:
-        raise CollabError("nothing to read: pass a trajectory file, a run folder, or --random")
-    src = Path(args.source)
-    if src.is_dir() or src.suffix == ".pt":
-        # A trained run: the CLI is the top layer, so it may reach up to the experiment side.
-        from collabmarl.experiment.rollout import policy_rollout
-
-        runs = policy_rollout(
-            src,
-            n_episodes=args.episodes,
-            n_steps=args.steps,
-            seed=args.seed,
-            trust_pickles=args.trust_pickles,
-        )
-        return runs, f"{src.name} (trained policy)"
-    return [load_trajectory(src, dt=args.dt)], src.name
-
-
-def _our_scenario(task: str) -> Any:
-    """collab-marl's own VMAS scenario object for ``vmas/drones`` and the like, else None."""
-    from collabmarl.scenarios.registry import scenario_for
-
-    return scenario_for(task.removeprefix("vmas/"))
-
-
-def _task_config(task: str) -> dict[str, Any]:
-    """BenchMARL's scenario settings for a task it knows (so agent counts match training)."""
-    from benchmarl.environments import task_config_registry
-
-    from collabmarl.scenarios.registry import register
-
-    register()
-    if task not in task_config_registry:
-        return {}
-    return dict(task_config_registry[task].get_from_yaml().config)
-
-
-def parse_labels(text: str | None) -> list[int] | None:
-    """``--labels 0,0,1,1`` as a list (None when the option is absent); shared by the CLIs.
-
-    >>> parse_labels("0,0,1,1")
-    [0, 0, 1, 1]
-    """
-    if text is None:
-        return None
-    try:
-        return [int(v) for v in text.split(",")]
-    except ValueError as exc:
-        raise CollabError(f"--labels={text!r} must be comma-separated ints, e.g. 0,0,1,1") from exc
+    trajectories, origin = collect_trajectories(
+        args.source, random_task=args.task if args.random else None, n_agents=args.n_agents,
+        episodes=args.episodes, steps=args.steps, seed=args.seed, dt=args.dt, labels=labels,
+        trust_pickles=args.trust_pickles,
+    )  # fmt: skip
+    table = write_entropy(
+        trajectories, origin, args.out, graph=graph, labels=labels, parquet=args.parquet,
+        save_rollout=args.random, progress=not args.no_progress and None,
+    )  # fmt: skip
+    _summary(table, origin, args.out)
 
 
 def _summary(table, origin: str, out: Path) -> None:  # type: ignore[no-untyped-def]

@@ -1,0 +1,181 @@
+"""The step loop, uniform random actions, and the VMAS state a rollout records.
+
+Every rollout here runs a TorchRL env (a BenchMARL task's, with its transforms, or a plain
+``VmasEnv``), so that the same policy object, or the same random actions, work everywhere.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
+
+from collabmarl.entropy.trajectory import Trajectory
+from collabmarl.errors import CollabError
+
+__all__ = [
+    "agent_states",
+    "play",
+    "random_policy",
+    "random_rollout",
+    "record_rollout",
+    "vmas_env",
+]
+
+Policy = Callable[[Any], Any]
+"""A TensorDict policy: reads a step's observations, writes its actions."""
+
+
+def vmas_env(env: Any) -> Any:
+    """The vmas ``Environment`` inside a TorchRL wrapper stack (TransformedEnv -> VmasEnv)."""
+    from vmas.simulator.environment import Environment
+
+    seen = env
+    for _ in range(16):
+        if isinstance(seen, Environment):
+            return seen
+        nxt = getattr(seen, "base_env", None)
+        if nxt is None or nxt is seen:
+            nxt = getattr(seen, "_env", None)
+        if nxt is None:
+            break
+        seen = nxt
+    raise CollabError(
+        f"env of type {type(env).__name__} is not a TorchRL wrapper of a VMAS environment; "
+        "record positions yourself and build a Trajectory"
+    )
+
+
+def agent_states(base: Any, agents: Sequence[Any] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and velocities ``[n_envs, n, d]`` (float64) of ``agents`` (default: all) of the
+    vmas env ``base``. A scenario with 3D state (``vmas/drones``) says so by offering
+    ``positions_3d()``; then d = 3 and every agent is returned."""
+    scenario = base.scenario
+    if hasattr(scenario, "positions_3d"):
+        pos, vel = scenario.positions_3d(), scenario.velocities_3d()
+    else:
+        members = base.agents if agents is None else agents
+        pos = torch.stack([a.state.pos for a in members], 1)
+        vel = torch.stack([a.state.vel for a in members], 1)
+    return (
+        pos.detach().cpu().numpy().astype(np.float64),
+        vel.detach().cpu().numpy().astype(np.float64),
+    )
+
+
+def random_policy(env: Any, generator: torch.Generator) -> Policy:
+    """Uniform random actions within each group's action bounds, drawn from ``generator``.
+
+    Needs continuous actions (build the env with ``continuous_actions=True``).
+    """
+
+    def act(td: Any) -> Any:
+        for key in env.action_keys:
+            spec = env.full_action_spec[key]
+            space = getattr(spec, "space", None)
+            if space is None or not hasattr(space, "low"):
+                raise CollabError(
+                    f"random actions need a bounded continuous action spec; {key} is "
+                    f"{type(spec).__name__}: build the env with continuous_actions=True"
+                )
+            u = torch.rand(spec.shape, generator=generator)
+            td.set(key, (space.low + (space.high - space.low) * u).to(spec.device))
+        return td
+
+    return act
+
+
+def play(env: Any, policy: Policy | None = None, *, steps: int, seed: int = 0) -> Iterator[Any]:
+    """Reset ``env``, then step it ``steps`` times; yield the reset TensorDict, then each
+    stepped one (its ``"next"`` holds the reward and done).
+
+    ``policy`` acts deterministically (``ExplorationType.DETERMINISTIC``); None: uniform random
+    actions from a generator seeded with ``seed``. Every vectorised copy keeps stepping after
+    its done; the caller decides what a done ends. Each TensorDict is the env's own and
+    changes with the next step: read (or clone) it before asking for the next.
+    """
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise CollabError(f"steps={steps!r} must be an int >= 1")
+    act = policy if policy is not None else random_policy(env, torch.Generator().manual_seed(seed))
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        td = env.reset()
+        yield td
+        for _ in range(steps):
+            td = env.step(act(td))
+            yield td
+            td = step_mdp(td)
+
+
+def record_rollout(
+    env: Any,
+    policy: Policy | None = None,
+    *,
+    n_steps: int,
+    seed: int = 0,
+    labels: Sequence[int] | None = None,
+) -> list[Trajectory]:
+    """Roll out ``policy`` (None: random) in a TorchRL VMAS env; record every agent's position
+    and velocity from the VMAS state.
+
+    Frame 0 is the state after reset, then one frame per step: T = n_steps + 1. Each of the
+    env's vectorised copies becomes one Trajectory (its ``episode``), carrying ``labels``.
+    """
+    base = vmas_env(env)
+    positions, velocities = [], []
+    for _ in play(env, policy, steps=n_steps, seed=seed):
+        pos, vel = agent_states(base)
+        positions.append(pos)
+        velocities.append(vel)
+    pos, vel = np.stack(positions), np.stack(velocities)  # [T, n_envs, n, d]
+    dt = float(base.scenario.world.dt)
+    lab = None if labels is None else np.asarray(labels)
+    return [Trajectory(pos[:, e], vel[:, e], None, dt, lab, episode=e) for e in range(pos.shape[1])]
+
+
+def random_rollout(
+    task: str,
+    *,
+    scenario: Any = None,
+    n_episodes: int = 1,
+    n_steps: int = 100,
+    seed: int = 0,
+    labels: Sequence[int] | None = None,
+    **scenario_kwargs: Any,
+) -> list[Trajectory]:
+    """Uniform random actions on a VMAS scenario (the paper's "initial" baseline).
+
+    ``task`` is ``"vmas/balance"`` or a bare VMAS scenario name (``"discovery"``, ...), with
+    ``scenario_kwargs`` for it (e.g. ``n_agents=4``); the episodes run as vectorised envs on
+    the CPU. ``scenario``, a VMAS ``BaseScenario`` object, replaces the lookup by name (for
+    scenarios that VMAS does not ship). For a BenchMARL task with its own settings, record
+    :func:`~collabmarl.rollout.sources.random_source` instead.
+    """
+    from torchrl.envs.libs.vmas import VmasEnv
+
+    name = task.split("/", 1)[1] if task.lower().startswith("vmas/") else task
+    if isinstance(n_episodes, bool) or not isinstance(n_episodes, int) or n_episodes < 1:
+        raise CollabError(f"n_episodes={n_episodes!r} must be an int >= 1")
+    # vmas.scenarios as an attribute is a list of names; the package itself holds the files.
+    folder = Path(str(importlib.import_module("vmas.scenarios").__file__)).parent
+    if scenario is None and not any(folder.rglob(f"{name}.py")):
+        raise CollabError(
+            f"task={task!r}: no VMAS scenario named {name!r}; try vmas/balance, vmas/discovery, "
+            "vmas/passage or vmas/wheel"
+        )
+    env = VmasEnv(
+        scenario=name if scenario is None else scenario,
+        num_envs=n_episodes,
+        continuous_actions=True,
+        seed=seed,
+        device="cpu",
+        **scenario_kwargs,
+    )
+    try:
+        return record_rollout(env, n_steps=n_steps, seed=seed, labels=labels)
+    finally:
+        env.close()
