@@ -52,6 +52,15 @@ def test_task_overrides_reach_only_their_task():
         assert ("task.max_steps=25" in run.overrides) == (run.task == "vmas/wheel")
 
 
+def test_a_preset_per_algorithm_changes_only_that_algorithms_runs():
+    base = expand(small())
+    mixed = expand(small(algorithm_experiments={"mappo": "cpu-offpolicy"}))
+    for before, after in zip(base, mixed, strict=True):
+        mine = before.algorithm == "mappo"
+        assert ("experiment=cpu-offpolicy" in after.overrides) == mine
+        assert (after.run_id == before.run_id) == (not mine)  # the others keep their ids
+
+
 def test_variant_mapping_gives_coalition_overrides_and_name():
     variant = Variant.parse({"coalition": "c", "layout": [0, 0, 1, 1], "label": False})
     assert variant.overrides("mappo") == (
@@ -118,6 +127,9 @@ def test_yaml_round_trip_keeps_ids(tmp_path):
         ({"variants": [3]}, r"variant 3 must be a coalition group name or a mapping"),
         ({"task_overrides": {"vmas/x": []}}, r"task_overrides names 'vmas/x', which is not"),
         ({"checkpoint_interval": -1}, r"checkpoint_interval=-1 must be >= 0"),
+        ({"algorithm_experiments": {"vdn": "cpu"}}, r"names 'vdn', which is not in algorithms"),
+        ({"algorithm_experiments": {"mappo": "a b"}}, r"\['mappo'\]='a b' must be a preset"),
+        ({"algorithm_experiments": ["cpu"]}, r"algorithm_experiments=\['cpu'\] must be a map"),
         ({"num_cpus": 0}, r"num_cpus=0, num_gpus=0.0: num_cpus must be > 0"),
         ({"seeds": [0, 0]}, r"grid gives run '.*' more than once"),
     ],

@@ -108,7 +108,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         for name in named_grids():
             grid = load_grid(name)
-            print(f"{name:10s} {len(expand(grid)):4d} runs, experiment={grid.experiment}")
+            presets = ", ".join(f"{a}={p}" for a, p in grid.algorithm_experiments.items())
+            extra = f" ({presets})" if presets else ""
+            print(f"{name:10s} {len(expand(grid)):4d} runs, experiment={grid.experiment}{extra}")
         return 0
     return _run(args)
 

@@ -1,9 +1,10 @@
 """A sweep is data: a grid spec (YAML) expanded into a list of runs, each with a stable id.
 
-A grid is the product tasks x algorithms x variants x seeds on one experiment preset, plus
-overrides for every run and per task. Each run is a plain list of ``collab train`` overrides.
-Its id is derived from the overrides that change its results, so a rerun of the same grid finds
-the same folders. Execution settings (checkpoint interval, CPUs, GPUs) are not part of the id.
+A grid is the product tasks x algorithms x variants x seeds on one experiment preset (or one per
+algorithm family), plus overrides for every run and per task. Each run is a plain list of
+``collab train`` overrides. Its id is derived from the overrides that change its results, so a
+rerun of the same grid finds the same folders. Execution settings (checkpoint interval, CPUs,
+GPUs) are not part of the id.
 
 >>> grid = GridSpec(tasks=["vmas/balance"], algorithms=["mappo"], variants=["none", "c"],
 ...                 seeds=[0], experiment="smoke")
@@ -189,6 +190,9 @@ class GridSpec:
     """Seeds; every cell of the grid runs once per seed."""
     experiment: str = "cpu"
     """The experiment preset: ``paper``, ``cpu``, ``smoke`` or a BenchMARL one."""
+    algorithm_experiments: dict[str, str] = field(default_factory=dict)
+    """A preset per algorithm, in place of ``experiment`` for that algorithm's runs, e.g.
+    ``{maddpg: cpu-offpolicy}`` for a family that needs other optimiser settings."""
     overrides: list[str] = field(default_factory=list)
     """Hydra overrides for every run, e.g. ``experiment.max_n_frames=60000``."""
     task_overrides: dict[str, list[str]] = field(default_factory=dict)
@@ -234,6 +238,22 @@ class GridSpec:
                 raise CollabError(
                     f"grid {key}={_brief(value)} must be a name such as cpu (letters, digits "
                     "and _ . + -)."
+                )
+        if not isinstance(self.algorithm_experiments, Mapping):
+            raise CollabError(
+                f"grid algorithm_experiments={_brief(self.algorithm_experiments)} must be a "
+                "mapping from algorithm to preset, e.g. {maddpg: cpu-offpolicy}."
+            )
+        for algorithm, preset in self.algorithm_experiments.items():
+            if algorithm not in self.algorithms:
+                raise CollabError(
+                    f"grid algorithm_experiments names {_brief(algorithm)}, which is not in "
+                    f"algorithms {self.algorithms}."
+                )
+            if not isinstance(preset, str) or not _NAME.fullmatch(preset):
+                raise CollabError(
+                    f"grid algorithm_experiments[{algorithm!r}]={_brief(preset)} must be a "
+                    "preset name such as cpu-offpolicy."
                 )
         _check_overrides(self.overrides, "overrides")
         if not isinstance(self.task_overrides, Mapping):
@@ -299,6 +319,10 @@ class GridSpec:
             values.update(resources_)
         return cls(**values)
 
+    def preset(self, algorithm: str) -> str:
+        """The experiment preset of ``algorithm``'s runs."""
+        return self.algorithm_experiments.get(algorithm, self.experiment)
+
     def to_dict(self) -> dict[str, Any]:
         """Plain data, the inverse of :meth:`from_dict` (variants as mappings)."""
         data = asdict(self)
@@ -325,7 +349,7 @@ def expand(grid: GridSpec) -> list[RunSpec]:
                     overrides = (
                         f"algorithm={algorithm}",
                         f"task={task}",
-                        f"experiment={grid.experiment}",
+                        f"experiment={grid.preset(algorithm)}",
                         f"seed={seed}",
                         *variant.overrides(algorithm),
                         *grid.overrides,
