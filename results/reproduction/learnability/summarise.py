@@ -3,7 +3,7 @@
 Prints, per task and algorithm: the mean collection return of the first iteration, the mean
 of the last 3 iterations, and the final policy's mean return over the 100 deterministic episodes
 of ``collab evaluate`` (``collab_eval.json``); beside them, uniform random actions on 600
-episodes. Usage: ``.venv/bin/python results/reproduction/learnability/summarise.py SWEEP...``
+episodes of the same task settings (BenchMARL's task config, as the runs trained). Usage: ``.venv/bin/python results/reproduction/learnability/summarise.py SWEEP...``
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import json
 import sys
 from pathlib import Path
 
-from collabmarl.demo import random_policy_return
+from collabmarl.experiment.sources import random_return
 from collabmarl.report.loading import load_results
 from collabmarl.runs import read_scalar
 
@@ -30,7 +30,7 @@ def main(folders: list[str]) -> None:
             continue
         task = str(row["task"])
         if task not in randoms:
-            randoms[task] = random_policy_return(task, n_envs=600, seed=0)
+            randoms[task] = random_return(f"vmas/{task}", episodes=600, seed=0)
         _, values = read_scalar(row["run"], RETURN)
         evaluation = json.loads((Path(row["run"]) / "collab_eval.json").read_text())
         print(
