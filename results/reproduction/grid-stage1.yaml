@@ -4,7 +4,7 @@
 # results/cpu-discovery-passage (same run ids), copied in rather than trained again.
 name: reproduction-stage1
 experiment: cpu
-tasks: [vmas/balance, vmas/discovery, vmas/passage, vmas/wheel]
+tasks: [vmas/balance, vmas/discovery, vmas/wheel, vmas/passage]
 algorithms: [qmix, mappo, ippo]
 variants: [none, c]
 seeds: [0, 1, 2]

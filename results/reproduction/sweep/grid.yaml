@@ -1,8 +1,8 @@
 tasks:
 - vmas/balance
 - vmas/discovery
-- vmas/passage
 - vmas/wheel
+- vmas/passage
 algorithms:
 - qmix
 - mappo
