@@ -40,12 +40,18 @@ experiment presets:
 
 coalition (COLLAB) group:
   coalition=c|a|ca|id|none        variant: label (default), aggregate, both, one-hot agent ID, off
+  coalition=se|shuffle            labels from structural entropy, relabeled during training;
+                                  shuffle: random coalitions of the same sizes (the control)
   coalition.layout=               [0,0,1,1] | contiguous:K | roundrobin:K | single | individual
                                   | none | auto (the task's default, conf/task_coalitions.yaml)
+                                  | se | shuffle
   coalition.encoding=             scalar (the paper's raw label) | onehot
   coalition.label=                true | false   append the label
   coalition.aggregate=            true | false   append the coalition's mean observation
   coalition.name=                 algorithm name in outputs (default: c-mappo, a-mappo, ...)
+  coalition.dynamic.<key>=        se/shuffle only: start (a static layout), interval (iterations),
+                                  episodes, steps, deterministic, max_coalitions (K),
+                                  graph.{kernel,alpha,beta,gamma,eps,tau,window,reduce}
 
 other:
   threads=N                       torch threads for this run (default 1: runs share cores)

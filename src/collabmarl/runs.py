@@ -17,9 +17,11 @@ import numpy as np
 from collabmarl.errors import CollabError
 
 __all__ = [
+    "COALITIONS_FILE",
     "EVAL_FILE",
     "RUN_CONFIG",
     "add_trust_pickles",
+    "append_jsonl",
     "atomic_write_json",
     "MarlEval",
     "check_writable",
@@ -27,8 +29,10 @@ __all__ = [
     "checkpoints",
     "describe_json_error",
     "find_runs",
+    "read_jsonl",
     "read_marl_eval",
     "read_scalar",
+    "write_jsonl",
 ]
 
 RUN_CONFIG = "collab_config.yaml"
@@ -39,6 +43,12 @@ RUN_CONFIG = "collab_config.yaml"
 EVAL_FILE = "collab_eval.json"
 """The final evaluation that ``collab evaluate`` writes beside a run's config: every episode's
 return of the newest checkpoint, with that checkpoint's sha256."""
+
+
+COALITIONS_FILE = "coalitions.jsonl"
+"""The label history of a run with a dynamic layout (``coalition.layout=se``, ``shuffle``): one
+JSON line per update, with its ``iteration``, ``frames`` and, per group, the labels and what
+changed (:mod:`collabmarl.experiment.relabel`). Read it with :func:`read_jsonl`."""
 
 
 def checkpoint_fingerprint(path: str | Path) -> str:
@@ -216,3 +226,69 @@ def read_marl_eval(run: str | Path) -> MarlEval | None:
             f"marl-eval json {path.name} is not one env/task/algorithm/seed_N run ({err})"
         ) from None
     return MarlEval(path, environment, task, algorithm, seed_key, entry)
+
+
+def append_jsonl(path: str | Path, record: dict[str, Any]) -> None:
+    """Append ``record`` to a JSON-lines file as one whole line.
+
+    The line goes out in a single ``write`` on a file opened with ``O_APPEND``, so a writer
+    killed part way (even by SIGKILL) leaves at most a torn last line, with no newline. Such a
+    tail, left by an earlier writer, is cut off first, so that it never glues onto this line;
+    :func:`read_jsonl` skips one it finds.
+    """
+    line = (json.dumps(record, separators=(",", ":")) + "\n").encode()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        size = os.fstat(fd).st_size
+        if size and os.pread(fd, 1, size - 1) != b"\n":
+            os.ftruncate(fd, os.pread(fd, size, 0).rfind(b"\n") + 1)
+        os.write(fd, line)
+    finally:
+        os.close(fd)
+
+
+def write_jsonl(path: str | Path, records: list[dict[str, Any]]) -> None:
+    """Replace a JSON-lines file by ``records``, through a temporary file and :func:`os.replace`."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.writelines(json.dumps(r, separators=(",", ":")) + "\n" for r in records)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
+    """The objects of a JSON-lines file written by :func:`append_jsonl`; [] when it is missing.
+
+    A last line without its newline is a write cut short (its writer was killed) and is
+    skipped, whether or not it parses.
+
+    Raises:
+        CollabError: for a file that is not UTF-8, or a complete line that is not a JSON object.
+    """
+    path = Path(path)
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        return []
+    except UnicodeDecodeError as err:
+        raise CollabError(f"{path} is not UTF-8 text ({err}).") from None
+    lines = text.split("\n")[:-1]  # the piece after the last newline is empty or torn
+    records = []
+    for number, line in enumerate(lines, start=1):
+        try:
+            record = json.loads(line)
+        except (ValueError, RecursionError) as err:
+            raise CollabError(
+                f"{path} line {number} is not JSON ({describe_json_error(err)}); the file is "
+                "damaged."
+            ) from None
+        if not isinstance(record, dict):
+            raise CollabError(f"{path} line {number} is not a JSON object.")
+        records.append(record)
+    return records

@@ -8,7 +8,14 @@ import torch
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.sources import policy_returns, random_source
-from collabmarl.rollout import agent_states, play, record_rollout, vmas_env
+from collabmarl.rollout import (
+    agent_states,
+    kept_random_state,
+    play,
+    random_policy,
+    record_rollout,
+    vmas_env,
+)
 
 
 @pytest.fixture(scope="module")
@@ -76,3 +83,43 @@ def test_returns_of_random_actions_equal_a_plain_loop(balance):
         alive &= ~td["next", "done"].reshape(6)
     torch.testing.assert_close(returns, total)
     torch.testing.assert_close(lengths.float(), steps)
+
+
+def test_a_policy_acts_deterministically_unless_asked_to_sample(balance):
+    from torchrl.envs.utils import ExplorationType, exploration_type
+
+    env = balance.env(1, seed=0)
+    for deterministic, expected in [(True, ExplorationType.DETERMINISTIC),
+                                    (False, ExplorationType.RANDOM)]:  # fmt: skip
+        modes = []
+        act = random_policy(env, torch.Generator().manual_seed(0))
+
+        def policy(td, act=act, modes=modes):
+            modes.append(exploration_type())
+            return act(td)
+
+        list(play(env, policy, steps=2, deterministic=deterministic))
+        assert modes == [expected, expected]
+
+
+def _random_states():
+    """torch's, NumPy's and Python's global states, and the state VMAS shares between envs, as
+    comparable values."""
+    import random
+
+    from vmas.simulator.environment import Environment
+
+    shared = Environment.vmas_random_state
+    legacy = np.random.get_state()[1]  # noqa: NPY002 (VMAS seeds the legacy global state)
+    return [torch.random.get_rng_state().tolist(), legacy.tolist(), random.getstate(),
+            shared[0].tolist(), shared[1][1].tolist(), shared[2]]  # fmt: skip
+
+
+def test_a_side_rollout_keeps_every_random_state(balance):
+    before = _random_states()
+    with kept_random_state():
+        record_rollout(balance.env(2, seed=123), n_steps=3, seed=123)
+        torch.rand(3)
+    assert _random_states() == before
+    record_rollout(balance.env(2, seed=123), n_steps=3, seed=123)  # without: VMAS reseeds them
+    assert _random_states() != before

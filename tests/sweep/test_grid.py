@@ -168,6 +168,12 @@ VARIANT_KINDS = [
     ({"coalition": "c", "encoding": "onehot", "layout": "individual"}, "id-mappo"),
     ({"coalition": "id", "aggregate": True}, "ida-mappo"),
     ({"coalition": "c", "layout": "roundrobin:2", "name": "cshuf-{algorithm}"}, "cshuf-mappo"),
+    ("se", "se-mappo"),
+    ("shuffle", "shuffle-mappo"),
+    ({"coalition": "c", "layout": "se"}, "se-mappo"),
+    ({"coalition": "se", "aggregate": True}, "sea-mappo"),
+    ({"coalition": "shuffle", "label": False, "aggregate": True}, "ashuffle-mappo"),
+    ({"coalition": "se", "dynamic": {"interval": 5, "graph": {"tau": 0.1}}}, "se-mappo"),
 ]
 
 
@@ -188,6 +194,27 @@ def test_run_id_training_name_and_report_row_agree(variant, expected):
     assert (run.variant, trained_as) == (expected, expected)
     assert run.run_id.startswith(f"{expected}_balance_s0_")
     assert split_algorithm(trained_as)[0] == "mappo"
+
+
+def test_dynamic_variants_set_their_block_field_by_field():
+    variants = ["none", "c", "se", "shuffle", {"coalition": "se", "dynamic": {"interval": 5}}]
+    grid = small(tasks=["vmas/balance"], algorithms=["mappo"], seeds=[0], variants=variants)
+    runs = expand(grid)
+    assert [r.variant for r in runs] == [
+        "mappo",
+        "c-mappo",
+        "se-mappo",
+        "shuffle-mappo",
+        "se-mappo",
+    ]
+    assert runs[-1].overrides[-2:] == ("coalition=se", "coalition.dynamic.interval=5")
+    assert runs[2].run_id != runs[-1].run_id  # the interval is part of the id
+    again = GridSpec.from_dict(grid.to_dict())
+    assert [r.run_id for r in expand(again)] == [r.run_id for r in runs]
+    with pytest.raises(CollabError, match=r"coalition.dynamic.every is not a dynamic-layout"):
+        Variant.parse({"coalition": "se", "dynamic": {"every": 5}})
+    with pytest.raises(CollabError, match=r"coalition.dynamic is set but coalition.layout="):
+        Variant.parse({"coalition": "c", "dynamic": {"interval": 5}})
 
 
 def test_task_default_layouts_are_never_none_or_individual():

@@ -26,6 +26,7 @@ from collabmarl.experiment.preemption import preemptible
 from collabmarl.experiment.resume import (
     read_json_history,
     restore_json_history,
+    truncate_coalitions,
     truncate_scalars,
 )
 from collabmarl.experiment.task import make_task
@@ -289,9 +290,9 @@ def _restore(restore_file: str, spec: TrainSpec, *, trust_pickles: bool) -> Coll
     """Rebuild the run of ``restore_file`` to go on training it.
 
     The run's own config comes from its folder (:func:`load_run`); ``experiment.*`` overrides
-    patch it. Its csv rows after the checkpoint are dropped and its marl-eval json evaluations
-    up to the checkpoint are kept (see :mod:`collabmarl.experiment.resume`), so that the
-    resumed run logs every iteration once.
+    patch it. Its csv rows and coalition updates after the checkpoint are dropped and its
+    marl-eval json evaluations up to the checkpoint are kept (see
+    :mod:`collabmarl.experiment.resume`), so that the resumed run logs every iteration once.
     """
     keys = [o.split("=", 1)[0] for o in spec.overrides if o.startswith("experiment.")]
     names = [k.removeprefix("experiment.") for k in keys]
@@ -299,6 +300,7 @@ def _restore(restore_file: str, spec: TrainSpec, *, trust_pickles: bool) -> Coll
     experiment = load_run(restore_file, patch=patch, trust_pickles=trust_pickles)
     run_folder = Path(experiment.folder_name)
     truncate_scalars(run_folder, experiment.n_iters_performed)  # restored from the checkpoint
+    truncate_coalitions(run_folder, experiment.n_iters_performed)
     history = read_json_history(run_folder)
     if history is not None:
         restore_json_history(experiment, history)

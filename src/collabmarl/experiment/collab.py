@@ -13,6 +13,7 @@ from torchrl.record.loggers.wandb import WandbLogger
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.preemption import Preempted
+from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabVmasTask
 from collabmarl.scenarios.registry import extras_for
@@ -32,7 +33,10 @@ class CollabExperiment(Experiment):
     - :meth:`stop_after_iteration` checkpoints and stops at the end of the current iteration
       (what SIGTERM asks for, see :mod:`collabmarl.experiment.preemption`);
     - videos are written through PyAV, and a task's own callbacks (football's goals, see
-      :func:`~collabmarl.scenarios.registry.extras_for`) are added.
+      :func:`~collabmarl.scenarios.registry.extras_for`) are added;
+    - a dynamic coalition layout (``se``, ``shuffle``) adds the
+      :class:`~collabmarl.experiment.relabel.Relabel` callback, which relabels during training
+      and saves the current labels with each checkpoint.
     """
 
     def __init__(
@@ -46,7 +50,11 @@ class CollabExperiment(Experiment):
         self._stop_requested = False
         callbacks = list(callbacks or [])
         task = kwargs["task"] if "task" in kwargs else args[0]
-        for extra in extras_for(f"{task.env_name()}/{task.name.lower()}").callbacks:
+        extras = list(extras_for(f"{task.env_name()}/{task.name.lower()}").callbacks)
+        coalition = getattr(task, "coalition", None)
+        if coalition is not None and coalition.enabled and coalition.is_dynamic:
+            extras.append(Relabel)
+        for extra in extras:
             if not any(isinstance(c, extra) for c in callbacks):
                 callbacks.append(extra())
         super().__init__(*args, callbacks=callbacks, **kwargs)

@@ -7,7 +7,9 @@ counters, but not the run's logs as they were at the checkpoint:
   again, would appear twice (:func:`truncate_scalars` drops them first);
 - the marl-eval json writer starts empty and rewrites the whole file at the next evaluation,
   which would drop every evaluation before the checkpoint (:func:`read_json_history` and
-  :func:`restore_json_history` put them back).
+  :func:`restore_json_history` put them back);
+- a dynamic layout's ``coalitions.jsonl`` appends too (:func:`truncate_coalitions` drops the
+  updates after the checkpoint).
 
 ``collab train experiment.restore_file=`` and the sweep worker both go through
 :func:`~collabmarl.experiment.build.build_experiment`, which applies these repairs.
@@ -23,11 +25,18 @@ from typing import Any
 import torch
 
 from collabmarl.errors import CollabError
-from collabmarl.runs import atomic_write_json, read_marl_eval
+from collabmarl.runs import (
+    COALITIONS_FILE,
+    atomic_write_json,
+    read_jsonl,
+    read_marl_eval,
+    write_jsonl,
+)
 
 __all__ = [
     "checkpoint_counters",
     "load_checkpoint",
+    "truncate_coalitions",
     "truncate_scalars",
     "read_json_history",
     "restore_json_history",
@@ -89,6 +98,19 @@ def truncate_scalars(run_folder: str | Path, n_iters: int) -> None:
             tmp = csv.with_suffix(".csv.tmp")
             tmp.write_text("".join(line + "\n" for line in kept))
             os.replace(tmp, csv)
+
+
+def truncate_coalitions(run_folder: str | Path, n_iters: int) -> None:
+    """Drop the lines of ``RUN/coalitions.jsonl`` from iterations ``>= n_iters`` (and a torn
+    last line): a run resumed from a checkpoint taken after ``n_iters`` iterations relabels
+    them again."""
+    path = Path(run_folder) / COALITIONS_FILE
+    if not path.is_file():
+        return
+    records = read_jsonl(path)
+    kept = [r for r in records if int(r.get("iteration", -1)) < n_iters]
+    if len(kept) != len(records) or not path.read_bytes().endswith(b"\n"):
+        write_jsonl(path, kept)
 
 
 def read_json_history(run_folder: str | Path) -> dict[str, Any] | None:

@@ -21,7 +21,13 @@ from collabmarl.entropy.trajectory import Trajectory
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import load_run
 from collabmarl.experiment.collab import CollabExperiment
-from collabmarl.experiment.task import CollabVmasTask, default_layout, make_task, n_agents_per_group
+from collabmarl.experiment.task import (
+    CollabVmasTask,
+    default_layout,
+    make_task,
+    n_agents_per_group,
+    task_env,
+)
 from collabmarl.labeling import CoalitionConfig, resolve_labels
 from collabmarl.rollout import env_returns, record_rollout
 from collabmarl.runs import checkpoints, find_runs
@@ -69,14 +75,12 @@ class PolicySource:
 
     def env(self, n_envs: int, seed: int) -> Any:
         """``n_envs`` vectorised copies of the task's env, seeded, with the task's transforms
-        (the coalition label among them), as BenchMARL builds them for training."""
-        from torchrl.envs import Compose, TransformedEnv
-
-        env = self.task.get_env_fun(
-            num_envs=n_envs, continuous_actions=self.continuous_actions, seed=seed,
+        (the coalition label among them), as BenchMARL builds them for training
+        (:func:`~collabmarl.experiment.task.task_env`)."""
+        return task_env(
+            self.task, n_envs, continuous_actions=self.continuous_actions, seed=seed,
             device=self.device,
-        )()  # fmt: skip
-        return TransformedEnv(env, Compose(*self.task.get_env_transforms(env)))
+        )  # fmt: skip
 
     def close(self) -> None:
         if self.experiment is not None:
@@ -110,7 +114,7 @@ def random_source(
         lab: np.ndarray | None = np.asarray(labels, dtype=np.int64)
         origin = "given"
     else:
-        lab = resolve_labels(task.coalition.parsed_layout, n_agents, group=group)
+        lab = task.labels(group, n_agents)
         origin = "task default"
     return PolicySource("random", task_name, task, None, True, lab, origin,
                         int(config["max_steps"]))  # fmt: skip
@@ -157,8 +161,9 @@ def run_source(
 ) -> PolicySource:
     """The trained policy of a run folder (or checkpoint), acting deterministically.
 
-    Labels: the run's own when it trained with them; else the task's default layout, for
-    colours only (``label_origin`` says which).
+    Labels: the run's own when it trained with them (for a dynamic layout, those of its
+    checkpoint); else the task's default layout, for colours only (``label_origin`` says
+    which).
     """
     experiment = load_trained(path, trust_pickles=trust_pickles)
     task = experiment.task
@@ -166,7 +171,7 @@ def run_source(
     task_name = f"{experiment.environment_name}/{experiment.task_name}"
     labels, origin = None, "none: the run has no labels"
     if isinstance(task, CollabVmasTask) and task.coalition.enabled:
-        labels = resolve_labels(task.coalition.parsed_layout, len(agents), group=group)
+        labels = task.labels(group, len(agents))
         origin = RUN_LABELS
     elif isinstance(task, CollabVmasTask):
         default = dataclasses.replace(task.coalition, layout=default_layout(task_name)[0])

@@ -9,16 +9,17 @@ from functools import cache
 from importlib import resources
 from typing import Any
 
+import numpy as np
 import yaml
 from benchmarl.environments import VmasClass
-from torchrl.envs import EnvBase, Transform
+from torchrl.envs import Compose, EnvBase, Transform, TransformedEnv
 from torchrl.envs.libs.vmas import VmasEnv
 
 from collabmarl.errors import CollabError
-from collabmarl.labeling import CoalitionConfig, CoalitionLabel, resolve_labels
+from collabmarl.labeling import CoalitionConfig, CoalitionLabel
 from collabmarl.scenarios.registry import extras_for, scenario_for, task_configs
 
-__all__ = ["CollabVmasTask", "default_layout", "make_task", "n_agents_per_group"]
+__all__ = ["CollabVmasTask", "default_layout", "make_task", "n_agents_per_group", "task_env"]
 
 
 @cache
@@ -40,11 +41,25 @@ class CollabVmasTask(VmasClass):
     ``Compose(*task.get_env_transforms(env))`` and reads the observation specs of the
     transformed env, so the policy, centralised critics and mixers all see the labels.
     The coalition config is an attribute, so it is pickled into ``config.pkl`` with the task.
+
+    A dynamic layout (``se``, ``shuffle``) changes the labels during training: the run's
+    current labels are :attr:`current_labels` (set by
+    :class:`~collabmarl.experiment.relabel.Relabel`, saved with each checkpoint), and every env
+    built from the task afterwards starts from them.
     """
 
     def __init__(self, name: str, config: dict[str, Any], coalition: CoalitionConfig):
         super().__init__(name=name, config=config)
         self.coalition = coalition
+        self.current_labels: dict[str, np.ndarray] = {}
+        """Labels per group that replace the starting ones (a dynamic layout's updates)."""
+
+    def labels(self, group: str, n_agents: int) -> np.ndarray | None:
+        """The labels of ``group`` now: its current ones, else those the layout starts from
+        (None for ``layout=none``)."""
+        if group in self.current_labels:
+            return np.array(self.current_labels[group], dtype=np.int64)
+        return self.coalition.initial_labels(n_agents, group=group)
 
     def get_env_fun(
         self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any
@@ -64,7 +79,7 @@ class CollabVmasTask(VmasClass):
         if not self.coalition.enabled:
             return transforms
         for group, agents in self.group_map(env).items():
-            labels = resolve_labels(self.coalition.parsed_layout, len(agents), group=group)
+            labels = self.labels(group, len(agents))
             assert labels is not None  # enabled excludes layout none
             transforms.append(
                 CoalitionLabel(
@@ -73,12 +88,23 @@ class CollabVmasTask(VmasClass):
                     encoding=self.coalition.encoding,
                     label=self.coalition.label,
                     aggregate=self.coalition.aggregate,
+                    n_coalitions=self.coalition.n_coalitions,
                 )
             )
         return transforms
 
     def __eq__(self, other: object) -> bool:
         return super().__eq__(other) and self.coalition == other.coalition  # type: ignore[attr-defined]
+
+
+def task_env(task: Any, n_envs: int, *, continuous_actions: bool, seed: int, device: Any) -> Any:
+    """``n_envs`` vectorised copies of a task's env, seeded, with the task's transforms (the
+    coalition label among them, with the task's current labels), as BenchMARL builds them for
+    training."""
+    env = task.get_env_fun(
+        num_envs=n_envs, continuous_actions=continuous_actions, seed=seed, device=device
+    )()
+    return TransformedEnv(env, Compose(*task.get_env_transforms(env)))
 
 
 def n_agents_per_group(task_name: str, config: dict[str, Any]) -> dict[str, int]:
@@ -99,19 +125,33 @@ def n_agents_per_group(task_name: str, config: dict[str, Any]) -> dict[str, int]
 def make_task(task_name: str, config: dict[str, Any], coalition: CoalitionConfig) -> CollabVmasTask:
     """Build the task, resolving ``layout=auto`` and checking labels before any training env.
 
+    A dynamic layout (``se``, ``shuffle``) measures agents' positions and velocities, which a
+    task has when it is a VMAS task: every VMAS agent has ``state.pos`` and ``state.vel`` (and
+    a 3D scenario such as ``vmas/drones`` offers ``positions_3d()``). Its measuring rollout
+    must be at least as long as its graph's window.
+
     Raises:
-        CollabError: for a non-VMAS task or a layout that does not fit the task's groups.
+        CollabError: for a non-VMAS task, a layout that does not fit the task's groups, or
+            dynamic-layout settings that do not fit the task.
     """
     if task_name not in task_configs():
         raise CollabError(
             f"task={task_name!r} is not a BenchMARL task; use e.g. vmas/balance, vmas/discovery."
         )
     base = task_configs()[task_name].get_task(config)
+    if coalition.is_dynamic and not isinstance(base, VmasClass):
+        raise CollabError(
+            f"coalition.layout={coalition.layout} measures agents' positions and velocities from "
+            f"the VMAS state, and task={task_name!r} has none; use a vmas/* task or a static "
+            "layout."
+        )
     if not isinstance(base, VmasClass):
         raise CollabError(f"task={task_name!r} is not a VMAS task; COLLAB supports vmas/* tasks.")
     if coalition.layout == "auto":
         coalition = dataclasses.replace(coalition, layout=default_layout(task_name)[0])
     if coalition.enabled:
+        if coalition.is_dynamic:
+            coalition.dynamic_config.rollout_steps(int(config["max_steps"]))
         for group, n in n_agents_per_group(task_name, config).items():
-            resolve_labels(coalition.parsed_layout, n, group=group)
+            coalition.initial_labels(n, group=group)
     return CollabVmasTask(name=base.name, config=base.config, coalition=coalition)

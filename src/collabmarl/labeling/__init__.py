@@ -1,15 +1,21 @@
-"""Coalition labeling: layouts, the ``coalition`` config, and the TorchRL transform."""
+"""Coalition labeling: layouts, the ``coalition`` config, the TorchRL transform, and the
+relabeling rule of the dynamic layouts (``se``, ``shuffle``)."""
 
-from collabmarl.labeling.config import CoalitionConfig
+from collabmarl.labeling.config import CoalitionConfig, DynamicConfig
+from collabmarl.labeling.dynamic import CoalitionUpdate, coalition_update, window_graph
 from collabmarl.labeling.spec import parse_labels, parse_layout, resolve_labels
 from collabmarl.labeling.transform import CoalitionLabel, coalition_means, encode_labels
 
 __all__ = [
     "CoalitionConfig",
     "CoalitionLabel",
+    "CoalitionUpdate",
+    "DynamicConfig",
     "coalition_means",
+    "coalition_update",
     "encode_labels",
     "parse_labels",
     "parse_layout",
     "resolve_labels",
+    "window_graph",
 ]

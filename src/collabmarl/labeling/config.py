@@ -2,19 +2,165 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import contextlib
+import copy
+from collections.abc import Iterator, Mapping
+from dataclasses import asdict, dataclass, field, fields
 from functools import cache
 from importlib import resources
 from typing import Any
 
+import numpy as np
 import yaml
 
+from collabmarl.entropy import GraphConfig
 from collabmarl.errors import CollabError
-from collabmarl.labeling.spec import Layout, parse_layout
+from collabmarl.labeling.spec import (
+    DYNAMIC_LAYOUTS,
+    MAX_LABEL,
+    Layout,
+    parse_layout,
+    resolve_labels,
+)
 
-__all__ = ["ENCODINGS", "CoalitionConfig", "coalition_groups"]
+__all__ = ["ENCODINGS", "CoalitionConfig", "DynamicConfig", "coalition_groups"]
 
 ENCODINGS = ("scalar", "onehot")
+
+_GRAPH_DEFAULTS = GraphConfig(window=25)
+"""The interaction graph a dynamic layout measures: GraphConfig's kernel defaults, aggregated
+over the last 25 frames of each measuring episode."""
+
+
+@dataclass(frozen=True)
+class DynamicConfig:
+    """How a dynamic layout (``se``, ``shuffle``) relabels during training, the twin of the
+    ``dynamic`` block of ``conf/coalition/se.yaml`` (``docs/paper-notes.md`` §14)."""
+
+    start: Any = "single"
+    """Labels until the first update: any static layout (``single``, ``contiguous:K``, a
+    list...), within the ``max_coalitions`` labels."""
+
+    interval: int = 10
+    """Relabel after every ``interval`` training iterations."""
+
+    episodes: int = 4
+    """Episodes rolled out (in parallel) to measure the interaction graph."""
+
+    steps: int | None = None
+    """Steps of each measuring episode; None: the task's ``max_steps``."""
+
+    deterministic: bool = True
+    """Roll out the policy's deterministic actions (its mode); false: sample, as in
+    collection."""
+
+    max_coalitions: int = 4
+    """K, the most coalitions: labels lie in 0..K-1 and the one-hot width is K for the whole
+    run."""
+
+    graph: Any = _GRAPH_DEFAULTS
+    """The interaction graph (:class:`~collabmarl.entropy.GraphConfig`, or a mapping of its
+    fields): kernel, alpha, beta, gamma, eps, tau, window (frames at the end of each episode),
+    reduce."""
+
+    def __post_init__(self) -> None:
+        where = "coalition.dynamic"
+        with _as_start():
+            start = parse_layout(self.start)
+        if start[0] in ("none", *DYNAMIC_LAYOUTS):
+            raise CollabError(
+                f"{where}.start={self.start!r} is not a static layout; start from single, "
+                "contiguous:K, roundrobin:K, individual or a list such as [0,0,1,1]."
+            )
+        for key in ("interval", "episodes", "max_coalitions"):
+            _check_count(f"{where}.{key}", getattr(self, key))
+        if self.max_coalitions > MAX_LABEL + 1:
+            raise CollabError(
+                f"{where}.max_coalitions={self.max_coalitions} is above {MAX_LABEL + 1}, the "
+                "most labels a layout has; use fewer coalitions."
+            )
+        if self.steps is not None:
+            _check_count(f"{where}.steps", self.steps)
+        if not isinstance(self.deterministic, bool):
+            raise CollabError(
+                f"{where}.deterministic={self.deterministic!r} is not a boolean; use true or false."
+            )
+        object.__setattr__(self, "graph", _graph_config(self.graph))
+        if self.steps is not None:
+            self.rollout_steps(self.steps)
+
+    @classmethod
+    def from_value(cls, value: Any) -> DynamicConfig:
+        """A DynamicConfig from None (the defaults), itself, or a mapping of its fields."""
+        if value is None:
+            return cls()
+        if isinstance(value, DynamicConfig):
+            return value
+        if not isinstance(value, Mapping):
+            raise CollabError(
+                f"coalition.dynamic={value!r} must be a mapping such as {{interval: 10}}."
+            )
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(str(k) for k in value if k not in known)
+        if unknown:
+            raise CollabError(
+                f"coalition.dynamic.{unknown[0]} is not a dynamic-layout option; use one of "
+                f"{', '.join(sorted(known))}."
+            )
+        return cls(**{str(k): v for k, v in value.items()})
+
+    def rollout_steps(self, max_steps: int) -> int:
+        """Steps of each measuring episode for a task of ``max_steps``, checked against the
+        graph's window (frames at the end of the episode).
+
+        >>> DynamicConfig(steps=30).rollout_steps(100)
+        30
+        """
+        steps = max_steps if self.steps is None else self.steps
+        if self.graph.window > steps:
+            given = "coalition.dynamic.steps" if self.steps is not None else "the task's max_steps"
+            raise CollabError(
+                f"coalition.dynamic.graph.window={self.graph.window} is longer than the "
+                f"rollout's {steps} steps ({given}); use a window of at most {steps} frames or "
+                "more steps."
+            )
+        return steps
+
+
+@contextlib.contextmanager
+def _as_start() -> Iterator[None]:
+    """Layout errors, which name ``coalition.layout``, renamed for ``coalition.dynamic.start``."""
+    try:
+        yield
+    except CollabError as err:
+        raise CollabError(
+            str(err).replace("coalition.layout=", "coalition.dynamic.start=", 1)
+        ) from None
+
+
+def _check_count(where: str, value: Any) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise CollabError(f"{where}={value!r} must be an integer of at least 1.")
+
+
+def _graph_config(value: Any) -> GraphConfig:
+    if isinstance(value, GraphConfig):
+        return value
+    if not isinstance(value, Mapping):
+        raise CollabError(
+            f"coalition.dynamic.graph={value!r} must be a mapping such as {{tau: 0.1}}."
+        )
+    known = {f.name for f in fields(GraphConfig)}
+    unknown = sorted(str(k) for k in value if k not in known)
+    if unknown:
+        raise CollabError(
+            f"coalition.dynamic.graph.{unknown[0]} is not a graph option; use one of "
+            f"{', '.join(sorted(known))}."
+        )
+    try:  # GraphConfig's messages start with the field, e.g. "tau=-1 must be ..."
+        return GraphConfig(**{**asdict(_GRAPH_DEFAULTS), **{str(k): v for k, v in value.items()}})
+    except CollabError as err:
+        raise CollabError(f"coalition.dynamic.graph.{err}") from None
 
 
 @dataclass
@@ -23,8 +169,9 @@ class CoalitionConfig:
 
     layout: Any = "auto"
     """Coalition per agent: a list such as ``[0,0,1,1]``, ``contiguous:K``, ``roundrobin:K``,
-    ``single``, ``individual``, ``none``, or ``auto`` for the task's default
-    (``conf/task_coalitions.yaml``)."""
+    ``single``, ``individual``, ``none``, ``auto`` for the task's default
+    (``conf/task_coalitions.yaml``), or a dynamic layout: ``se`` (structural-entropy
+    communities, updated during training) or ``shuffle`` (its random control)."""
 
     encoding: str = "scalar"
     """``scalar``: the raw integer label, eq. 3.1 of the paper. ``onehot``: one column per
@@ -38,6 +185,11 @@ class CoalitionConfig:
 
     name: str | None = None
     """Algorithm name in every output; None derives it from the variant, e.g. ``c-mappo``."""
+
+    dynamic: Any = None
+    """How a dynamic layout relabels: a :class:`DynamicConfig` or a mapping of its fields
+    (``conf/coalition/se.yaml``); None with a dynamic layout takes its defaults. Static layouts
+    take none."""
 
     _parsed: Layout | None = field(default=None, init=False, repr=False, compare=False)
 
@@ -53,12 +205,66 @@ class CoalitionConfig:
                 )
         if self.layout != "auto":
             self._parsed = parse_layout(self.layout)
+        if self.is_dynamic:
+            self.dynamic = DynamicConfig.from_value(self.dynamic)
+        elif self.dynamic is not None:
+            raise CollabError(
+                f"coalition.dynamic is set but coalition.layout={self.layout!r} is static; use "
+                f"coalition.layout={DYNAMIC_LAYOUTS[0]} or {DYNAMIC_LAYOUTS[1]} (coalition=se, "
+                "coalition=shuffle), or drop coalition.dynamic."
+            )
 
     @property
     def parsed_layout(self) -> Layout:
         if self._parsed is None:
             raise CollabError("coalition.layout=auto has not been resolved for a task yet.")
         return self._parsed
+
+    @property
+    def is_dynamic(self) -> bool:
+        """Whether the labels change during training (``layout=se`` or ``shuffle``)."""
+        return self._kind in DYNAMIC_LAYOUTS
+
+    @property
+    def dynamic_config(self) -> DynamicConfig:
+        """The settings of a dynamic layout."""
+        if not isinstance(self.dynamic, DynamicConfig):
+            raise CollabError(f"coalition.layout={self.layout!r} is not a dynamic layout.")
+        return self.dynamic
+
+    @property
+    def start_layout(self) -> Layout:
+        """The layout the labels start from: ``dynamic.start`` for a dynamic layout, else the
+        layout itself."""
+        if self.is_dynamic:
+            return parse_layout(self.dynamic_config.start)
+        return self.parsed_layout
+
+    @property
+    def n_coalitions(self) -> int | None:
+        """The one-hot width when it is fixed (K of a dynamic layout), else None (the largest
+        label + 1)."""
+        return self.dynamic_config.max_coalitions if self.is_dynamic else None
+
+    def initial_labels(self, n_agents: int, *, group: str = "agents") -> np.ndarray | None:
+        """Labels ``[n_agents]`` a run starts from (None for ``layout=none``).
+
+        >>> CoalitionConfig(layout="contiguous:2").initial_labels(4).tolist()
+        [0, 0, 1, 1]
+        >>> CoalitionConfig(layout="se").initial_labels(3).tolist()
+        [0, 0, 0]
+        """
+        with _as_start() if self.is_dynamic else contextlib.nullcontext():
+            labels = resolve_labels(self.start_layout, n_agents, group=group)
+        k = self.n_coalitions
+        if labels is not None and k is not None and int(labels.max()) >= k:
+            raise CollabError(
+                f"coalition.dynamic.start={self.dynamic_config.start!r} gives label "
+                f"{int(labels.max())} for group '{group}', but coalition.dynamic.max_coalitions="
+                f"{k} allows labels 0..{k - 1}; raise max_coalitions or start from fewer "
+                "coalitions."
+            )
+        return labels
 
     @property
     def enabled(self) -> bool:
@@ -73,13 +279,24 @@ class CoalitionConfig:
 
     @property
     def variant(self) -> str:
-        """The variant prefix: ``""``, ``c``, ``a``, ``ca`` or ``id`` (one-hot agent ID).
+        """The variant prefix: ``""``, ``c``, ``a``, ``ca`` or ``id`` (one-hot agent ID); for a
+        dynamic layout its name stands for the label: ``se`` (label), ``sea`` (label and
+        aggregate), ``ase`` (aggregate only), and the same with ``shuffle``.
 
         >>> CoalitionConfig(label=False).variant, CoalitionConfig(aggregate=True).variant
         ('', 'ca')
+        >>> CoalitionConfig(layout="se").variant, CoalitionConfig(layout="shuffle").variant
+        ('se', 'shuffle')
         """
         if not self.enabled:
             return ""
+        if self.is_dynamic:
+            kind = self._kind
+            return (
+                (kind if self.label else "")
+                + ("a" if self.aggregate else "")
+                + ("" if self.label else kind)
+            )
         if self.label and self._kind == "individual" and self.encoding == "onehot":
             return "ida" if self.aggregate else "id"
         return ("c" if self.label else "") + ("a" if self.aggregate else "")
@@ -99,13 +316,27 @@ class CoalitionConfig:
     @classmethod
     def from_group(cls, group: str, **settings: Any) -> CoalitionConfig:
         """The config of a ``coalition=`` group (``conf/coalition/<group>.yaml``), then
-        ``settings``, as ``collab train coalition=GROUP coalition.KEY=VALUE`` composes it."""
+        ``settings``, as ``collab train coalition=GROUP coalition.KEY=VALUE`` composes it; a
+        dotted key such as ``dynamic.interval`` sets one field of a nested block.
+
+        >>> CoalitionConfig.from_group("se", **{"dynamic.interval": 5}).dynamic_config.interval
+        5
+        """
         if group not in coalition_groups():
             raise CollabError(
                 f"coalition={group!r} is not a coalition group; use one of "
                 f"{', '.join(coalition_groups())}."
             )
-        return cls(**{**_group_values(group), **settings})
+        values = copy.deepcopy(_group_values(group))
+        for key, value in settings.items():
+            *parents, last = key.split(".")
+            node = values
+            for part in parents:
+                if not isinstance(node.get(part), dict):
+                    node[part] = {}
+                node = node[part]
+            node[last] = value
+        return cls(**values)
 
 
 @cache

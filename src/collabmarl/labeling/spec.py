@@ -12,7 +12,13 @@ layout                  labels for n = 5                                 meaning
 ``single``              ``[0, 0, 0, 0, 0]``                              one coalition
 ``individual``          ``[0, 1, 2, 3, 4]``                              one per agent
 ``none``                no labels                                        COLLAB off
+``se``                  ``coalition.dynamic.start``, then relabeled      structural entropy
+``shuffle``             ``coalition.dynamic.start``, then relabeled      its random control
 ======================  ==============================================  ======================
+
+``se`` and ``shuffle`` are the dynamic layouts: their labels change during training
+(:mod:`collabmarl.labeling.dynamic`), so :func:`resolve_labels` gives none for them; a run starts
+from ``coalition.dynamic.start`` (:attr:`~collabmarl.labeling.config.CoalitionConfig.start_layout`).
 """
 
 from __future__ import annotations
@@ -25,6 +31,7 @@ import numpy as np
 from collabmarl.errors import CollabError
 
 __all__ = [
+    "DYNAMIC_LAYOUTS",
     "LAYOUT_NAMES",
     "MAX_AGENTS",
     "MAX_LABEL",
@@ -39,14 +46,19 @@ MAX_LABEL = 9_999
 MAX_AGENTS = 1_000_000
 """Most agents a layout is resolved for."""
 
-LAYOUT_NAMES = ("contiguous:K", "roundrobin:K", "single", "individual", "none", "[l0, l1, ...]")
+DYNAMIC_LAYOUTS = ("se", "shuffle")
+"""Layouts whose labels change during training (``docs/paper-notes.md`` §14)."""
+LAYOUT_NAMES = (
+    "contiguous:K", "roundrobin:K", "single", "individual", "none", *DYNAMIC_LAYOUTS,
+    "[l0, l1, ...]",
+)  # fmt: skip
 _VALID = "a list of non-negative integers such as [0,0,1,1], " + ", ".join(
     repr(name) for name in LAYOUT_NAMES[:-1]
 )
 
 Layout = tuple[str, int | tuple[int, ...] | None]
 """A parsed layout: ``(kind, arg)``, with kind one of explicit, contiguous, roundrobin, single,
-individual, none; arg is K, the explicit labels, or None."""
+individual, none, se, shuffle; arg is K, the explicit labels, or None."""
 
 
 def parse_layout(layout: object) -> Layout:
@@ -67,7 +79,7 @@ def parse_layout(layout: object) -> Layout:
         if text.startswith("["):
             items = [s.strip() for s in text.strip("[]").split(",") if s.strip()]
             return parse_layout([_parse_int(s, where) for s in items])
-        if text in ("single", "individual", "none"):
+        if text in ("single", "individual", "none", *DYNAMIC_LAYOUTS):
             return (text, None)
         match = re.fullmatch(r"(contiguous|roundrobin):(-?\w+)", text)
         if match is None:
@@ -125,6 +137,11 @@ def resolve_labels(layout: Layout, n_agents: int, *, group: str = "agents") -> n
     if kind == "none":
         return None
     where = f"coalition.layout={_show(layout)}"
+    if kind in DYNAMIC_LAYOUTS:
+        raise CollabError(
+            f"{where} has no fixed labels: it starts from coalition.dynamic.start and relabels "
+            "during training; resolve CoalitionConfig.start_layout instead."
+        )
     if kind == "explicit":
         assert isinstance(arg, tuple)
         if len(arg) != n_agents:

@@ -116,6 +116,21 @@ class CoalitionLabel(Transform):
         self.rows.copy_(encode_labels(new, self.encoding, self.n_coalitions))
         self.means.copy_(coalition_means(new))
 
+    def relabel(self, observation: Tensor) -> Tensor:
+        """An observation this transform already extended, re-encoded with the current labels:
+        its env columns kept, the appended ones computed again (for an observation taken
+        before :meth:`set_labels`, such as the one a collector carries between batches).
+
+        >>> t = CoalitionLabel([0, 0], group="agents", n_coalitions=2)
+        >>> seen = t._apply_transform(torch.zeros(2, 3))
+        >>> t.set_labels([0, 1])
+        >>> t.relabel(seen)[:, -1].tolist()
+        [0.0, 1.0]
+        """
+        width = observation.shape[-1] - self.label_width
+        obs_dim = width // 2 if self.aggregate else width
+        return self._apply_transform(observation[..., :obs_dim])
+
     def _apply_transform(self, obs: Tensor) -> Tensor:
         parts = [obs]
         if self.label:

@@ -54,7 +54,22 @@ single evaluation episode ever seen, an optimistic bias, ``docs/paper-notes.md``
 TIMERS = ("collection_time", "training_time", "evaluation_time", "iteration_time")
 """BenchMARL's ``timers_*`` csv scalars, in seconds."""
 
-VARIANT_ORDER = ("", "c", "a", "ca", "id", "ida")
+VARIANT_ORDER = (
+    "",
+    "c",
+    "a",
+    "ca",
+    "id",
+    "ida",
+    "se",
+    "shuffle",
+    "sea",
+    "shufflea",
+    "ase",
+    "ashuffle",
+)
+"""Variant prefixes (:attr:`~collabmarl.labeling.CoalitionConfig.variant`) in table order: the
+static ones, then the dynamic layouts (``se``, its control ``shuffle``, with aggregation)."""
 
 MAX_NAME = 200
 """Longest task or algorithm name read from a marl-eval json, in characters."""
@@ -119,7 +134,8 @@ def improvement_key(variant: str) -> str:
 
 
 def algorithm_order(names: Iterable[str]) -> list[str]:
-    """Each base algorithm followed by its variants, in the order none, c, a, ca, id, others.
+    """Each base algorithm followed by its variants, in the order of :data:`VARIANT_ORDER`
+    (none, c, a, ca, id, ..., se, shuffle, ...), then others.
 
     >>> algorithm_order(["c-mappo", "qmix", "mappo", "a-mappo"])
     ['mappo', 'c-mappo', 'a-mappo', 'qmix']

@@ -10,6 +10,7 @@ here, so that a policy, or uniform random actions, behave the same in each.
 from collabmarl.rollout.play import (
     Policy,
     agent_states,
+    kept_random_state,
     play,
     random_policy,
     random_rollout,
@@ -22,6 +23,7 @@ __all__ = [
     "Policy",
     "agent_states",
     "env_returns",
+    "kept_random_state",
     "play",
     "random_policy",
     "random_rollout",

@@ -6,7 +6,9 @@ Every rollout here runs a TorchRL env (a BenchMARL task's, with its transforms, 
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import random
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ from collabmarl.errors import CollabError
 
 __all__ = [
     "agent_states",
+    "kept_random_state",
     "play",
     "random_policy",
     "random_rollout",
@@ -68,6 +71,31 @@ def agent_states(base: Any, agents: Sequence[Any] | None = None) -> tuple[np.nda
     )
 
 
+@contextlib.contextmanager
+def kept_random_state() -> Iterator[None]:
+    """Run a side rollout without touching anyone else's random numbers.
+
+    Seeding a VMAS env reseeds torch, NumPy and ``random`` globally, and every VMAS env of the
+    process draws from one state that VMAS shares between them
+    (``vmas.simulator.environment.Environment.vmas_random_state``); a sampling policy draws from
+    torch's generators. All of them are put back as they were on exit, so that a training run
+    that rolls out on the side (a dynamic layout's relabeling) draws the same numbers as if it
+    had not.
+    """
+    from vmas.simulator.environment import Environment
+
+    shared = list(Environment.vmas_random_state)
+    np_state, py_state = np.random.get_state(), random.getstate()  # noqa: NPY002 (VMAS seeds them)
+    devices = list(range(torch.cuda.device_count())) if torch.cuda.is_initialized() else []
+    try:
+        with torch.random.fork_rng(devices=devices):
+            yield
+    finally:
+        Environment.vmas_random_state[:] = shared
+        np.random.set_state(np_state)  # noqa: NPY002
+        random.setstate(py_state)
+
+
 def random_policy(env: Any, generator: torch.Generator) -> Policy:
     """Uniform random actions within each group's action bounds, drawn from ``generator``.
 
@@ -90,19 +118,29 @@ def random_policy(env: Any, generator: torch.Generator) -> Policy:
     return act
 
 
-def play(env: Any, policy: Policy | None = None, *, steps: int, seed: int = 0) -> Iterator[Any]:
+def play(
+    env: Any,
+    policy: Policy | None = None,
+    *,
+    steps: int,
+    seed: int = 0,
+    deterministic: bool = True,
+) -> Iterator[Any]:
     """Reset ``env``, then step it ``steps`` times; yield the reset TensorDict, then each
     stepped one (its ``"next"`` holds the reward and done).
 
-    ``policy`` acts deterministically (``ExplorationType.DETERMINISTIC``); None: uniform random
-    actions from a generator seeded with ``seed``. Every vectorised copy keeps stepping after
-    its done; the caller decides what a done ends. Each TensorDict is the env's own and
-    changes with the next step: read (or clone) it before asking for the next.
+    ``policy`` acts deterministically (``ExplorationType.DETERMINISTIC``), or, with
+    ``deterministic=False``, samples its actions (``ExplorationType.RANDOM``, as in
+    collection); None: uniform random actions from a generator seeded with ``seed``. Every
+    vectorised copy keeps stepping after its done; the caller decides what a done ends. Each
+    TensorDict is the env's own and changes with the next step: read (or clone) it before
+    asking for the next.
     """
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
         raise CollabError(f"steps={steps!r} must be an int >= 1")
     act = policy if policy is not None else random_policy(env, torch.Generator().manual_seed(seed))
-    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+    mode = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+    with torch.no_grad(), set_exploration_type(mode):
         td = env.reset()
         yield td
         for _ in range(steps):
@@ -118,16 +156,18 @@ def record_rollout(
     n_steps: int,
     seed: int = 0,
     labels: Sequence[int] | None = None,
+    deterministic: bool = True,
 ) -> list[Trajectory]:
     """Roll out ``policy`` (None: random) in a TorchRL VMAS env; record every agent's position
     and velocity from the VMAS state.
 
     Frame 0 is the state after reset, then one frame per step: T = n_steps + 1. Each of the
     env's vectorised copies becomes one Trajectory (its ``episode``), carrying ``labels``.
+    ``deterministic``: see :func:`play`.
     """
     base = vmas_env(env)
     positions, velocities = [], []
-    for _ in play(env, policy, steps=n_steps, seed=seed):
+    for _ in play(env, policy, steps=n_steps, seed=seed, deterministic=deterministic):
         pos, vel = agent_states(base)
         positions.append(pos)
         velocities.append(vel)

@@ -34,6 +34,9 @@ from collabmarl.labeling.config import CoalitionConfig, coalition_groups
 __all__ = ["GridSpec", "Variant", "RunSpec", "expand", "load_grid", "named_grids"]
 
 _SETTINGS = ("layout", "encoding", "label", "aggregate")
+_NESTED = ("dynamic",)
+"""Settings that are blocks: a variant sets their fields as ``dynamic.interval`` (or nested,
+``dynamic: {interval: 5}``)."""
 # Names become folder names and Hydra overrides: no "/", "..", spaces, "=" or quotes.
 _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}")
 _TASK = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}(/[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99})+")
@@ -50,9 +53,11 @@ class Variant:
     """One coalition variant: a ``coalition=`` group and optional ``coalition.*`` settings."""
 
     group: str = "c"
-    """The coalition config group: ``none``, ``c``, ``a``, ``ca`` or ``id``."""
+    """The coalition config group: ``none``, ``c``, ``a``, ``ca``, ``id``, ``se`` or
+    ``shuffle``."""
     settings: tuple[tuple[str, Any], ...] = ()
-    """``coalition.KEY=VALUE`` pairs, e.g. ``(("layout", "contiguous:2"),)``."""
+    """``coalition.KEY=VALUE`` pairs, e.g. ``(("layout", "contiguous:2"),)`` or
+    ``(("dynamic.interval", 5),)``."""
     name: str | None = None
     """The algorithm name in the run id and in every output (``coalition.name``), with
     ``{algorithm}`` standing for the algorithm, e.g. ``c3-{algorithm}``; None derives it from the
@@ -85,11 +90,15 @@ class Variant:
                 f"use one of {', '.join(coalition_groups())}."
             )
         keys = [k for k, _ in self.settings]
-        unknown = [k for k in keys if k not in _SETTINGS]
+        unknown = [
+            k
+            for k in keys
+            if k not in _SETTINGS and not (isinstance(k, str) and k.split(".")[0] in _NESTED)
+        ]
         if unknown:
             raise CollabError(
                 f"variant setting {unknown[0]!r} is not a coalition option; use "
-                f"{', '.join(_SETTINGS)} (and name)."
+                f"{', '.join(_SETTINGS)}, dynamic.<field> (and name)."
             )
         if self.settings:
             self.coalition()  # the same checks as collab train
@@ -97,7 +106,12 @@ class Variant:
     @classmethod
     def parse(cls, value: str | Mapping[str, Any]) -> Variant:
         """A variant from YAML: ``"ca"``, or a mapping such as
-        ``{coalition: c, layout: contiguous:3, name: "c3-{algorithm}"}``."""
+        ``{coalition: c, layout: contiguous:3, name: "c3-{algorithm}"}`` or
+        ``{coalition: se, dynamic: {interval: 5}}``.
+
+        >>> Variant.parse({"coalition": "se", "dynamic": {"graph": {"tau": 0.1}}}).settings
+        (('dynamic.graph.tau', 0.1),)
+        """
         if isinstance(value, str):
             return cls(group=value)
         if not isinstance(value, Mapping):
@@ -111,7 +125,7 @@ class Variant:
             raise CollabError(f"variant key {bad[0]!r} must be a name such as layout.")
         group = str(values.pop("coalition", "c"))
         name = values.pop("name", None)
-        return cls(group=group, settings=tuple(sorted(values.items())), name=name)
+        return cls(group=group, settings=tuple(sorted(_flat(values).items())), name=name)
 
     def overrides(self, algorithm: str) -> tuple[str, ...]:
         """The Hydra overrides that select this variant for ``algorithm``."""
@@ -466,6 +480,17 @@ def _brief(value: Any) -> str:
     except ValueError:  # an integer too long for str()
         text = f"<{type(value).__name__} too large to show>"
     return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _flat(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested mappings as dotted keys: ``{dynamic: {interval: 5}}`` -> ``{dynamic.interval: 5}``."""
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, Mapping):
+            flat.update(_flat(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
 
 
 def _hydra_value(value: Any) -> str:

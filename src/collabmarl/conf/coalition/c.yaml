@@ -10,3 +10,5 @@ label: true
 aggregate: false
 # Algorithm name in every output; null derives it from the variant, e.g. c-mappo.
 name: null
+# Settings of a dynamic layout (se, shuffle: conf/coalition/se.yaml); null for static layouts.
+dynamic: null
