@@ -96,18 +96,7 @@ class DynamicConfig:
             return cls()
         if isinstance(value, DynamicConfig):
             return value
-        if not isinstance(value, Mapping):
-            raise CollabError(
-                f"coalition.dynamic={value!r} must be a mapping such as {{interval: 10}}."
-            )
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(str(k) for k in value if k not in known)
-        if unknown:
-            raise CollabError(
-                f"coalition.dynamic.{unknown[0]} is not a dynamic-layout option; use one of "
-                f"{', '.join(sorted(known))}."
-            )
-        return cls(**{str(k): v for k, v in value.items()})
+        return cls(**_options(cls, value, "coalition.dynamic", "a dynamic-layout", "interval: 10"))
 
     def rollout_steps(self, max_steps: int) -> int:
         """Steps of each measuring episode for a task of ``max_steps``, checked against the
@@ -138,6 +127,19 @@ def _as_start() -> Iterator[None]:
         ) from None
 
 
+def _options(cls: type, value: Any, where: str, what: str, example: str) -> dict[str, Any]:
+    """``value`` as keyword arguments of the dataclass ``cls``: a mapping of its fields only."""
+    if not isinstance(value, Mapping):
+        raise CollabError(f"{where}={value!r} must be a mapping such as {{{example}}}.")
+    known = {f.name for f in fields(cls)}
+    unknown = sorted(str(k) for k in value if k not in known)
+    if unknown:
+        raise CollabError(
+            f"{where}.{unknown[0]} is not {what} option; use one of {', '.join(sorted(known))}."
+        )
+    return {str(k): v for k, v in value.items()}
+
+
 def _check_count(where: str, value: Any) -> None:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
         raise CollabError(f"{where}={value!r} must be an integer of at least 1.")
@@ -146,19 +148,9 @@ def _check_count(where: str, value: Any) -> None:
 def _graph_config(value: Any) -> GraphConfig:
     if isinstance(value, GraphConfig):
         return value
-    if not isinstance(value, Mapping):
-        raise CollabError(
-            f"coalition.dynamic.graph={value!r} must be a mapping such as {{tau: 0.1}}."
-        )
-    known = {f.name for f in fields(GraphConfig)}
-    unknown = sorted(str(k) for k in value if k not in known)
-    if unknown:
-        raise CollabError(
-            f"coalition.dynamic.graph.{unknown[0]} is not a graph option; use one of "
-            f"{', '.join(sorted(known))}."
-        )
+    given = _options(GraphConfig, value, "coalition.dynamic.graph", "a graph", "tau: 0.1")
     try:  # GraphConfig's messages start with the field, e.g. "tau=-1 must be ..."
-        return GraphConfig(**{**asdict(_GRAPH_DEFAULTS), **{str(k): v for k, v in value.items()}})
+        return GraphConfig(**{**asdict(_GRAPH_DEFAULTS), **given})
     except CollabError as err:
         raise CollabError(f"coalition.dynamic.graph.{err}") from None
 
