@@ -27,9 +27,10 @@ __all__ = ["ENCODINGS", "CoalitionConfig", "DynamicConfig", "coalition_groups"]
 
 ENCODINGS = ("scalar", "onehot")
 
-_GRAPH_DEFAULTS = GraphConfig(window=25)
-"""The interaction graph a dynamic layout measures: GraphConfig's kernel defaults, aggregated
-over the last 25 frames of each measuring episode."""
+_GRAPH_DEFAULTS = GraphConfig(alpha=100.0, tau=0.5, window=25)
+"""The interaction graph a dynamic layout measures: the gaussian kernel at a length scale of
+0.1 (alpha=100, about VMAS agents' spacing), edges above 0.5, aggregated over the last 25 frames
+of each measuring episode. Tuned on label-off policies (``docs/paper-notes.md`` §14)."""
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ class DynamicConfig:
     """Labels until the first update: any static layout (``single``, ``contiguous:K``, a
     list...), within the ``max_coalitions`` labels."""
 
-    interval: int = 10
+    interval: int = 5
     """Relabel after every ``interval`` training iterations."""
 
     episodes: int = 4
@@ -96,7 +97,7 @@ class DynamicConfig:
             return cls()
         if isinstance(value, DynamicConfig):
             return value
-        return cls(**_options(cls, value, "coalition.dynamic", "a dynamic-layout", "interval: 10"))
+        return cls(**_options(cls, value, "coalition.dynamic", "a dynamic-layout", "interval: 5"))
 
     def rollout_steps(self, max_steps: int) -> int:
         """Steps of each measuring episode for a task of ``max_steps``, checked against the

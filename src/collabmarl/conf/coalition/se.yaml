@@ -10,7 +10,7 @@ dynamic:
   # Labels until the first update: any static layout within max_coalitions labels.
   start: single
   # Relabel after every `interval` training iterations.
-  interval: 10
+  interval: 5
   # The measuring rollout: parallel episodes, steps each (null: the task's max_steps), and
   # whether the policy acts deterministically (its mode) or samples as in collection.
   episodes: 4
@@ -19,13 +19,14 @@ dynamic:
   # K: the most coalitions; labels lie in 0..K-1 and the one-hot width is K for the whole run.
   max_coalitions: 4
   # The interaction graph (eq. 3.5/3.6, collabmarl.entropy.GraphConfig), aggregated over the last
-  # `window` frames of each episode and averaged over the episodes.
+  # `window` frames of each episode and averaged over the episodes. alpha and tau were tuned on
+  # label-off policies (docs/paper-notes.md §14, results/dynamic/tune_graph.py).
   graph:
     kernel: gaussian
-    alpha: 1.0
+    alpha: 100.0
     beta: 1.0
     gamma: 0.01
     eps: 0.001
-    tau: 0.0
+    tau: 0.5
     window: 25
     reduce: mean
