@@ -69,8 +69,10 @@ def test_bad_layouts_name_the_value(layout, n, match):
         ({"layout": "individual", "encoding": "scalar"}, "c-mappo"),
         ({"layout": "contiguous:2", "label": False}, "mappo"),
         ({"layout": "contiguous:2", "name": "mine"}, "mine"),
+        ({"layout": {"agent": "individual", "adversary": "single"}, "encoding": "onehot"},
+         "c-mappo"),
     ],
-)
+)  # fmt: skip
 def test_variant_names(kwargs, name):
     assert CoalitionConfig(**kwargs).algorithm_name("mappo") == name
 
@@ -86,3 +88,51 @@ def test_variant_names(kwargs, name):
 def test_bad_config_values(kwargs, match):
     with pytest.raises(CollabError, match=match):
         CoalitionConfig(**kwargs)
+
+
+PER_GROUP = {"agent": "contiguous:2", "adversary": [0], "eve": "single"}
+
+
+@pytest.mark.parametrize(
+    ("group", "n", "expected"),
+    [("agent", 4, [0, 0, 1, 1]), ("adversary", 1, [0]), ("eve", 2, [0, 0])],
+)
+def test_a_layout_per_group(group, n, expected):
+    layout = parse_layout(PER_GROUP)
+    assert layout[0] == "groups"
+    assert resolve_labels(layout, n, group=group).tolist() == expected
+    config = CoalitionConfig(layout=PER_GROUP)
+    assert config.initial_labels(n, group=group).tolist() == expected
+    assert config.enabled and not config.is_dynamic
+
+
+@pytest.mark.parametrize(
+    ("layout", "group", "n", "match"),
+    [
+        ({"agent": "single"}, "adversary", 1,
+         r"layout=\{agent:single\} gives no layout for group 'adversary' \(it names agent\)"),
+        ({"agent": "contiguous:3"}, "agent", 2,
+         r"asks for 3 coalitions but group 'agent' has only 2 agents"),
+        ({"agent": [0, 1]}, "agent", 3, r"has 2 labels but group 'agent' has 3 agents"),
+        ({"agent": "se"}, "agent", 2, r"gives group 'agent' the layout se; a group's layout must"),
+        ({"agent": "none"}, "agent", 2, r"gives group 'agent' the layout none"),
+        ({"agent": {"x": "single"}}, "agent", 2, r"the layout \{x:single\}"),
+        ({"agent": "blocks"}, "agent", 2, r"'blocks' is not a known layout"),
+        ({}, "agent", 2, r"is an empty mapping; give a layout for each agent group"),
+    ],
+)  # fmt: skip
+def test_bad_per_group_layouts_name_the_group(layout, group, n, match):
+    with pytest.raises(CollabError, match=match):
+        resolve_labels(parse_layout(layout), n, group=group)
+
+
+def test_a_per_group_layout_composes_through_hydra():
+    from collabmarl.experiment.build import coalition_config, compose_config
+
+    spec = compose_config(
+        ["algorithm=mappo", "task=pettingzoo/simple_tag",
+         'coalition.layout={adversary:"contiguous:2",agent:single}']
+    )  # fmt: skip
+    config = coalition_config(spec.cfg)
+    assert config.initial_labels(3, group="adversary").tolist() == [0, 0, 1]
+    assert config.initial_labels(2, group="agent").tolist() == [0, 0]

@@ -100,3 +100,73 @@ def test_env_specs_are_widened(balance_env, kwargs, width):
 def test_wrong_number_of_agents_in_env(balance_env):
     with pytest.raises(CollabError, match=r"observes 4 agents but the coalition labels cover 3"):
         _ = TransformedEnv(balance_env, CoalitionLabel([0, 0, 1], group="agents")).observation_spec
+
+
+def test_image_observations_get_label_planes():
+    """[batch, n, H, W, C] with feature_dims=3: k constant planes, and means over agents."""
+    obs = torch.randn(2, 4, 3, 5, 2, generator=torch.Generator().manual_seed(1))
+    td = TensorDict({("agents", "observation"): obs.clone()}, batch_size=[2])
+    t = CoalitionLabel(LABELS, group="agents", encoding="onehot", aggregate=True, feature_dims=3)
+    out = t._call(td)["agents", "observation"]
+    assert out.shape == (2, 4, 3, 5, 2 + 2 + 2)
+    assert torch.equal(out[..., :2], obs)
+    for i, c in enumerate(LABELS):
+        assert torch.equal(out[:, i, ..., 2:4], torch.eye(2)[c].expand(2, 3, 5, 2))
+        mates = [j for j, cj in enumerate(LABELS) if cj == c]
+        torch.testing.assert_close(out[:, i, ..., 4:], obs[:, mates].mean(dim=1))
+    t.set_labels([1, 1, 0, 0])
+    torch.testing.assert_close(t.relabel(out)[:, 0, ..., 2:4], torch.eye(2)[1].expand(2, 3, 5, 2))
+
+
+def test_state_gets_every_agents_label_but_no_means():
+    obs, td = hand_made()
+    td["state"] = torch.zeros(3, 7)
+    t = CoalitionLabel([0, 1, 1, 0], group="agents", aggregate=True, state_key="state")
+    out = t._call(td)
+    assert out["agents", "observation"].shape == (3, 4, 16 + 1 + 16)
+    assert torch.equal(
+        out["state"], torch.cat([torch.zeros(3, 7), torch.tensor([0.0, 1, 1, 0]).expand(3, 4)], -1)
+    )
+    t.set_labels([1, 1, 1, 0])
+    unbatched = TensorDict({("agents", "observation"): obs[0], "state": torch.zeros(7)})
+    assert torch.equal(t._call(unbatched)["state"][7:], torch.tensor([1.0, 1, 1, 0]))
+
+
+def test_an_image_state_gets_label_planes():
+    td = TensorDict({("agents", "observation"): torch.zeros(2, 3), "state": torch.zeros(4, 4, 5)})
+    t = CoalitionLabel([0, 1], group="agents", encoding="onehot", state_key="state")
+    state = t._call(td)["state"]
+    assert state.shape == (4, 4, 5 + 2 * 2)
+    assert torch.equal(state[..., 5:], torch.tensor([1.0, 0, 0, 1]).expand(4, 4, 4))
+
+
+def test_aggregate_only_leaves_the_state_alone():
+    t = CoalitionLabel(LABELS, group="agents", label=False, aggregate=True, state_key="state")
+    assert t.state_key is None
+
+
+def test_state_spec_is_widened_and_must_exist(balance_env):
+    from torchrl.data import Composite, Unbounded
+
+    spec = Composite(
+        {("agents", "observation"): Unbounded(shape=(4, 16)), "state": Unbounded(shape=(9,))}
+    )
+    spec = CoalitionLabel(
+        LABELS, group="agents", encoding="onehot", state_key="state"
+    ).transform_observation_spec(spec)
+    assert spec["agents", "observation"].shape == (4, 18) and spec["state"].shape == (9 + 8,)
+    with pytest.raises(
+        CollabError,
+        match=r"the env has no global state 'state' for the coalition labels of group 'agents'",
+    ):
+        _ = TransformedEnv(
+            balance_env, CoalitionLabel(LABELS, group="agents", state_key="state")
+        ).observation_spec
+
+
+@pytest.mark.parametrize("value", [0, -1, 1.0, True])
+def test_feature_dims_must_be_a_positive_integer(value):
+    with pytest.raises(
+        CollabError, match=rf"feature_dims={value!r} must be an integer of at least 1"
+    ):
+        CoalitionLabel(LABELS, group="agents", feature_dims=value)

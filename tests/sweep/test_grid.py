@@ -221,5 +221,8 @@ def test_task_default_layouts_are_never_none_or_individual():
     """What lets a variant be named before its task is known (CoalitionConfig._kind)."""
     from collabmarl.experiment.task import _task_coalitions
 
-    kinds = {entry["layout"].split(":")[0] for entry in _task_coalitions().values()}
+    layouts = [entry["layout"] for entry in _task_coalitions().values()]
+    per_group = [v for layout in layouts if isinstance(layout, dict) for v in layout.values()]
+    assert per_group  # the mappings are looked into
+    kinds = {layout.split(":")[0] for layout in layouts + per_group if isinstance(layout, str)}
     assert kinds and not kinds & {"none", "individual", "auto"}

@@ -15,7 +15,7 @@ from collabmarl.errors import CollabError
 from collabmarl.experiment.preemption import Preempted
 from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
-from collabmarl.experiment.task import CollabVmasTask
+from collabmarl.experiment.task import CollabTask
 from collabmarl.scenarios.registry import extras_for
 from collabmarl.video import write_mp4
 
@@ -115,7 +115,7 @@ class CollabExperiment(Experiment):
     @property
     def algorithm_name(self) -> str:
         task = getattr(self, "task", None)
-        if isinstance(task, CollabVmasTask):
+        if isinstance(task, CollabTask):
             return task.coalition.algorithm_name(self._base_algorithm_name)
         return self._base_algorithm_name
 

@@ -12,7 +12,7 @@ interval`` iterations (at the end of the iteration's training, before its evalua
 2. turns each group's window-aggregated interaction graph into labels
    (:func:`~collabmarl.labeling.coalition_update`);
 3. puts the labels in every live copy of the transform (:func:`set_labels`): the collector's
-   env, the evaluation env, and the task's :attr:`~collabmarl.experiment.task.CollabVmasTask.
+   env, the evaluation env, and the task's :attr:`~collabmarl.experiment.task.CollabTask.
    current_labels`, from which any env built later starts. The observation that the collector
    carries into its next batch was labeled before the update; it is re-encoded too, so that
    every frame of the next batch shows the new labels;
@@ -38,7 +38,7 @@ from torchrl.envs import Compose, TransformedEnv
 
 from collabmarl.entropy import Trajectory
 from collabmarl.errors import CollabError
-from collabmarl.experiment.task import CollabVmasTask, task_env
+from collabmarl.experiment.task import CollabTask, task_env
 from collabmarl.labeling import CoalitionLabel, CoalitionUpdate, coalition_update, window_graph
 from collabmarl.rollout import kept_random_state, record_rollout, vmas_env
 from collabmarl.runs import COALITIONS_FILE, append_jsonl
@@ -53,9 +53,9 @@ class Relabel(Callback):
     """Set a dynamic layout's labels from the current policy's behaviour during training."""
 
     @property
-    def task(self) -> CollabVmasTask:
+    def task(self) -> CollabTask:
         task = self.experiment.task
-        if not isinstance(task, CollabVmasTask) or not task.coalition.is_dynamic:
+        if not isinstance(task, CollabTask) or not task.coalition.is_dynamic:
             raise CollabError("Relabel needs a task with a dynamic coalition layout (se, shuffle).")
         return task
 

@@ -163,8 +163,9 @@ class CoalitionConfig:
     layout: Any = "auto"
     """Coalition per agent: a list such as ``[0,0,1,1]``, ``contiguous:K``, ``roundrobin:K``,
     ``single``, ``individual``, ``none``, ``auto`` for the task's default
-    (``conf/task_coalitions.yaml``), or a dynamic layout: ``se`` (structural-entropy
-    communities, updated during training) or ``shuffle`` (its random control)."""
+    (``conf/task_coalitions.yaml``), a dynamic layout: ``se`` (structural-entropy
+    communities, updated during training) or ``shuffle`` (its random control), or a mapping
+    of agent group to static layout, such as ``{agent: contiguous:2, adversary: single}``."""
 
     encoding: str = "scalar"
     """``scalar``: the raw integer label, eq. 3.1 of the paper. ``onehot``: one column per
@@ -266,8 +267,9 @@ class CoalitionConfig:
 
     @property
     def _kind(self) -> str:
-        # layout=auto stands for a task's default, which is never none or individual
-        # (conf/task_coalitions.yaml; a test checks it), so the variant is known before the task.
+        # layout=auto stands for a task's default, which is never none or individual, nor holds
+        # them (conf/task_coalitions.yaml; a test checks it), so the variant is known before
+        # the task. A per-group layout ("groups") is a c variant.
         return "auto" if self.layout == "auto" else self.parsed_layout[0]
 
     @property

@@ -14,7 +14,12 @@ layout                  labels for n = 5                                 meaning
 ``none``                no labels                                        COLLAB off
 ``se``                  ``coalition.dynamic.start``, then relabeled      structural entropy
 ``shuffle``             ``coalition.dynamic.start``, then relabeled      its random control
+``{g1: L1, g2: L2}``    layout L1 for agent group g1, L2 for g2          one per group
 ======================  ==============================================  ======================
+
+A layout other than a mapping applies to every agent group of a task on its own. A mapping
+gives each group its own static layout, for tasks whose groups differ in size (PettingZoo's
+``simple_adversary`` has one adversary and two good agents); it must name every group.
 
 ``se`` and ``shuffle`` are the dynamic layouts: their labels change during training
 (:mod:`collabmarl.labeling.dynamic`), so :func:`resolve_labels` gives none for them; a run starts
@@ -24,11 +29,12 @@ from ``coalition.dynamic.start`` (:attr:`~collabmarl.labeling.config.CoalitionCo
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from collabmarl.errors import CollabError
+from collabmarl.errors import CollabError, brief
 
 __all__ = [
     "DYNAMIC_LAYOUTS",
@@ -50,15 +56,18 @@ DYNAMIC_LAYOUTS = ("se", "shuffle")
 """Layouts whose labels change during training (``docs/paper-notes.md`` §14)."""
 LAYOUT_NAMES = (
     "contiguous:K", "roundrobin:K", "single", "individual", "none", *DYNAMIC_LAYOUTS,
-    "[l0, l1, ...]",
+    "[l0, l1, ...]", "{group: layout, ...}",
 )  # fmt: skip
-_VALID = "a list of non-negative integers such as [0,0,1,1], " + ", ".join(
-    repr(name) for name in LAYOUT_NAMES[:-1]
+_VALID = (
+    "a list of non-negative integers such as [0,0,1,1], "
+    + ", ".join(repr(name) for name in LAYOUT_NAMES[:-2])
+    + ", or a layout per agent group such as {agent: 'contiguous:2', adversary: single}"
 )
 
-Layout = tuple[str, int | tuple[int, ...] | None]
+Layout = tuple[str, Any]
 """A parsed layout: ``(kind, arg)``, with kind one of explicit, contiguous, roundrobin, single,
-individual, none, se, shuffle; arg is K, the explicit labels, or None."""
+individual, none, se, shuffle, groups; arg is K, the explicit labels, ``((group, Layout), ...)``
+for groups, or None."""
 
 
 def parse_layout(layout: object) -> Layout:
@@ -72,8 +81,12 @@ def parse_layout(layout: object) -> Layout:
     ('explicit', (0, 0, 1, 1))
     >>> parse_layout("[1, 0]")
     ('explicit', (1, 0))
+    >>> parse_layout({"agent": "contiguous:2", "adversary": "single"})
+    ('groups', (('adversary', ('single', None)), ('agent', ('contiguous', 2))))
     """
     where = f"coalition.layout={_brief(layout)}"
+    if isinstance(layout, Mapping):
+        return _parse_groups(layout, where)
     if isinstance(layout, str):
         text = layout.strip()
         if text.startswith("["):
@@ -116,6 +129,23 @@ def parse_layout(layout: object) -> Layout:
     raise CollabError(f"{where} has type {type(layout).__name__}; use {_VALID}.")
 
 
+def _parse_groups(layout: Mapping[Any, Any], where: str) -> Layout:
+    """A static layout per agent group, in the order of the group names."""
+    if not layout:
+        raise CollabError(f"{where} is an empty mapping; give a layout for each agent group.")
+    groups = []
+    for group in sorted(layout, key=str):
+        inner = parse_layout(layout[group])
+        if inner[0] in ("none", "groups", *DYNAMIC_LAYOUTS):
+            raise CollabError(
+                f"{where} gives group {str(group)!r} the layout {_show(inner)}; a group's layout "
+                "must be static and fixed: single, individual, contiguous:K, roundrobin:K or a "
+                "list."
+            )
+        groups.append((str(group), inner))
+    return ("groups", tuple(groups))
+
+
 def resolve_labels(layout: Layout, n_agents: int, *, group: str = "agents") -> np.ndarray | None:
     """Labels ``[n_agents]`` (int64) for a parsed layout, or None for ``none``.
 
@@ -137,6 +167,14 @@ def resolve_labels(layout: Layout, n_agents: int, *, group: str = "agents") -> n
     if kind == "none":
         return None
     where = f"coalition.layout={_show(layout)}"
+    if kind == "groups":
+        per_group = dict(arg)
+        if group not in per_group:
+            raise CollabError(
+                f"{where} gives no layout for group '{group}' (it names "
+                f"{', '.join(per_group)}); give a layout for every agent group."
+            )
+        return resolve_labels(per_group[group], n_agents, group=group)
     if kind in DYNAMIC_LAYOUTS:
         raise CollabError(
             f"{where} has no fixed labels: it starts from coalition.dynamic.start and relabels "
@@ -181,17 +219,15 @@ def _brief(value: object) -> str:
     """``repr(value)`` cut to 80 characters; a huge integer by its size."""
     if isinstance(value, int) and abs(value) >= 10**15:
         return f"{'-' if value < 0 else ''}2**{abs(value).bit_length() - 1}-ish"
-    try:
-        text = repr(value)
-    except ValueError:  # an integer too long for str()
-        text = f"<{type(value).__name__} too large to show>"
-    return text if len(text) <= 80 else text[:77] + "..."
+    return brief(value, 80)
 
 
 def _show(layout: Layout) -> str:
     kind, arg = layout
     if kind == "explicit":
-        return "[" + ",".join(str(a) for a in arg) + "]"  # type: ignore[union-attr]
+        return "[" + ",".join(str(a) for a in arg) + "]"
+    if kind == "groups":
+        return "{" + ",".join(f"{group}:{_show(inner)}" for group, inner in arg) + "}"
     return kind if arg is None else f"{kind}:{arg}"
 
 

@@ -45,11 +45,21 @@ def coalition_means(labels: Tensor) -> Tensor:
 class CoalitionLabel(Transform):
     """Append each agent's coalition label, and optionally its coalition's mean observation.
 
-    Reads and rewrites ``(group, "observation")`` of shape ``[*batch, n_agents, d]`` into
-    ``[*batch, n_agents, d + k]``: first the label features (k = 1 for ``scalar``, K for
-    ``onehot``), then, with ``aggregate``, d more columns holding the mean observation of the
-    agent's coalition (the paper's Table 2 "Aggr."). Labels live in buffers, so that
-    :meth:`set_labels` can change them during training and they follow ``.to(device)``.
+    Reads and rewrites ``(group, "observation")`` of shape ``[*batch, n_agents, *features]``,
+    extending its last dimension by k + (d with ``aggregate``): first the label features (k = 1
+    for ``scalar``, K for ``onehot``), then d more holding the mean observation of the agent's
+    coalition (the paper's Table 2 "Aggr."). A flat observation ``[..., n_agents, d]`` becomes
+    ``[..., n_agents, d + k]``; an image ``[..., n_agents, H, W, C]`` (``feature_dims=3``) gets
+    k constant label planes, ``[..., n_agents, H, W, C + k]``.
+
+    With ``state_key``, the label features of all the group's agents, flattened (n_agents * k
+    values), are appended to the last dimension of that global state as well (as constant
+    planes, for an image state): the centralised critics and mixers of a task with a state read
+    it instead of the observations (``docs/stack.md``). The coalition means are not: they are a
+    function of the observations, which the state stands in for.
+
+    Labels live in buffers, so that :meth:`set_labels` can change them during training (in the
+    observation and the state alike) and they follow ``.to(device)``.
 
     Args:
         labels: one integer coalition label per agent of ``group``.
@@ -58,6 +68,8 @@ class CoalitionLabel(Transform):
         label: whether to append the label features.
         aggregate: whether to append the coalition-mean observation.
         n_coalitions: one-hot width; defaults to ``max(labels) + 1``.
+        feature_dims: dimensions of one agent's observation (1 for a vector, 3 for an image).
+        state_key: the env's global state, to label too; None: no state is labeled.
     """
 
     def __init__(
@@ -69,6 +81,8 @@ class CoalitionLabel(Transform):
         label: bool = True,
         aggregate: bool = False,
         n_coalitions: int | None = None,
+        feature_dims: int = 1,
+        state_key: str | tuple[str, ...] | None = None,
     ) -> None:
         if encoding not in ENCODINGS:
             raise CollabError(f"encoding={encoding!r} is unknown; use one of {list(ENCODINGS)}.")
@@ -80,6 +94,10 @@ class CoalitionLabel(Transform):
         self.encoding = encoding
         self.label = label
         self.aggregate = aggregate
+        if isinstance(feature_dims, bool) or not isinstance(feature_dims, int) or feature_dims < 1:
+            raise CollabError(f"feature_dims={feature_dims!r} must be an integer of at least 1.")
+        self.feature_dims = feature_dims
+        self.state_key = state_key if label else None
         labels_t = torch.as_tensor(np.asarray(labels), dtype=torch.long)
         self.n_agents = int(labels_t.numel())
         self.n_coalitions = int(labels_t.max()) + 1 if n_coalitions is None else n_coalitions
@@ -134,10 +152,28 @@ class CoalitionLabel(Transform):
     def _apply_transform(self, obs: Tensor) -> Tensor:
         parts = [obs]
         if self.label:
-            parts.append(self.rows.to(obs.dtype).expand(*obs.shape[:-1], self.label_width))
+            # [n, k] -> [n, 1, ..., 1, k]: the same label at every position of an image
+            rows = self.rows.to(obs.dtype).reshape(
+                self.n_agents, *[1] * (self.feature_dims - 1), self.label_width
+            )
+            parts.append(rows.expand(*obs.shape[:-1], self.label_width))
         if self.aggregate:
-            parts.append(torch.matmul(self.means.to(obs.dtype), obs))
+            flat = obs.flatten(-self.feature_dims)  # [..., n, d]: an image as one row per agent
+            parts.append(torch.matmul(self.means.to(obs.dtype), flat).reshape(obs.shape))
         return torch.cat(parts, dim=-1)
+
+    def _label_state(self, state: Tensor) -> Tensor:
+        """The global state with every agent's label features appended to its last dimension."""
+        values = self.rows.to(state.dtype).flatten()
+        return torch.cat([state, values.expand(*state.shape[:-1], values.numel())], dim=-1)
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        next_tensordict = super()._call(next_tensordict)
+        if self.state_key is not None:
+            state = next_tensordict.get(self.state_key, None)
+            if state is not None:
+                next_tensordict.set(self.state_key, self._label_state(state))
+        return next_tensordict
 
     def _reset(
         self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase
@@ -148,17 +184,31 @@ class CoalitionLabel(Transform):
         assert isinstance(observation_spec, Composite)
         key = self.in_keys[0]
         spec = observation_spec[key]
-        if spec.shape[-2] != self.n_agents:
+        observed = spec.shape[-1 - self.feature_dims]
+        if observed != self.n_agents:
             raise CollabError(
-                f"group '{self.group}' observes {spec.shape[-2]} agents but the coalition labels "
+                f"group '{self.group}' observes {observed} agents but the coalition labels "
                 f"cover {self.n_agents}."
             )
         shape = (*spec.shape[:-1], spec.shape[-1] + self.extra_width(spec.shape[-1]))
         observation_spec[key] = Unbounded(shape=shape, dtype=spec.dtype, device=spec.device)
+        if self.state_key is not None:
+            if self.state_key not in observation_spec.keys(True, True):
+                raise CollabError(
+                    f"the env has no global state {self.state_key!r} for the coalition labels "
+                    f"of group '{self.group}'; its observation keys are "
+                    f"{sorted(map(str, observation_spec.keys(True, True)))}."
+                )
+            state = observation_spec[self.state_key]
+            shape = (*state.shape[:-1], state.shape[-1] + self.n_agents * self.label_width)
+            observation_spec[self.state_key] = Unbounded(
+                shape=shape, dtype=state.dtype, device=state.device
+            )
         return observation_spec
 
     def __repr__(self) -> str:
+        state = "" if self.state_key is None else f", state_key={self.state_key!r}"
         return (
             f"{type(self).__name__}(group={self.group!r}, labels={self.labels.tolist()}, "
-            f"encoding={self.encoding!r}, label={self.label}, aggregate={self.aggregate})"
+            f"encoding={self.encoding!r}, label={self.label}, aggregate={self.aggregate}{state})"
         )

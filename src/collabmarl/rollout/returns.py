@@ -38,8 +38,8 @@ def env_returns(
     env: Any, policy: Policy | None, *, max_steps: int, seed: int
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor], torch.Tensor]:
     """:func:`rollout_returns` of one rollout of every vectorised copy of ``env`` (a TorchRL
-    VMAS env) for ``max_steps`` steps; ``policy`` acts deterministically, None: uniform random
-    actions seeded with ``seed``. The global torch generator is left as it was."""
+    multi-agent env) for ``max_steps`` steps; ``policy`` acts deterministically, None: uniform
+    random actions seeded with ``seed``. The global torch generator is left as it was."""
     with torch.random.fork_rng(), torch.no_grad():
         act = policy or random_policy(env, torch.Generator().manual_seed(seed))
         with set_exploration_type(ExplorationType.DETERMINISTIC):
@@ -49,4 +49,7 @@ def env_returns(
                 auto_cast_to_device=True,
                 break_when_any_done=False,
             )
-    return rollout_returns(td, list(env.group_map))
+    # each group's reward is (group, "reward"); a SerialEnv (PettingZoo, MAgent2) has no
+    # group_map of its own
+    groups = [key[0] for key in env.full_reward_spec.keys(True, True)]
+    return rollout_returns(td, groups)

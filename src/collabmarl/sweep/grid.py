@@ -28,7 +28,7 @@ from typing import Any
 
 import yaml
 
-from collabmarl.errors import CollabError
+from collabmarl.errors import CollabError, brief
 from collabmarl.labeling.config import CoalitionConfig, coalition_groups
 
 __all__ = ["GridSpec", "Variant", "RunSpec", "expand", "load_grid", "named_grids"]
@@ -68,7 +68,7 @@ class Variant:
             not isinstance(self.name, str) or "{algorithm}" not in self.name
         ):
             raise CollabError(
-                f"variant name={_brief(self.name)} must contain {{algorithm}}, e.g. "
+                f"variant name={brief(self.name)} must contain {{algorithm}}, e.g. "
                 f"{self.name}-{{algorithm}}, so that each algorithm's outputs get their own name."
             )
         if self.name is not None:
@@ -76,17 +76,17 @@ class Variant:
                 example = self.name.format(algorithm="mappo")
             except (IndexError, KeyError, ValueError) as err:
                 raise CollabError(
-                    f"variant name={_brief(self.name)} is not a template with only "
+                    f"variant name={brief(self.name)} is not a template with only "
                     f"{{algorithm}} in braces ({err!r}), e.g. c3-{{algorithm}}."
                 ) from None
             if not _NAME.fullmatch(example):
                 raise CollabError(
-                    f"variant name={_brief(self.name)} gives {_brief(example)} for mappo; names "
+                    f"variant name={brief(self.name)} gives {brief(example)} for mappo; names "
                     "use letters, digits and _ . + - only, e.g. c3-{algorithm}."
                 )
         if self.group not in coalition_groups():
             raise CollabError(
-                f"variant coalition={_brief(self.group)} is not a coalition group; "
+                f"variant coalition={brief(self.group)} is not a coalition group; "
                 f"use one of {', '.join(coalition_groups())}."
             )
         keys = [k for k, _ in self.settings]
@@ -225,60 +225,60 @@ class GridSpec:
             values = getattr(self, key)
             if not isinstance(values, list | tuple) or not values:
                 raise CollabError(
-                    f"grid {key}={_brief(values)} must be a non-empty list, e.g. {key}: [...]."
+                    f"grid {key}={brief(values)} must be a non-empty list, e.g. {key}: [...]."
                 )
         for task in self.tasks:
             if isinstance(task, str) and "/" not in task:
                 raise CollabError(f"grid task {task!r} needs its environment, e.g. vmas/{task}.")
             if not isinstance(task, str) or not _TASK.fullmatch(task):
                 raise CollabError(
-                    f"grid task {_brief(task)} must be a name such as vmas/balance (letters, "
+                    f"grid task {brief(task)} must be a name such as vmas/balance (letters, "
                     "digits and _ . + - around the /)."
                 )
         for algorithm in self.algorithms:
             if not isinstance(algorithm, str) or not _NAME.fullmatch(algorithm):
                 raise CollabError(
-                    f"grid algorithm {_brief(algorithm)} must be a name such as mappo (letters, "
+                    f"grid algorithm {brief(algorithm)} must be a name such as mappo (letters, "
                     "digits and _ . + -)."
                 )
         for seed in self.seeds:
             if isinstance(seed, bool) or not isinstance(seed, int):
-                raise CollabError(f"grid seed {_brief(seed)} must be an integer.")
+                raise CollabError(f"grid seed {brief(seed)} must be an integer.")
             if not 0 <= seed < 2**32:
-                raise CollabError(f"grid seed {_brief(seed)} must be between 0 and 2**32 - 1.")
+                raise CollabError(f"grid seed {brief(seed)} must be between 0 and 2**32 - 1.")
         for key in ("experiment", "name"):
             value = getattr(self, key)
             if not isinstance(value, str) or not _NAME.fullmatch(value):
                 raise CollabError(
-                    f"grid {key}={_brief(value)} must be a name such as cpu (letters, digits "
+                    f"grid {key}={brief(value)} must be a name such as cpu (letters, digits "
                     "and _ . + -)."
                 )
         if not isinstance(self.algorithm_experiments, Mapping):
             raise CollabError(
-                f"grid algorithm_experiments={_brief(self.algorithm_experiments)} must be a "
+                f"grid algorithm_experiments={brief(self.algorithm_experiments)} must be a "
                 "mapping from algorithm to preset, e.g. {maddpg: cpu-offpolicy}."
             )
         for algorithm, preset in self.algorithm_experiments.items():
             if algorithm not in self.algorithms:
                 raise CollabError(
-                    f"grid algorithm_experiments names {_brief(algorithm)}, which is not in "
+                    f"grid algorithm_experiments names {brief(algorithm)}, which is not in "
                     f"algorithms {self.algorithms}."
                 )
             if not isinstance(preset, str) or not _NAME.fullmatch(preset):
                 raise CollabError(
-                    f"grid algorithm_experiments[{algorithm!r}]={_brief(preset)} must be a "
+                    f"grid algorithm_experiments[{algorithm!r}]={brief(preset)} must be a "
                     "preset name such as cpu-offpolicy."
                 )
         _check_overrides(self.overrides, "overrides")
         if not isinstance(self.task_overrides, Mapping):
             raise CollabError(
-                f"grid task_overrides={_brief(self.task_overrides)} must be a mapping from task "
+                f"grid task_overrides={brief(self.task_overrides)} must be a mapping from task "
                 'to overrides, e.g. {"vmas/passage": ["task.max_steps=100"]}.'
             )
         unknown = [t for t in self.task_overrides if t not in self.tasks]
         if unknown:
             raise CollabError(
-                f"grid task_overrides names {_brief(unknown[0])}, which is not in tasks "
+                f"grid task_overrides names {brief(unknown[0])}, which is not in tasks "
                 f"{self.tasks}."
             )
         for task, overrides in self.task_overrides.items():
@@ -286,7 +286,7 @@ class GridSpec:
         interval = self.checkpoint_interval
         if interval is not None and (isinstance(interval, bool) or not isinstance(interval, int)):
             raise CollabError(
-                f"grid checkpoint_interval={_brief(interval)} must be a whole number of frames, "
+                f"grid checkpoint_interval={brief(interval)} must be a whole number of frames, "
                 "or null for the preset's."
             )
         if interval is not None and interval < 0:
@@ -294,7 +294,7 @@ class GridSpec:
         for key in ("num_cpus", "num_gpus"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int | float):
-                raise CollabError(f"grid {key}={_brief(value)} must be a number.")
+                raise CollabError(f"grid {key}={brief(value)} must be a number.")
             if not math.isfinite(value) or value > MAX_RESOURCES:
                 raise CollabError(
                     f"grid {key}={value} must be a finite number up to {MAX_RESOURCES}."
@@ -314,7 +314,7 @@ class GridSpec:
         if not isinstance(data, Mapping):
             raise CollabError(f"a grid must be a YAML mapping, got {type(data).__name__}.")
         known = set(cls.__dataclass_fields__) | {"resources"}
-        unknown = sorted(_brief(k) for k in data if k not in known)
+        unknown = sorted(brief(k) for k in data if k not in known)
         if unknown:
             raise CollabError(
                 f"grid key {unknown[0]} is unknown; valid keys: {', '.join(sorted(known))}."
@@ -327,7 +327,7 @@ class GridSpec:
         if resources_ is not None:
             if not isinstance(resources_, Mapping) or set(resources_) - {"num_cpus", "num_gpus"}:
                 raise CollabError(
-                    f"grid resources={_brief(resources_)} must be a mapping with num_cpus "
+                    f"grid resources={brief(resources_)} must be a mapping with num_cpus "
                     "and/or num_gpus, e.g. {num_cpus: 1, num_gpus: 0}."
                 )
             values.update(resources_)
@@ -462,24 +462,15 @@ def _check_overrides(overrides: Any, where: str) -> None:
     """Hydra overrides: a list of ``KEY=VALUE`` (or ``~KEY``) strings."""
     if not isinstance(overrides, list | tuple):
         raise CollabError(
-            f"grid {where}={_brief(overrides)} must be a list of KEY=VALUE strings, e.g. "
+            f"grid {where}={brief(overrides)} must be a list of KEY=VALUE strings, e.g. "
             "[experiment.max_n_frames=60000]."
         )
     for override in overrides:
         if not isinstance(override, str) or not ("=" in override or override.startswith("~")):
             raise CollabError(
-                f"grid {where} entry {_brief(override)} must be a KEY=VALUE string such as "
+                f"grid {where} entry {brief(override)} must be a KEY=VALUE string such as "
                 "experiment.max_n_frames=60000."
             )
-
-
-def _brief(value: Any) -> str:
-    """``repr(value)`` cut to 60 characters, for messages."""
-    try:
-        text = repr(value)
-    except ValueError:  # an integer too long for str()
-        text = f"<{type(value).__name__} too large to show>"
-    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def _flat(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

@@ -1,6 +1,7 @@
 # C-X: the coalition label appended to each observation (the paper's COLLAB, eq. 3.1).
 # layout: a list such as [0,0,1,1], contiguous:K, roundrobin:K, single, individual, none,
-#         or auto for the task's default (conf/task_coalitions.yaml).
+#         auto for the task's default (conf/task_coalitions.yaml), or one layout per agent
+#         group, e.g. '{agent: "contiguous:2", adversary: single}'.
 layout: auto
 # scalar: the raw integer label, as in the paper; onehot: one column per coalition.
 encoding: scalar
