@@ -48,7 +48,8 @@ return of the newest checkpoint, with that checkpoint's sha256."""
 COALITIONS_FILE = "coalitions.jsonl"
 """The label history of a run with a dynamic layout (``coalition.layout=se``, ``shuffle``): one
 JSON line per update, with its ``iteration``, ``frames`` and, per group, the labels and what
-changed (:mod:`collabmarl.experiment.relabel`). Read it with :func:`read_jsonl`."""
+changed (:mod:`collabmarl.experiment.relabel`). Read it with
+:func:`collabmarl.labeling.history.read_history`, which checks every value."""
 
 
 def checkpoint_fingerprint(path: str | Path) -> str:

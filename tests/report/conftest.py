@@ -29,7 +29,8 @@ FRAMES_PER_ITER = 600
 TASKS = ("balance", "discovery", "wheel")
 ALGORITHMS = ("mappo", "c-mappo", "a-mappo", "ca-mappo", "qmix")
 SEEDS = (0, 1, 2)
-SKILL = {"mappo": 0.3, "c-mappo": 0.6, "a-mappo": 0.4, "ca-mappo": 0.5, "qmix": 0.2, "c-qmix": 0.35}
+SKILL = {"mappo": 0.3, "c-mappo": 0.6, "a-mappo": 0.4, "ca-mappo": 0.5, "qmix": 0.2, "c-qmix": 0.35,
+         "se-mappo": 0.45, "shuffle-mappo": 0.4}  # fmt: skip
 
 
 def _configs(algorithm: str, task: str, n_iters: int):

@@ -129,6 +129,8 @@ def test_report_writes_every_table_figure_and_page(report):
         assert (out / "figures" / f"{name}.pdf").read_bytes()[:5] == b"%PDF-"
     page = (out / "index.html").read_text()
     assert page.count("data:image/png;base64,") == len(FIGURES)
+    assert "Label history" not in page and "label history" not in report.summary
+    assert not report.results.labels and not list((out / "figures").glob("label_history*"))
     assert "minmax" in page and "3 runs (seeds 0,1,2)" in page
     assert "<script" not in page and "src='http" not in page
     data = json.loads((out / "metrics.json").read_text())
@@ -138,6 +140,7 @@ def test_report_writes_every_table_figure_and_page(report):
         "c-mappo > mappo", "a-mappo > mappo", "ca-mappo > mappo"
     }  # fmt: skip
     assert len(data["sample_efficiency"]["COMBINED"]["mappo"]["frames"]) == 5
+    assert list(data)[-2:] == ["runs", "problems"]  # no label_history without a history
 
 
 def test_figures_drawn_twice_are_the_same_bytes(report, tmp_path):

@@ -893,8 +893,12 @@ def _good_timers() -> dict[str, bytes]:
 @st.composite
 def run_file_cases(draw: st.DrawFn) -> Case:
     """Hostile side files of a run with a good marl-eval json: ``collab_eval.json``, the csv
-    timers and ``collab_config.yaml``. The run must still be read, with a note."""
-    kind = draw(st.sampled_from(["collab_eval.json", "timers csv", "collab_config.yaml"]))
+    timers, ``collab_config.yaml`` and the label history ``coalitions.jsonl``. The run must
+    still be read, with a note."""
+    kind = draw(st.sampled_from(["collab_eval.json", "timers csv", "collab_config.yaml",
+                                 "coalitions.jsonl"]))  # fmt: skip
+    if kind == "coalitions.jsonl":
+        return draw(_coalition_cases())
     if kind == "collab_eval.json":
         data = draw(
             st.one_of(
@@ -945,6 +949,32 @@ def run_file_cases(draw: st.DrawFn) -> Case:
                                            b"!!python/object/apply:os.system ['true']\n",
                                            b"[" * 400])))  # fmt: skip
     return Case("run-files", kind, {"collab_config.yaml": data, **_good_timers()}, None)
+
+
+GOOD_COALITIONS = {"iteration": 0, "frames": 600, "layout": "se", "groups": {"agents": {
+    "labels": [0, 0, 1, 1], "communities": [0, 0, 1, 2], "h2": 1.5, "n_coalitions": 2,
+    "changed": 2, "nmi": 0.0}}}  # fmt: skip
+"""One good line of a run's ``coalitions.jsonl``."""
+
+
+@st.composite
+def _coalition_cases(draw: st.DrawFn) -> Case:
+    """``coalitions.jsonl``: one good line with one value replaced (named, line 1), or any
+    bytes (which may be a valid empty or torn file); a note, never another error."""
+    if draw(st.booleans()):
+        path = draw(st.sampled_from(_paths(GOOD_COALITIONS)))
+        new = draw(st.sampled_from([math.nan, math.inf, -1, True, "x", None, [], {}, 10**30,
+                                    [0.5], [-1], [10**5], "x" * 300, [[0]]]))  # fmt: skip
+        if path == ("groups", "agents", "h2") and new == 10**30:
+            new = -1  # a huge entropy would be valid
+        if path == ("layout",) and isinstance(new, str):
+            new = 5  # any name is a layout's
+        data = _dump(_replace(GOOD_COALITIONS, path, new)) + b"\n"
+        return Case("run-files", f"coalitions.jsonl ({'.'.join(map(str, path))})",
+                    {"coalitions.jsonl": data}, r"coalitions\.jsonl line 1")  # fmt: skip
+    data = draw(st.one_of(st.binary(max_size=100), _json.map(lambda v: _dump(v) + b"\n"),
+                          st.just(b"[" * 5000 + b"\n"), st.just(b"\xff\n")))  # fmt: skip
+    return Case("run-files", "coalitions.jsonl (bytes)", {"coalitions.jsonl": data}, None)
 
 
 STRATEGIES: dict[str, st.SearchStrategy[Case]] = {

@@ -22,13 +22,14 @@ from collabmarl.errors import CollabError
 from collabmarl.experiment.build import load_run
 from collabmarl.experiment.collab import CollabExperiment
 from collabmarl.experiment.task import (
-    CollabVmasTask,
+    CollabTask,
     default_layout,
     make_task,
     n_agents_per_group,
     task_env,
 )
 from collabmarl.labeling import CoalitionConfig, resolve_labels
+from collabmarl.labeling.history import LabelUpdate, labels_in_force, read_history
 from collabmarl.rollout import env_returns, record_rollout
 from collabmarl.runs import checkpoints, find_runs
 from collabmarl.scenarios.registry import task_configs
@@ -36,6 +37,7 @@ from collabmarl.scenarios.registry import task_configs
 __all__ = [
     "RUN_LABELS",
     "PolicySource",
+    "dynamic_labels_set",
     "episode_returns",
     "latest_checkpoint",
     "load_trained",
@@ -59,7 +61,7 @@ class PolicySource:
     task_name: str
     """BenchMARL task name, e.g. ``vmas/balance``."""
     task: Any
-    """The task (a :class:`~collabmarl.experiment.task.CollabVmasTask`)."""
+    """The task (a :class:`~collabmarl.experiment.task.CollabTask`)."""
     policy: Callable[[Any], Any] | None
     """A TensorDict policy; None: uniform random actions from a local generator."""
     continuous_actions: bool
@@ -72,6 +74,11 @@ class PolicySource:
     """The trained run, when the policy is one."""
     device: str = "cpu"
     """Where the env runs: the run's sampling device, where its policy lives."""
+    labels_set: str = ""
+    """For a dynamic layout, when the labels were set (:func:`dynamic_labels_set`); shown on
+    every frame after :attr:`label_origin`."""
+    label_update: LabelUpdate | None = None
+    """For a dynamic layout, the update of ``coalitions.jsonl`` that set the labels."""
 
     def env(self, n_envs: int, seed: int) -> Any:
         """``n_envs`` vectorised copies of the task's env, seeded, with the task's transforms
@@ -117,7 +124,7 @@ def random_source(
         lab = task.labels(group, n_agents)
         origin = "task default"
     return PolicySource("random", task_name, task, None, True, lab, origin,
-                        int(config["max_steps"]))  # fmt: skip
+                        task.episode_limit())  # fmt: skip
 
 
 def latest_checkpoint(source: str | Path) -> Path:
@@ -157,23 +164,40 @@ def load_trained(source: str | Path, *, trust_pickles: bool = False) -> CollabEx
 
 
 def run_source(
-    path: str | Path, *, title: str | None = None, trust_pickles: bool = False
+    path: str | Path,
+    *,
+    title: str | None = None,
+    trust_pickles: bool = False,
+    label_history: bool = False,
 ) -> PolicySource:
     """The trained policy of a run folder (or checkpoint), acting deterministically.
 
     Labels: the run's own when it trained with them (for a dynamic layout, those of its
     checkpoint); else the task's default layout, for colours only (``label_origin`` says
-    which).
+    which). ``label_history``: for a dynamic layout, also say when the labels were set
+    (``labels_set``, ``label_update``: :func:`dynamic_labels_set`, which reads the run's
+    ``coalitions.jsonl``; ``collab render`` does, evaluation needs no history).
     """
-    experiment = load_trained(path, trust_pickles=trust_pickles)
+    checkpoint = latest_checkpoint(path)
+    experiment = load_trained(checkpoint, trust_pickles=trust_pickles)
     task = experiment.task
     (group, agents), *_ = experiment.group_map.items()
     task_name = f"{experiment.environment_name}/{experiment.task_name}"
     labels, origin = None, "none: the run has no labels"
-    if isinstance(task, CollabVmasTask) and task.coalition.enabled:
+    labels_set, update = "", None
+    if isinstance(task, CollabTask) and task.coalition.enabled:
         labels = task.labels(group, len(agents))
         origin = RUN_LABELS
-    elif isinstance(task, CollabVmasTask):
+        if label_history and task.coalition.is_dynamic:
+            try:
+                labels_set, update = dynamic_labels_set(
+                    checkpoint.parent.parent, int(experiment.total_frames), group, labels,
+                    task.coalition.initial_labels(len(agents), group=group),
+                )  # fmt: skip
+            except CollabError:
+                experiment.close()
+                raise
+    elif isinstance(task, CollabTask):
         default = dataclasses.replace(task.coalition, layout=default_layout(task_name)[0])
         labels = resolve_labels(default.parsed_layout, len(agents), group=group)
         origin = "task default, unseen by the policy"
@@ -188,7 +212,31 @@ def run_source(
         int(experiment.max_steps),
         experiment,
         str(experiment.config.sampling_device),
+        labels_set,
+        update,
     )
+
+
+def dynamic_labels_set(
+    run: Path, frames: int, group: str, labels: Any, start: Any
+) -> tuple[str, LabelUpdate | None]:
+    """When a dynamic run's checkpoint labels ``labels`` of ``group`` (at ``frames`` frames)
+    were set, from the run's ``coalitions.jsonl`` (:func:`~collabmarl.labeling.history.
+    labels_in_force`): a description for the frames, and the update (None for the starting
+    labels ``start``, or when the history disagrees with the checkpoint, which the description
+    then says; the checkpoint's labels are what the policy saw, so they are kept).
+
+    Raises:
+        CollabError: if ``coalitions.jsonl`` is damaged (named with its line).
+    """
+    update = labels_in_force(read_history(run), frames)
+    entry = None if update is None else update.groups.get(group)
+    expected = start if update is None else None if entry is None else entry.labels
+    if expected is None or list(expected) != [int(v) for v in labels]:
+        return f"from the checkpoint; coalitions.jsonl has other labels at {frames} frames", None
+    if update is None:
+        return f"the starting labels: no update by {frames} frames", None
+    return f"set at iteration {update.iteration}, {update.frames} frames", update
 
 
 def policy_rollout(

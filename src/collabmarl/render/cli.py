@@ -90,7 +90,7 @@ def render(args: argparse.Namespace) -> dict[str, Path]:
         if len(titles) != len(args.compare):
             raise CollabError(f"--titles has {len(titles)} names for {len(args.compare)} sources")
         runs: dict[int, Any] = {
-            i: run_source(s, title=titles[i], trust_pickles=args.trust_pickles)
+            i: run_source(s, title=titles[i], trust_pickles=args.trust_pickles, label_history=True)
             for i, s in enumerate(args.compare)
             if s != "random"
         }
@@ -120,7 +120,7 @@ def render(args: argparse.Namespace) -> dict[str, Path]:
     else:
         if labels is not None:
             raise CollabError("--labels is for --random; a run is coloured by its own labels")
-        source = run_source(args.source, trust_pickles=args.trust_pickles)
+        source = run_source(args.source, trust_pickles=args.trust_pickles, label_history=True)
     (rendered,) = render_sources([source], config)
     return write_single(rendered, args.out, config)
 

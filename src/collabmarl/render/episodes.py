@@ -75,6 +75,9 @@ class Rendered:
     labels: list[int] | None
     colors: list[tuple[float, ...]] = field(default_factory=list)
     """RGB in [0, 1] of each agent of the first group, as drawn."""
+    label_update: dict[str, int] | None = None
+    """For a dynamic layout, the ``iteration`` and ``frames`` of the update that set the labels
+    (:attr:`~collabmarl.experiment.sources.PolicySource.label_update`)."""
 
     @property
     def lengths(self) -> list[int]:
@@ -219,14 +222,15 @@ class _Scene:
                 img = np.concatenate([img, side], 1)
             line1 = (f"{self.source.title}  ep {e}  step {t}/{self.steps}  "
                      f"return {self.returns[e]:+.2f}")  # fmt: skip
-            line2 = f"labels {self.label_text} ({self.source.label_origin})"
+            origin = ", ".join(t for t in (self.source.label_origin, self.source.labels_set) if t)
+            line2 = f"labels {self.label_text} ({origin})"
             if community is not None:
                 line2 += f"  communities {_groups(community)}"
             self.frames[e].append(draw.caption(img, [line1, line2]))
 
     def result(self) -> Rendered:
         pos, vel = np.stack(self.history), np.stack(self.vel_history)  # [T, n_env, n, d]
-        labels = self.source.labels
+        labels, update = self.source.labels, self.source.label_update
         trajectories = [
             Trajectory(pos[: len(f), e], vel[: len(f), e], None, self.dt, labels, episode=e)
             for e, f in enumerate(self.frames)
@@ -238,7 +242,9 @@ class _Scene:
             trajectories=trajectories,
             labels=None if labels is None else [int(v) for v in labels],
             colors=[tuple(float(c) for c in col) for col in self.colors],
-        )
+            label_update=None if update is None else
+            {"iteration": update.iteration, "frames": update.frames},
+        )  # fmt: skip
 
 
 def _communities(

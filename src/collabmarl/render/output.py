@@ -44,7 +44,8 @@ def render_sources(sources: Sequence[PolicySource], config: RenderConfig) -> lis
 
 def _meta(r: Rendered) -> dict[str, Any]:
     return {"source": r.source, "episode_lengths": r.lengths, "returns": r.returns,
-            "labels": r.labels, "colors": r.colors, "frames": int(sum(r.lengths))}  # fmt: skip
+            "labels": r.labels, "colors": r.colors, "label_update": r.label_update,
+            "frames": int(sum(r.lengths))}  # fmt: skip
 
 
 def write_single(rendered: Rendered, out: str | Path, config: RenderConfig) -> dict[str, Path]:

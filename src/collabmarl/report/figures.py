@@ -1,4 +1,5 @@
-"""Figures 4 and 6, performance profiles and probability of improvement (PNG and PDF).
+"""Figures 4 and 6, performance profiles, probability of improvement and, for runs with a
+dynamic layout, their label histories (PNG and PDF).
 
 Sized for a paper: single-panel figures are 3.4 in wide (one column), grids 7 in (two
 columns), with 8 pt text. Every number drawn comes from the ``metrics.json`` dictionary.
@@ -14,13 +15,16 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
 from collabmarl.report.loading import COMBINED, improvement_key, split_algorithm  # noqa: E402
 
 __all__ = [
     "COLUMN",
     "iteration_time",
+    "label_history",
     "performance_profile",
     "probability_of_improvement",
     "sample_efficiency",
@@ -62,17 +66,26 @@ def write_all(metrics: dict[str, Any], folder: Path) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     files: list[Path] = []
     with plt.rc_context(cast(Any, STYLE)):
-        for name, fig in (
-            ("fig4_sample_efficiency", sample_efficiency(metrics)),
-            ("fig6_iteration_time", iteration_time(metrics)),
-            ("performance_profile", performance_profile(metrics)),
-            ("probability_of_improvement", probability_of_improvement(metrics)),
+        for name, draw in (
+            ("fig4_sample_efficiency", sample_efficiency),
+            ("fig6_iteration_time", iteration_time),
+            ("performance_profile", performance_profile),
+            ("probability_of_improvement", probability_of_improvement),
         ):
-            for suffix, metadata in ((".png", {}), (".pdf", {"CreationDate": None})):
-                path = folder / f"{name}{suffix}"  # no date in the PDF: same runs, same bytes
-                fig.savefig(path, metadata=metadata)
-                files.append(path)
-            plt.close(fig)
+            files += _save(draw(metrics), folder, name)
+        for run in metrics.get("label_history", {}).get("runs", []):
+            files += _save(label_history(run), folder, run["figure"])
+    return files
+
+
+def _save(fig: Figure, folder: Path, name: str) -> list[Path]:
+    """``fig`` as ``name.png`` and ``name.pdf``, closed after."""
+    files = []
+    for suffix, metadata in ((".png", {}), (".pdf", {"CreationDate": None})):
+        path = folder / f"{name}{suffix}"  # no date in the PDF: same runs, same bytes
+        fig.savefig(path, metadata=metadata)
+        files.append(path)
+    plt.close(fig)
     return files
 
 
@@ -247,5 +260,81 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     ax.set_ylim(-0.7, len(rows) - 0.3)
     ax.set_xlabel("probability of improvement")
     ax.grid(axis="y", visible=False)
+    fig.tight_layout()
+    return fig
+
+
+LABELS_SHOWN = 10
+"""Distinct colours in a label history (tab10); label l takes colour l mod 10."""
+GROUPS_SHOWN = 6
+"""Agent groups drawn in one label history, the first in the file's order; the title says
+when there are more."""
+
+
+def label_history(run: dict[str, Any]) -> Figure:
+    """One run's labels over training: per group, a heatmap of each agent's label (colour)
+    against the frames of each update, each update's labels holding until the next; below, the
+    number of coalitions and the NMI with the labels before each update. A dashed line marks
+    the last update that changed a label."""
+    groups = dict(list(run["groups"].items())[:GROUPS_SHOWN])
+    sizes = [len(g["labels"][0]) for g in groups.values()]
+    heights = [min(2.4, 0.25 + 0.12 * n) for n in sizes] + [0.9]
+    fig, axes = plt.subplots(
+        len(heights), 1, sharex=True, figsize=(COLUMN, sum(heights) + 0.5),
+        gridspec_kw={"height_ratios": heights},
+    )  # fmt: skip
+    palette = [plt.get_cmap("tab10")(i) for i in range(LABELS_SHOWN)]
+    cmap = ListedColormap(palette)
+    norm = BoundaryNorm(np.arange(LABELS_SHOWN + 1) - 0.5, LABELS_SHOWN)
+    lines = axes[-1]
+    nmi = lines.twinx()
+    for (group, g), ax in zip(groups.items(), axes[:-1], strict=True):
+        frames = np.asarray(g["frames"], dtype=float)
+        labels = np.asarray(g["labels"]) % LABELS_SHOWN
+        step = frames[-1] - frames[-2] if len(frames) > 1 else frames[0]
+        edges = np.append(frames, frames[-1] + max(step, 1.0))
+        ax.pcolormesh(edges, np.arange(labels.shape[1] + 1) - 0.5, labels.T, cmap=cmap,
+                      norm=norm)  # fmt: skip
+        ax.set_ylim(labels.shape[1] - 0.5, -0.5)  # agent 0 on top
+        if labels.shape[1] <= 8:
+            ax.set_yticks(range(labels.shape[1]))
+        else:
+            ax.yaxis.get_major_locator().set_params(integer=True)
+        ax.set_ylabel("agent" if len(groups) == 1 else f"{_plain(group)}\nagent")
+        ax.grid(visible=False)
+        present = sorted(set(np.asarray(g["labels"]).ravel().tolist()))[:LABELS_SHOWN]
+        handles = [Patch(color=palette[v % LABELS_SHOWN]) for v in present]
+        ax.legend(handles, [str(v) for v in present], title="label", loc="upper left",
+                  bbox_to_anchor=(1.01, 1.0), frameon=False, fontsize=6, title_fontsize=6,
+                  handlelength=1.0)  # fmt: skip
+        style = "-" if ax is axes[0] else "--"
+        where = "" if len(groups) == 1 else f" ({_plain(group)})"
+        lines.plot(frames, g["n_coalitions"], color="black", lw=1, ls=style, marker="o", ms=2,
+                   drawstyle="steps-post", label=f"coalitions{where}")  # fmt: skip
+        nmi.plot(frames, g["nmi_previous"], color="#DD8452", lw=1, ls=style, marker="o", ms=2,
+                 label=f"NMI with previous{where}")  # fmt: skip
+        if g["last_change"] is not None:
+            for a in (ax, lines):
+                a.axvline(g["last_change"]["frames"], color="grey", ls=":", lw=0.8)
+    top = max(max(g["n_coalitions"]) for g in groups.values())
+    lines.set_ylim(0, top + 1)
+    lines.yaxis.get_major_locator().set_params(integer=True)
+    lines.set_ylabel("coalitions")
+    nmi.set_ylim(-0.05, 1.05)
+    nmi.tick_params(axis="y", colors="#DD8452")
+    nmi.grid(visible=False)
+    nmi.spines["right"].set_visible(True)
+    lines.set_xlabel("frames")
+    lines.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
+    handles = lines.get_legend_handles_labels()[0] + nmi.get_legend_handles_labels()[0]
+    lines.legend(handles, [str(h.get_label()) for h in handles], loc="lower left",
+                 bbox_to_anchor=(0.0, 1.0), frameon=False, fontsize=6, ncol=2,
+                 borderaxespad=0.2)  # fmt: skip
+    hidden = len(run["groups"]) - len(groups)
+    more = f"; first {len(groups)} of {len(run['groups'])} groups" if hidden else ""
+    axes[0].set_title(
+        f"{_plain(run['algorithm'])}, {_plain(run['task'])}, seed {run['seed']} "
+        f"({_plain(run['layout'])}{more})"
+    )
     fig.tight_layout()
     return fig

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import html
 from pathlib import Path
+from typing import Any
 
 from collabmarl.report import tables
 from collabmarl.report.loading import COMBINED
@@ -51,6 +52,7 @@ def render(report: Report) -> str:
         *(tables.to_html(t) for t in tables.report_tables(report).values()),
         "<h2>Figures</h2>",
         *(_figure(report.out, name, caption) for name, caption in FIGURES),
+        *_label_history(report),
         *_problems(report),
         "</body></html>",
     ]
@@ -113,6 +115,54 @@ def _figure(out: Path, name: str, caption: str) -> str:
         f"<figure><img alt='{_esc(caption)}' src='data:image/png;base64,{data}'>"
         f"<figcaption>{_esc(caption)} (<code>figures/{name}.pdf</code>)</figcaption></figure>"
     )
+
+
+def _label_history(report: Report) -> list[str]:
+    """The runs with a dynamic layout: per cell, when the labels last changed and their mean
+    NMI with the task's default layout; then each run's label-history figure. Nothing when no
+    run has a ``coalitions.jsonl``."""
+    found = report.metrics.get("label_history")
+    if not found:
+        return []
+    rows = [
+        "<table><caption>Each update of a dynamic layout (coalition=se, shuffle) is a line of "
+        "the run's <code>coalitions.jsonl</code>. <i>Last change</i>: the update after which "
+        "no label changed again (<i>still changing</i>: it was the run's last update). "
+        "<i>NMI with default</i>: the NMI between each update's labels and the task's "
+        "hand-set layout, averaged over the run's updates, then over its runs.</caption>",
+        "<thead><tr><th>Task</th><th>Algorithm</th><th>Group</th><th>Runs</th>"
+        "<th>Last change, per seed</th><th>NMI with default</th></tr></thead><tbody>",
+    ]
+    for cell in found["cells"]:
+        changes = "<br>".join(_last_change(r) for r in cell["runs"])
+        mean = cell["mean_nmi_default"]
+        nmi = "–" if mean is None else f"{mean:.3f}"
+        rows.append(
+            f"<tr><td>{_esc(cell['task'])}</td><td>{_esc(cell['algorithm'])}</td>"
+            f"<td>{_esc(cell['group'])}</td><td>{cell['n_runs']}</td><td>{changes}</td>"
+            f"<td>{nmi} (<code>{_esc(cell['default_layout'])}</code>)</td></tr>"
+        )
+    rows.append("</tbody></table>")
+    parts = ["<h2>Label history</h2>", "".join(rows)]
+    for run in found["runs"]:
+        caption = (
+            f"{run['algorithm']} on {run['task']}, seed {run['seed']} ({run['layout']}): the "
+            "label of each agent from each update on; below, the number of coalitions and the "
+            "NMI with the labels before each update"
+        )
+        parts.append(_figure(report.out, run["figure"], caption))
+    return parts
+
+
+def _last_change(run: dict[str, Any]) -> str:
+    """One seed's entry of the label-history table."""
+    where = f"seed {run['seed']}: "
+    last = run["last_change"]
+    if last is None:
+        return where + f"no change in {run['n_updates']} update(s)"
+    text = (f"update {last['update']} of {run['n_updates']}, iteration {last['iteration']}, "
+            f"{last['frames']} frames")  # fmt: skip
+    return where + text + ("" if run["settled"] else " (still changing)")
 
 
 def _problems(report: Report) -> list[str]:

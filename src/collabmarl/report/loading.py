@@ -1,9 +1,10 @@
 """Read many BenchMARL run folders into one tidy table, listing every run that could not be used.
 
 A run folder (BenchMARL's layout, also what ``collab train`` writes) holds ``config.pkl``, the
-marl-eval json ``RUN/RUN.json``, the csv scalars ``RUN/RUN/scalars/*.csv`` and, after
-``collab evaluate``, ``RUN/collab_eval.json``. Nothing here raises on a damaged run: each one is
-listed as a :class:`Problem` that names the folder and the reason.
+marl-eval json ``RUN/RUN.json``, the csv scalars ``RUN/RUN/scalars/*.csv``, after
+``collab evaluate`` ``RUN/collab_eval.json`` and, with a dynamic layout, the label history
+``RUN/coalitions.jsonl``. Nothing here raises on a damaged run: each one is listed as a
+:class:`Problem` that names the folder and the reason.
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ import yaml
 
 from collabmarl.errors import CollabError
 from collabmarl.labeling.config import CoalitionConfig, coalition_groups
+from collabmarl.labeling.history import LabelUpdate, read_history
 from collabmarl.runs import (
+    COALITIONS_FILE,
     EVAL_FILE,
     RUN_CONFIG,
     checkpoint_fingerprint,
@@ -38,6 +41,7 @@ __all__ = [
     "TIMERS",
     "Problem",
     "Results",
+    "RunLabels",
     "improvement_key",
     "load_results",
     "split_algorithm",
@@ -87,6 +91,17 @@ class Problem:
     """True: the run is left out of the report; False: kept, with the part named left out."""
 
 
+@dataclass(frozen=True)
+class RunLabels:
+    """The label history of one run (``coalitions.jsonl``, :func:`~collabmarl.labeling.history.
+    read_history`), with the task it ran on."""
+
+    task_name: str
+    """``environment/task`` as the marl-eval json names them, e.g. ``vmas/balance``: the name
+    of the task's default layout (``conf/task_coalitions.yaml``)."""
+    updates: list[LabelUpdate]
+
+
 @dataclass
 class Results:
     """Everything read from the run folders.
@@ -102,6 +117,8 @@ class Results:
     runs: pd.DataFrame
     curves: pd.DataFrame
     problems: list[Problem] = field(default_factory=list)
+    labels: dict[str, RunLabels] = field(default_factory=dict)
+    """The label history of each usable run that has one, by its ``run`` folder."""
 
     @property
     def tasks(self) -> list[str]:
@@ -177,10 +194,11 @@ def load_results(folders: Sequence[str | Path], *, fallback: str = "last") -> Re
     problems: list[Problem] = []
     rows: list[dict[str, Any]] = []
     curves: list[pd.DataFrame] = []
+    labels: dict[str, RunLabels] = {}
     seen: dict[tuple[str, str, int], str] = {}
     for run in sorted(set(runs)):
         try:
-            row, curve, notes = _read_run(run, fallback)
+            row, curve, notes, history = _read_run(run, fallback)
         except _RunError as err:
             problems.append(Problem(str(run), str(err), excluded=True))
             continue
@@ -194,6 +212,8 @@ def load_results(folders: Sequence[str | Path], *, fallback: str = "last") -> Re
         problems.extend(Problem(str(run), note, excluded=False) for note in notes)
         rows.append(row)
         curves.append(curve)
+        if history is not None:
+            labels[str(run)] = history
     if not rows:
         table = pd.DataFrame(columns=_RUN_COLUMNS)
         curve_table = pd.DataFrame(columns=_CURVE_COLUMNS)
@@ -201,7 +221,7 @@ def load_results(folders: Sequence[str | Path], *, fallback: str = "last") -> Re
         table = pd.DataFrame(rows, columns=_RUN_COLUMNS)
         curve_table = pd.concat(curves, ignore_index=True)
         problems.extend(_missing_seeds(table))
-    return Results(table, curve_table, problems)
+    return Results(table, curve_table, problems, labels)
 
 
 _RUN_COLUMNS = [
@@ -216,9 +236,12 @@ class _RunError(Exception):
     """A run that cannot be used; the message is the reason."""
 
 
-def _read_run(run: Path, fallback: str) -> tuple[dict[str, Any], pd.DataFrame, list[str]]:
-    """One row of :attr:`Results.runs`, the run's learning curve and its notes."""
-    task, algorithm, seed, steps, absolute, notes = _read_evaluations(run)
+def _read_run(
+    run: Path, fallback: str
+) -> tuple[dict[str, Any], pd.DataFrame, list[str], RunLabels | None]:
+    """One row of :attr:`Results.runs`, the run's learning curve, its notes and its label
+    history."""
+    environment, task, algorithm, seed, steps, absolute, notes = _read_evaluations(run)
     base, variant = split_algorithm(algorithm)
     config = _read_config(run)
     label, aggregate = _coalition_flags(config, variant)
@@ -237,7 +260,20 @@ def _read_run(run: Path, fallback: str) -> tuple[dict[str, Any], pd.DataFrame, l
     timers, timer_notes = _read_timers(run)
     notes.extend(timer_notes)
     row.update(timers)
-    return row, curve, notes
+    history, history_notes = _read_labels(run, f"{environment}/{task}")
+    notes.extend(history_notes)
+    return row, curve, notes, history
+
+
+def _read_labels(run: Path, task_name: str) -> tuple[RunLabels | None, list[str]]:
+    """The run's label history, if it has one with an update; a note if it is damaged."""
+    if not (run / COALITIONS_FILE).is_file():
+        return None, []
+    try:
+        updates = read_history(run)
+    except CollabError as err:
+        return None, [f"{err}: left out of the label history"]
+    return (RunLabels(task_name, updates) if updates else None), []
 
 
 def _curve(
@@ -295,9 +331,9 @@ def _final_score(
 
 def _read_evaluations(
     run: Path,
-) -> tuple[str, str, int, list[dict[str, Any]], float | None, list[str]]:
-    """``task, algorithm, seed, steps (by frames), best return, notes`` from the run's
-    marl-eval json. Every value is checked before use: a damaged file raises
+) -> tuple[str, str, str, int, list[dict[str, Any]], float | None, list[str]]:
+    """``environment, task, algorithm, seed, steps (by frames), best return, notes`` from the
+    run's marl-eval json. Every value is checked before use: a damaged file raises
     :class:`_RunError` naming it."""
     try:
         found = read_marl_eval(run)
@@ -319,7 +355,7 @@ def _read_evaluations(
             )
     steps = _steps(where, found.entry)
     best, notes = _best_return(where, found.entry)
-    return found.task, found.algorithm, int(match.group(1)), steps, best, notes
+    return found.environment, found.task, found.algorithm, int(match.group(1)), steps, best, notes
 
 
 def _steps(where: str, entry: dict[str, Any]) -> list[dict[str, Any]]:

@@ -20,12 +20,15 @@ import pandas as pd
 from tqdm import tqdm
 
 from collabmarl.errors import CollabError
+from collabmarl.labeling import group_history, parse_layout, resolve_labels
+from collabmarl.labeling.history import GroupHistory
 from collabmarl.report import figures, html_page, tables
 from collabmarl.report.loading import (
     COMBINED,
     TIMERS,
     Problem,
     Results,
+    algorithm_order,
     improvement_key,
     load_results,
     split_algorithm,
@@ -42,7 +45,7 @@ from collabmarl.stats.metrics import (
 )
 from collabmarl.stats.normalise import MODES, Normalisation, minmax_bounds, read_bounds
 
-__all__ = ["compute", "make_report", "summary"]
+__all__ = ["compute", "label_history", "make_report", "summary"]
 
 SUMMARY_PROBLEMS = 10
 """How many lines of problems :func:`summary` prints; ``index.html`` lists them all."""
@@ -140,7 +143,7 @@ def compute(
         _add_improvement(table, improvement, algorithms)
         curve = _curves(curves, runs, tasks, algorithms, notes, boot)
         profiles = _profiles(runs, combined, boot)
-    return {
+    computed = {
         "settings": _settings(settings, norm),
         "tasks": tasks,
         "algorithms": algorithms,
@@ -149,8 +152,121 @@ def compute(
         "performance_profiles": profiles,
         "sample_efficiency": curve,
         "runs": _jsonable(runs.to_dict(orient="records")),
-        "problems": [p.__dict__ for p in [*results.problems, *notes]],
     }
+    if results.labels:  # only runs with a dynamic layout have one; the others' report is as was
+        computed["label_history"] = label_history(results, notes)
+    computed["problems"] = [p.__dict__ for p in [*results.problems, *notes]]
+    return computed
+
+
+def label_history(results: Results, notes: list[Problem]) -> dict[str, Any]:
+    """The ``label_history`` section: each run's labels per update, per group, with the NMI
+    with the previous labels and with the task's default layout; and per (task, algorithm,
+    group) cell, when each run's labels last changed and the mean NMI with the default layout
+    (the mean over each run's updates, then over its runs).
+
+    Runs come in the report's order (task, algorithm, seed); run i's figure is
+    ``figures/label_history_<i>``. A default layout that does not fit the group is a note, and
+    its NMI is null.
+    """
+    runs = results.runs.set_index("run")
+    order = {a: i for i, a in enumerate(algorithm_order(results.runs["algorithm"]))}
+    keyed = sorted(
+        results.labels.items(),
+        key=lambda item: (runs.at[item[0], "task"], order[runs.at[item[0], "algorithm"]],
+                          int(runs.at[item[0], "seed"]), item[0]),
+    )  # fmt: skip
+    entries = []
+    for i, (run, found) in enumerate(keyed):
+        row = runs.loc[run]
+        default = _default_layout(found.task_name)
+        groups = {}
+        for group in found.updates[0].groups:
+            n_agents = len(found.updates[0].groups[group].labels)
+            labels = _default_labels(default, n_agents, group, run, notes)
+            groups[group] = _group_dict(group_history(found.updates, group, labels))
+        entries.append({
+            "run": run, "task": str(row["task"]), "algorithm": str(row["algorithm"]),
+            "seed": int(row["seed"]), "figure": f"label_history_{i}",
+            "layout": found.updates[-1].layout, "default_layout": _layout_text(default),
+            "groups": groups,
+        })  # fmt: skip
+    return {"runs": entries, "cells": _label_cells(entries)}
+
+
+def _default_layout(task_name: str) -> Any:
+    """The task's hand-set layout (``conf/task_coalitions.yaml``): a layout, or a mapping of
+    agent group to layout."""
+    from collabmarl.experiment.task import default_layout
+
+    return default_layout(task_name)[0]
+
+
+def _layout_text(layout: Any) -> str:
+    """A default layout as the report shows it.
+
+    >>> _layout_text("contiguous:2"), _layout_text({"agent": "single", "adversary": "single"})
+    ('contiguous:2', 'adversary: single, agent: single')
+    """
+    if isinstance(layout, dict):
+        return ", ".join(f"{g}: {layout[g]}" for g in sorted(layout, key=str))
+    return str(layout)
+
+
+def _default_labels(
+    layout: Any, n_agents: int, group: str, run: str, notes: list[Problem]
+) -> np.ndarray | None:
+    """The labels of ``layout`` for a group of ``n_agents``; None, with a note, if it does
+    not fit."""
+    try:
+        return resolve_labels(parse_layout(layout), n_agents, group=group)
+    except CollabError as err:
+        notes.append(Problem(run, f"no NMI with the default layout in the label history: {err}",
+                             excluded=False))  # fmt: skip
+        return None
+
+
+def _group_dict(history: GroupHistory) -> dict[str, Any]:
+    """One group's :class:`~collabmarl.labeling.history.GroupHistory` as plain data."""
+    last = history.last_change
+    return {
+        "iterations": history.iterations.tolist(),
+        "frames": history.frames.tolist(),
+        "labels": history.labels.tolist(),
+        "n_coalitions": history.n_coalitions.tolist(),
+        "changed": history.changed.tolist(),
+        "nmi_previous": history.nmi_previous.tolist(),
+        "nmi_default": None if history.nmi_default is None else history.nmi_default.tolist(),
+        "last_change": None if last is None else {
+            "update": last + 1, "iteration": int(history.iterations[last]),
+            "frames": int(history.frames[last]),
+        },
+        "settled": history.settled,
+    }  # fmt: skip
+
+
+def _label_cells(entries: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (task, algorithm, group), in run order: each seed's last change and the mean NMI
+    with the default layout."""
+    cells: dict[tuple[str, str, str], dict[str, Any]] = {}
+    for entry in entries:
+        for group, g in entry["groups"].items():
+            cell = cells.setdefault((entry["task"], entry["algorithm"], group), {
+                "task": entry["task"], "algorithm": entry["algorithm"], "group": group,
+                "default_layout": entry["default_layout"], "runs": [], "nmi_default": [],
+            })  # fmt: skip
+            cell["runs"].append({"seed": entry["seed"], "figure": entry["figure"],
+                                 "n_updates": len(g["frames"]), "last_change": g["last_change"],
+                                 "settled": g["settled"]})  # fmt: skip
+            if g["nmi_default"] is not None:
+                cell["nmi_default"].append(float(np.mean(g["nmi_default"])))
+    out = []
+    for cell in cells.values():
+        means = cell.pop("nmi_default")
+        cell["mean_nmi_default"] = float(np.mean(means)) if means else None
+        cell["n_runs"] = len(cell["runs"])
+        out.append(cell)
+    return out
 
 
 def _scored(table: pd.DataFrame, norm: Normalisation) -> pd.DataFrame:
@@ -470,6 +586,10 @@ def summary(report: Report) -> str:
             )
     for key, est in m["probability_of_improvement"].get(COMBINED, {}).items():
         lines.append(f"  P({key}) = {est['point']:.3f} [{est['ci_low']:.3f}, {est['ci_high']:.3f}]")
+    if "label_history" in m:
+        n = len(m["label_history"]["runs"])
+        lines.append(f"label history: {n} run(s) with a dynamic layout, "
+                     "figures/label_history_*.png, in index.html")  # fmt: skip
     lines += _summary_problems(report)
     lines.append(f"wrote {report.out / 'index.html'}, {report.out / 'metrics.json'}, "
                  f"{len(report.files)} files in all")  # fmt: skip
