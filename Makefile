@@ -4,16 +4,17 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install browser test lint demo clean
+.PHONY: install browser test test-heavy lint demo clean
 
 install: $(STAMP)
 
 # The CPU torch is installed first and pinned by constraints.txt, so that no dependency can
-# replace it with a multi-GB CUDA build.
+# replace it with a multi-GB CUDA build. EXTRAS are the environment families the tests train on.
+EXTRAS := dev,pettingzoo,magent2
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -c constraints.txt -e ".[dev]"
+	$(BIN)/pip install --quiet -c constraints.txt -e ".[$(EXTRAS)]"
 	touch $(STAMP)
 
 # The report tests render the HTML page in Debian's headless Chromium.
@@ -25,8 +26,14 @@ lint: install
 	$(BIN)/ruff format --check src tests benchmarks
 	$(BIN)/mypy
 
+# `make test` is the suite without the tests marked heavy (other environment families'
+# training loops, multi-node clusters, preemption of real runs), in under 10 minutes;
+# `make test-heavy` runs those, and CI (.ci/run) runs both.
 test: lint browser
-	$(BIN)/pytest
+	$(BIN)/pytest -m "not heavy"
+
+test-heavy: install browser
+	$(BIN)/pytest -m heavy
 
 demo: install
 	$(BIN)/collab demo

@@ -22,7 +22,7 @@ from collabmarl.sweep.grid import GridSpec, expand
 from collabmarl.sweep.local_cluster import wait_for
 from collabmarl.sweep.status import RunFiles, read_json
 
-pytestmark = pytest.mark.timeout(420)
+pytestmark = [pytest.mark.timeout(420), pytest.mark.heavy]
 
 # Smoke runs of many iterations, evaluated only at the start and the end, so that a SIGTERM
 # lands part way through.

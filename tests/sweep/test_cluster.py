@@ -14,7 +14,7 @@ import pytest
 from collabmarl.runs import find_runs, read_scalar
 from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
 
-pytestmark = pytest.mark.timeout(300)
+pytestmark = [pytest.mark.timeout(300), pytest.mark.heavy]
 
 SCENARIO = Path(__file__).parents[2] / "benchmarks" / "cluster_node_loss.py"
 

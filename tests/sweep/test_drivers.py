@@ -134,6 +134,7 @@ def run_driver(command: list[str], timeout: float) -> tuple[int, int, str]:
     return proc.pid, proc.returncode, err
 
 
+@pytest.mark.heavy
 @pytest.mark.timeout(300)
 def test_two_real_drivers_the_second_is_refused_and_a_killed_ones_lock_is_taken_over(
     tmp_path, capsys

@@ -79,6 +79,7 @@ def test_run_that_raises_is_failed_with_traceback_and_others_finish(ray_session,
     assert saved["counts"]["failed"] == 1
 
 
+@pytest.mark.heavy
 def test_sigkilled_worker_is_retried_and_resumes_from_its_checkpoint(ray_session, tmp_path):
     grid = GridSpec(
         tasks=["vmas/balance"],
@@ -121,6 +122,7 @@ def test_sigkilled_worker_is_retried_and_resumes_from_its_checkpoint(ray_session
     assert steps.tolist() == list(range(8))  # each iteration logged once, none lost
 
 
+@pytest.mark.heavy
 def test_killed_driver_restarted_skips_finished_runs(ray_session, tmp_path):
     import ray
 
