@@ -1,0 +1,23 @@
+tasks:
+- vmas/balance
+- vmas/discovery
+- vmas/wheel
+algorithms:
+- mappo
+variants:
+- coalition: none
+- coalition: c
+- coalition: se
+- coalition: shuffle
+seeds:
+- 0
+- 1
+- 2
+experiment: cpu
+algorithm_experiments: {}
+overrides: []
+task_overrides: {}
+checkpoint_interval: 30000
+num_cpus: 1
+num_gpus: 0
+name: dynamic-labels
