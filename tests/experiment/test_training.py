@@ -14,6 +14,13 @@ from collabmarl.runs import find_runs, read_scalar
 
 ALGORITHMS = ["ippo", "mappo", "maddpg", "iddpg", "vdn", "qmix", "masac"]
 TASKS = ["balance", "discovery", "passage", "wheel"]
+# A passage iteration costs ~20 s even shortened: make test trains it with MAPPO only, and
+# make test-heavy with the other six algorithms.
+CELLS = [
+    pytest.param(a, t, marks=pytest.mark.heavy) if t == "passage" and a != "mappo" else (a, t)
+    for a in ALGORITHMS
+    for t in TASKS
+]
 
 
 def linear_inputs(experiment) -> set[int]:
@@ -26,8 +33,7 @@ def linear_inputs(experiment) -> set[int]:
     }
 
 
-@pytest.mark.parametrize("task", TASKS)
-@pytest.mark.parametrize("algorithm", ALGORITHMS)
+@pytest.mark.parametrize(("algorithm", "task"), CELLS)
 def test_c_variant_trains_one_iteration(tmp_path, algorithm, task):
     # Passage steps cost ~40 ms even with 2 envs and its episodes last 500 steps: shorten them.
     short = ["task.max_steps=25"] if task == "passage" else []
@@ -74,6 +80,7 @@ def test_labels_reach_actor_critics_and_mixers(tmp_path):
         assert not (unlabeled & widths), (algorithm, widths)
 
 
+@pytest.mark.heavy  # 45 s; tests/scenarios/test_football.py trains football in make test
 def test_football_trains_the_blue_team(tmp_path):
     experiment = train(
         [
@@ -151,6 +158,7 @@ def test_restore_resumes_from_checkpoint(tmp_path):
     assert iterations.tolist() == [0, 1]
 
 
+@pytest.mark.heavy  # 45 s; test_restore_resumes_from_checkpoint restores in make test
 def test_restore_from_an_earlier_checkpoint_logs_each_iteration_once(tmp_path):
     # 3 iterations with checkpoints at 200 and 400 frames, then a restart from 400 frames:
     # iteration 2 was logged, is trained again, and must appear once in csv and json.
