@@ -67,6 +67,26 @@ def test_commands_never_unpickle_config_pkl(planted, tmp_path):
     assert not marker.exists(), "a payload in config.pkl ran"
 
 
+def _snapshot(folder: Path) -> dict[str, tuple[bytes, int]]:
+    return {
+        str(f.relative_to(folder)): (f.read_bytes(), f.stat().st_mtime_ns)
+        for f in sorted(folder.rglob("*"))
+        if f.is_file()
+    }
+
+
+def test_running_a_policy_writes_nothing_into_the_run_folder(trained, tmp_path):
+    # BenchMARL rewrites config.pkl whenever it builds an experiment; a run handed to us for
+    # a rollout or a video must come back as it was, byte for byte and untouched.
+    run = tmp_path / "theirs" / trained.name
+    shutil.copytree(trained, run)
+    before = _snapshot(run)
+    (trajectory,) = policy_rollout(run, n_steps=2)
+    run_source(run).close()
+    assert trajectory.positions.shape[0] == 3  # the reset frame and 2 steps
+    assert _snapshot(run) == before
+
+
 def test_report_reads_no_pickle(planted, monkeypatch):
     run, _ = planted
     calls = []

@@ -208,6 +208,7 @@ def load_run(
     patch: dict[str, Any] | None = None,
     *,
     trust_pickles: bool = False,
+    read_only: bool = False,
 ) -> CollabExperiment:
     """Rebuild a run from a checkpoint of it, to go on training it or to run its policy.
 
@@ -221,6 +222,8 @@ def load_run(
         patch: experiment config fields to change, e.g. ``{"max_n_frames": 120_000}``.
         trust_pickles: for runs made by plain BenchMARL, which have only ``config.pkl``: load
             that pickle, and the checkpoint with ``weights_only=False``, as BenchMARL would.
+        read_only: to run the policy only: nothing is written into the run folder (see
+            :class:`~collabmarl.experiment.collab.CollabExperiment`).
 
     Raises:
         CollabError: if the checkpoint or the run's config is missing or unreadable, the run
@@ -257,7 +260,7 @@ def load_run(
         if not hasattr(experiment_config, key):
             raise CollabError(f"experiment.{key} is not a BenchMARL experiment setting.")
         setattr(experiment_config, key, value)
-    return CollabExperiment(**parts, trust_pickles=trusted)
+    return CollabExperiment(**parts, trust_pickles=trusted, read_only=read_only)
 
 
 def _unpickle_components(config_file: Path) -> dict[str, Any]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +37,10 @@ class CollabExperiment(Experiment):
       :func:`~collabmarl.scenarios.registry.extras_for`) are added;
     - a dynamic coalition layout (``se``, ``shuffle``) adds the
       :class:`~collabmarl.experiment.relabel.Relabel` callback, which relabels during training
-      and saves the current labels with each checkpoint.
+      and saves the current labels with each checkpoint;
+    - ``read_only`` (a run restored to run its policy, not to train it): BenchMARL rewrites the
+      run's ``config.pkl`` each time it builds an experiment; a read-only one writes nothing
+      into the run folder.
     """
 
     def __init__(
@@ -44,9 +48,11 @@ class CollabExperiment(Experiment):
         *args: Any,
         callbacks: list[Callback] | None = None,
         trust_pickles: bool = False,
+        read_only: bool = False,
         **kwargs: Any,
     ):
         self._trust_pickles = trust_pickles  # read by _load_experiment, inside BenchMARL's init
+        self._read_only = read_only  # read by _setup_name, inside BenchMARL's init
         self._stop_requested = False
         callbacks = list(callbacks or [])
         task = kwargs["task"] if "task" in kwargs else args[0]
@@ -58,6 +64,23 @@ class CollabExperiment(Experiment):
             if not any(isinstance(c, extra) for c in callbacks):
                 callbacks.append(extra())
         super().__init__(*args, callbacks=callbacks, **kwargs)
+
+    def _setup_name(self) -> None:
+        """BenchMARL's names and run folder; read-only, those of the restored run, without
+        BenchMARL's rewrite of its ``config.pkl``."""
+        if not self._read_only:
+            super()._setup_name()
+            return
+        if self.config.restore_file is None:
+            raise CollabError("a read-only experiment restores a run: set its restore_file")
+        self.algorithm_name = self.algorithm_config.associated_class().__name__.lower()
+        self.model_name = self.model_config.associated_class().__name__.lower()
+        self.critic_model_name = self.critic_model_config.associated_class().__name__.lower()
+        self.environment_name = self.task.env_name().lower()
+        self.task_name = self.task.name.lower()
+        self._checkpointed_files: deque[Path] = deque()
+        self.folder_name = Path(self.config.restore_file).parent.parent.resolve()
+        self.name = self.folder_name.name
 
     def _setup_logger(self) -> None:
         """BenchMARL's loggers, with videos written as mp4 through PyAV.

@@ -153,13 +153,14 @@ def latest_checkpoint(source: str | Path) -> Path:
 
 
 def load_trained(source: str | Path, *, trust_pickles: bool = False) -> CollabExperiment:
-    """Rebuild a trained run for inference: its checkpoint loaded, its loggers off, so that
-    nothing in the run folder's scalars or json changes. ``trust_pickles``: see
+    """Rebuild a trained run for inference: its checkpoint loaded, its loggers off and the
+    experiment read-only, so that nothing in the run folder changes. ``trust_pickles``: see
     :func:`~collabmarl.experiment.build.load_run`."""
     return load_run(
         latest_checkpoint(source),
         patch={"loggers": [], "create_json": False},
         trust_pickles=trust_pickles,
+        read_only=True,
     )
 
 
