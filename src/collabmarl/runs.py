@@ -29,6 +29,7 @@ __all__ = [
     "checkpoints",
     "describe_json_error",
     "find_runs",
+    "marl_eval_entries",
     "read_jsonl",
     "read_marl_eval",
     "read_scalar",
@@ -187,7 +188,8 @@ class MarlEval:
     task: str
     algorithm: str
     seed_key: str
-    """``seed_N`` as written; not checked here."""
+    """The run's key as written (``seed_N``; marl-eval's own examples write ``run_N``); not
+    checked here."""
     entry: dict[str, Any]
     """The seed's ``step_K`` evaluations and ``absolute_metrics``, as written."""
 
@@ -208,25 +210,72 @@ def read_marl_eval(run: str | Path) -> MarlEval | None:
             return None
         path = others[0]
     try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
+        entries = _runs_of(_json_file(path))
+        if len(entries) != 1:
+            raise ValueError(f"it holds {len(entries)} runs")
+    except ValueError as err:
+        raise CollabError(
+            f"marl-eval json {path.name} is not one env/task/algorithm/seed_N run ({err})"
+        ) from None
+    return MarlEval(path, *entries[0])
+
+
+def marl_eval_entries(path: str | Path) -> list[MarlEval]:
+    """Every run of a marl-eval json file, in file order: the format that BenchMARL, Mava and
+    marl-eval itself write, ``{environment: {task: {algorithm: {run: {step_K: {...},
+    absolute_metrics: {...}}}}}}``. The run keys and the entries are not checked here.
+
+    >>> import tempfile
+    >>> f = Path(tempfile.mkdtemp()) / "mava.json"
+    >>> _ = f.write_text('{"lbf": {"tiny": {"ippo": {"seed_0": {}, "seed_1": {}}}}}')
+    >>> [(e.task, e.algorithm, e.seed_key) for e in marl_eval_entries(f)]
+    [('tiny', 'ippo', 'seed_0'), ('tiny', 'ippo', 'seed_1')]
+
+    Raises:
+        CollabError: if the file does not read as UTF-8 JSON (truncated, not text, nested too
+            deeply, a number too long), a level is not a mapping, or it holds no run.
+    """
+    path = Path(path)
+    try:
+        entries = _runs_of(_json_file(path))
+        if not entries:
+            raise ValueError("it holds no run")
+    except ValueError as err:
+        raise CollabError(
+            f"marl-eval json {path.name} is not env/task/algorithm/run mappings ({err})"
+        ) from None
+    return [MarlEval(path, *entry) for entry in entries]
+
+
+def _json_file(path: Path) -> Any:
+    try:
+        return json.loads(path.read_bytes().decode("utf-8"))
     except UnicodeDecodeError as err:
         raise CollabError(f"corrupt marl-eval json {path.name}: not UTF-8 text ({err})") from None
     except (OSError, ValueError, RecursionError) as err:  # ValueError: JSONDecodeError, digits
         raise CollabError(
             f"corrupt marl-eval json {path.name} (truncated?): {describe_json_error(err)}"
         ) from None
-    try:
-        ((environment, tasks),) = data.items()
-        ((task, algorithms),) = tasks.items()
-        ((algorithm, seeds),) = algorithms.items()
-        ((seed_key, entry),) = seeds.items()
-        if not isinstance(entry, dict):
-            raise TypeError(f"its seed entry is a {type(entry).__name__}, not a mapping")
-    except (AttributeError, TypeError, ValueError) as err:
-        raise CollabError(
-            f"marl-eval json {path.name} is not one env/task/algorithm/seed_N run ({err})"
-        ) from None
-    return MarlEval(path, environment, task, algorithm, seed_key, entry)
+
+
+def _runs_of(data: Any) -> list[tuple[str, str, str, str, dict[str, Any]]]:
+    """``(environment, task, algorithm, run key, entry)`` of each run in marl-eval data; a
+    ValueError names the first level that is not a mapping."""
+    levels = ("the top level", "an environment", "a task", "an algorithm", "a run")
+    found: list[tuple[str, str, str, str, dict[str, Any]]] = []
+
+    def walk(node: Any, names: tuple[str, ...]) -> None:
+        if not isinstance(node, dict):
+            where = levels[len(names)] + (f" ({'/'.join(names)})" if names else "")
+            raise ValueError(f"{where} is a {type(node).__name__}, not a mapping")
+        if len(names) == 4:
+            found.append((*names, node))  # type: ignore[arg-type]
+            return
+        for key, value in node.items():
+            walk(value, (*names, key))
+
+    walk(data, ())
+    return found
 
 
 def append_jsonl(path: str | Path, record: dict[str, Any]) -> None:

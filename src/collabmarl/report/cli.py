@@ -9,7 +9,7 @@ from pathlib import Path
 from collabmarl.errors import CollabError
 from collabmarl.runs import add_trust_pickles
 
-__all__ = ["evaluate_main", "report_main"]
+__all__ = ["evaluate_main", "parse_pairs", "report_main"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,7 +41,9 @@ def report_parser() -> argparse.ArgumentParser:
         description="Tables 1-2, Figures 4 and 6, performance profiles, probability of "
         "improvement, index.html and metrics.json from many runs (rliable statistics).",
     )
-    p.add_argument("folders", nargs="+", type=Path, help="run folders or sweep folders")
+    p.add_argument("folders", nargs="+", type=Path,
+                   help="run folders, sweep folders, or marl-eval json files (Mava, BenchMARL, "
+                   "marl-eval) or folders of them")  # fmt: skip
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--normalise", choices=["minmax", "fixed"], default="minmax",
                    help="minmax: per task over every run in the report (marl-eval); fixed: "
@@ -54,8 +56,28 @@ def report_parser() -> argparse.ArgumentParser:
     p.add_argument("--fallback", choices=["last", "absolute"], default="last",
                    help="score of runs without collab_eval.json: last evaluation step (default) "
                    "or BenchMARL's absolute_metrics")  # fmt: skip
+    p.add_argument("--pair", action="append", default=[], metavar="C=BASE",
+                   help="compare algorithm C with BASE as a labeled variant of it, for names "
+                   "without the c-/a-/ca-/id- prefixes (repeatable)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
+
+
+def parse_pairs(values: list[str]) -> dict[str, str]:
+    """``--pair C=BASE`` options as ``{C: BASE}``.
+
+    >>> parse_pairs(["ours=mappo", "theirs=qmix"])
+    {'ours': 'mappo', 'theirs': 'qmix'}
+    """
+    pairs: dict[str, str] = {}
+    for value in values:
+        variant, sep, base = value.partition("=")
+        if not sep or not variant or not base:
+            raise CollabError(f"--pair {value!r} must be C=BASE, e.g. --pair ours=mappo")
+        if variant in pairs:
+            raise CollabError(f"--pair {value!r}: {variant} is paired twice")
+        pairs[variant] = base
+    return pairs
 
 
 def evaluate_main(argv: list[str]) -> int:
@@ -112,6 +134,7 @@ def report_main(argv: list[str]) -> int:
             seed=args.seed,
             confidence=args.confidence,
             fallback=args.fallback,
+            pairs=parse_pairs(args.pair),
             progress=not args.no_progress,
         )
     except CollabError as err:

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,10 +27,12 @@ from collabmarl.runs import (
     COALITIONS_FILE,
     EVAL_FILE,
     RUN_CONFIG,
+    MarlEval,
     checkpoint_fingerprint,
     checkpoints,
     describe_json_error,
     find_runs,
+    marl_eval_entries,
     read_marl_eval,
     read_scalar,
 )
@@ -166,54 +168,95 @@ def algorithm_order(names: Iterable[str]) -> list[str]:
     return sorted(set(names), key=key)
 
 
-def load_results(folders: Sequence[str | Path], *, fallback: str = "last") -> Results:
-    """Read every run folder under ``folders`` (searched recursively) into :class:`Results`.
+def load_results(
+    folders: Sequence[str | Path],
+    *,
+    fallback: str = "last",
+    pairs: Mapping[str, str] | None = None,
+) -> Results:
+    """Read every run under ``folders`` into :class:`Results`.
+
+    Each item of ``folders`` is a run folder, a folder of run folders (a sweep's output,
+    searched recursively), a marl-eval json file, or a folder of such files (searched
+    recursively for ``*.json`` when it holds no run folder): the format that BenchMARL, Mava and
+    marl-eval write, with run keys ``seed_N`` or ``run_N``. A marl-eval json alone has no config,
+    timers or ``collab_eval.json``: its runs are scored by ``fallback`` and whether they are
+    complete is not checked (one note per file says so).
 
     Args:
-        folders: run folders, or folders holding many runs (a sweep's output).
+        folders: run folders, sweep folders, marl-eval json files or folders of them.
         fallback: final score of a run that has no valid ``collab_eval.json``; one of
             :data:`FALLBACKS`.
+        pairs: ``{C: BASE}``: algorithm ``C`` is a labeled variant of ``BASE`` whatever its
+            name, shown as ``C-BASE`` (variant ``C``) and compared with ``BASE``; for names
+            that do not follow the ``c-``, ``a-``, ``ca-``, ``id-`` prefixes.
 
     Raises:
-        CollabError: if a folder does not exist, ``fallback`` is unknown, or no run is found.
+        CollabError: if a folder does not exist, ``fallback`` is unknown, a pair is malformed
+            or names an algorithm that no run has, or no run is found.
     """
     if fallback not in FALLBACKS:
         raise CollabError(f"fallback={fallback!r} is unknown; use one of {list(FALLBACKS)}.")
+    names = _check_pairs(pairs or {})
     runs: list[Path] = []
+    files: list[Path] = []
     for folder in folders:
         path = Path(folder)
+        if path.is_file() and path.suffix == ".json":
+            files.append(path)
+            continue
         if not path.is_dir():
-            raise CollabError(f"run folder {str(folder)!r} does not exist or is not a folder.")
-        runs.extend(find_runs(path))
-    if not runs:
-        names = ", ".join(str(f) for f in folders)
+            raise CollabError(
+                f"{str(folder)!r} does not exist or is neither a folder nor a marl-eval .json file."
+            )
+        found = find_runs(path)
+        runs.extend(found)
+        files.extend([] if found else sorted(path.rglob("*.json")))
+    if not runs and not files:
+        listed = ", ".join(str(f) for f in folders)
         raise CollabError(
-            f"no run folder (a folder holding config.pkl) under {names}; pass folders made by "
-            "collab train, collab benchmark or BenchMARL."
+            f"no run folder (a folder holding config.pkl) and no marl-eval json under {listed}; "
+            "pass folders made by collab train, collab benchmark or BenchMARL, or marl-eval json "
+            "files."
         )
     problems: list[Problem] = []
+    read: list[tuple[str, tuple[dict[str, Any], pd.DataFrame, list[str], RunLabels | None]]] = []
+    for run in sorted(set(runs)):
+        try:
+            read.append((str(run), _read_run(run, fallback, names)))
+        except _RunError as err:
+            problems.append(Problem(str(run), str(err), excluded=True))
+    for file in sorted(set(files)):
+        try:
+            entries = marl_eval_entries(file)
+        except CollabError as err:
+            problems.append(Problem(str(file), str(err), excluded=True))
+            continue
+        problems.append(Problem(str(file), _PLAIN_NOTE, excluded=False))
+        for entry in entries:
+            where = f"{file}:{entry.environment}/{entry.task}/{entry.algorithm}/{entry.seed_key}"
+            try:
+                read.append((where, _read_entry(where, entry, fallback, names)))
+            except _RunError as err:
+                problems.append(Problem(where, str(err), excluded=True))
+    _check_paired(pairs or {}, {row["algorithm"] for _, (row, *_) in read}, names)
     rows: list[dict[str, Any]] = []
     curves: list[pd.DataFrame] = []
     labels: dict[str, RunLabels] = {}
     seen: dict[tuple[str, str, int], str] = {}
-    for run in sorted(set(runs)):
-        try:
-            row, curve, notes, history = _read_run(run, fallback)
-        except _RunError as err:
-            problems.append(Problem(str(run), str(err), excluded=True))
-            continue
+    for where, (row, curve, notes, history) in read:
         ident = (row["task"], row["algorithm"], row["seed"])
         if ident in seen:
             problems.append(
-                Problem(str(run), f"duplicate of {seen[ident]} (same task, algorithm, seed)", True)
+                Problem(where, f"duplicate of {seen[ident]} (same task, algorithm, seed)", True)
             )
             continue
-        seen[ident] = str(run)
-        problems.extend(Problem(str(run), note, excluded=False) for note in notes)
+        seen[ident] = where
+        problems.extend(Problem(where, note, excluded=False) for note in notes)
         rows.append(row)
         curves.append(curve)
         if history is not None:
-            labels[str(run)] = history
+            labels[where] = history
     if not rows:
         table = pd.DataFrame(columns=_RUN_COLUMNS)
         curve_table = pd.DataFrame(columns=_CURVE_COLUMNS)
@@ -222,6 +265,43 @@ def load_results(folders: Sequence[str | Path], *, fallback: str = "last") -> Re
         curve_table = pd.concat(curves, ignore_index=True)
         problems.extend(_missing_seeds(table))
     return Results(table, curve_table, problems, labels)
+
+
+_PLAIN_NOTE = (
+    "marl-eval json without a run folder: scored by the fallback, with no timers, and whether "
+    "its runs are complete is not checked"
+)
+
+
+def _check_pairs(pairs: Mapping[str, str]) -> dict[str, str]:
+    """``{C: C-BASE}``, the report's name of each paired algorithm, after checking the pairs."""
+    names: dict[str, str] = {}
+    for variant, base in pairs.items():
+        for kind, name in (("C", variant), ("BASE", base)):
+            if not isinstance(name, str) or not name.strip() or len(name) > MAX_NAME:
+                raise CollabError(
+                    f"--pair {variant}={base}: {kind} must be an algorithm name of 1 to "
+                    f"{MAX_NAME} characters"
+                )
+        if "-" in base or variant == base or base in pairs:
+            raise CollabError(
+                f"--pair {variant}={base}: BASE must be a plain algorithm (no '-', not itself "
+                "paired) other than C, e.g. --pair ours=mappo"
+            )
+        names[variant] = f"{variant}-{base}"
+    return names
+
+
+def _check_paired(pairs: Mapping[str, str], found: set[str], names: dict[str, str]) -> None:
+    """Both sides of every pair must be among the algorithms read."""
+    for variant, base in pairs.items():
+        for name, shown in ((variant, names[variant]), (base, base)):
+            if shown not in found:
+                listed = ", ".join(algorithm_order(found)) or "none"
+                raise CollabError(
+                    f"--pair {variant}={base}: no run of algorithm {name!r}; the runs have: "
+                    f"{listed}"
+                )
 
 
 _RUN_COLUMNS = [
@@ -237,23 +317,24 @@ class _RunError(Exception):
 
 
 def _read_run(
-    run: Path, fallback: str
+    run: Path, fallback: str, names: dict[str, str]
 ) -> tuple[dict[str, Any], pd.DataFrame, list[str], RunLabels | None]:
     """One row of :attr:`Results.runs`, the run's learning curve, its notes and its label
     history."""
-    environment, task, algorithm, seed, steps, absolute, notes = _read_evaluations(run)
+    try:
+        found = read_marl_eval(run)
+    except CollabError as err:
+        raise _RunError(str(err)) from None
+    if found is None:
+        raise _RunError(f"missing marl-eval json {run.name}.json")
+    environment, task, algorithm, seed, steps, absolute, notes = _read_evaluations(found, names)
     base, variant = split_algorithm(algorithm)
     config = _read_config(run)
     label, aggregate = _coalition_flags(config, variant)
-    curve = _curve(run, task, algorithm, seed, steps)
+    curve = _curve(str(run), task, algorithm, seed, steps)
     notes.extend(_completeness_notes(config, base, steps[-1]["step_count"]))
     last = steps[-1]["return"]
-    row: dict[str, Any] = {
-        "run": str(run), "task": task, "algorithm": algorithm, "base": base,
-        "variant": variant, "label": label, "aggregate": aggregate, "seed": seed,
-        "frames": steps[-1]["step_count"], "last_eval_return": float(np.mean(last)),
-        "absolute_return": absolute,
-    }  # fmt: skip
+    row = _row(str(run), task, algorithm, seed, steps, absolute, label, aggregate)
     score, note = _final_score(run, fallback, last, absolute)
     notes.extend([note] if note else [])
     row.update(score)
@@ -263,6 +344,33 @@ def _read_run(
     history, history_notes = _read_labels(run, f"{environment}/{task}")
     notes.extend(history_notes)
     return row, curve, notes, history
+
+
+def _read_entry(
+    where: str, entry: MarlEval, fallback: str, names: dict[str, str]
+) -> tuple[dict[str, Any], pd.DataFrame, list[str], None]:
+    """One run of a marl-eval json file as :func:`_read_run` reads a run folder: no config,
+    ``collab_eval.json``, timers or label history."""
+    _, task, algorithm, seed, steps, absolute, notes = _read_evaluations(entry, names)
+    label, aggregate = _coalition_flags(None, split_algorithm(algorithm)[1])
+    row = _row(where, task, algorithm, seed, steps, absolute, label, aggregate)
+    row.update(_fallback_score(fallback, steps[-1]["return"], absolute))
+    row.update(dict.fromkeys(TIMERS, np.nan), n_iterations=np.nan)
+    return row, _curve(where, task, algorithm, seed, steps), notes, None
+
+
+def _row(
+    where: str, task: str, algorithm: str, seed: int, steps: list[dict[str, Any]],
+    absolute: float | None, label: bool | None, aggregate: bool | None,
+) -> dict[str, Any]:  # fmt: skip
+    """The columns of a row of :attr:`Results.runs` that every run has."""
+    base, variant = split_algorithm(algorithm)
+    return {
+        "run": where, "task": task, "algorithm": algorithm, "base": base,
+        "variant": variant, "label": label, "aggregate": aggregate, "seed": seed,
+        "frames": steps[-1]["step_count"], "last_eval_return": float(np.mean(steps[-1]["return"])),
+        "absolute_return": absolute,
+    }  # fmt: skip
 
 
 def _read_labels(run: Path, task_name: str) -> tuple[RunLabels | None, list[str]]:
@@ -277,12 +385,12 @@ def _read_labels(run: Path, task_name: str) -> tuple[RunLabels | None, list[str]
 
 
 def _curve(
-    run: Path, task: str, algorithm: str, seed: int, steps: list[dict[str, Any]]
+    where: str, task: str, algorithm: str, seed: int, steps: list[dict[str, Any]]
 ) -> pd.DataFrame:
     """The run's rows of :attr:`Results.curves`: mean return per evaluation step."""
     return pd.DataFrame(
         {
-            "run": str(run),
+            "run": where,
             "task": task,
             "algorithm": algorithm,
             "seed": seed,
@@ -315,37 +423,35 @@ def _final_score(
     """``return, return_source, n_episodes`` of the run (``collab_eval.json`` first, else
     ``fallback``), and a note on its ``collab_eval.json`` if there is one to make."""
     evaluation, note = _read_collab_eval(run)
-    if evaluation is not None:
-        returns = evaluation["returns"]
-        score = {"return": float(np.mean(returns)), "return_source": EVAL_FILE,
-                 "n_episodes": len(returns)}  # fmt: skip
-    elif fallback == "absolute":
-        if absolute is None:
-            raise _RunError("its marl-eval json has no absolute_metrics.return (fallback=absolute)")
-        score = {"return": absolute, "return_source": "absolute_metrics", "n_episodes": 1}
-    else:
-        score = {"return": float(np.mean(last)), "return_source": "last_eval",
-                 "n_episodes": len(last)}  # fmt: skip
+    if evaluation is None:
+        return _fallback_score(fallback, last, absolute), note
+    returns = evaluation["returns"]
+    score = {"return": float(np.mean(returns)), "return_source": EVAL_FILE,
+             "n_episodes": len(returns)}  # fmt: skip
     return score, note
 
 
+def _fallback_score(fallback: str, last: list[float], absolute: float | None) -> dict[str, Any]:
+    """``return, return_source, n_episodes`` of a run without ``collab_eval.json``."""
+    if fallback == "absolute":
+        if absolute is None:
+            raise _RunError("its marl-eval json has no absolute_metrics.return (fallback=absolute)")
+        return {"return": absolute, "return_source": "absolute_metrics", "n_episodes": 1}
+    return {"return": float(np.mean(last)), "return_source": "last_eval", "n_episodes": len(last)}
+
+
 def _read_evaluations(
-    run: Path,
+    found: MarlEval, names: dict[str, str]
 ) -> tuple[str, str, str, int, list[dict[str, Any]], float | None, list[str]]:
-    """``environment, task, algorithm, seed, steps (by frames), best return, notes`` from the
-    run's marl-eval json. Every value is checked before use: a damaged file raises
-    :class:`_RunError` naming it."""
-    try:
-        found = read_marl_eval(run)
-    except CollabError as err:
-        raise _RunError(str(err)) from None
-    if found is None:
-        raise _RunError(f"missing marl-eval json {run.name}.json")
+    """``environment, task, algorithm, seed, steps (by frames), best return, notes`` of one
+    marl-eval run, the algorithm renamed by ``names`` (``--pair``). Every value is checked
+    before use: a damaged entry raises :class:`_RunError` naming it."""
     where = f"marl-eval json {found.path.name}"
-    match = re.fullmatch(r"seed_(-?[0-9]{1,18})", found.seed_key)
+    match = re.fullmatch(r"(?:seed|run)_(-?[0-9]{1,18})", found.seed_key)
     if match is None:
         raise _RunError(
-            f"{where}: seed key {_short(found.seed_key)} is not seed_N with N an integer"
+            f"{where}: seed key {_short(found.seed_key)} is not seed_N (or marl-eval's run_N) "
+            "with N an integer"
         )
     for kind, name in (("task", found.task), ("algorithm", found.algorithm)):
         if not name.strip() or len(name) > MAX_NAME or name == COMBINED:
@@ -355,7 +461,8 @@ def _read_evaluations(
             )
     steps = _steps(where, found.entry)
     best, notes = _best_return(where, found.entry)
-    return found.environment, found.task, found.algorithm, int(match.group(1)), steps, best, notes
+    algorithm = names.get(found.algorithm, found.algorithm)
+    return found.environment, found.task, algorithm, int(match.group(1)), steps, best, notes
 
 
 def _steps(where: str, entry: dict[str, Any]) -> list[dict[str, Any]]:

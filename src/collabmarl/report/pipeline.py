@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import math
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -68,12 +68,14 @@ def make_report(
     seed: int = 0,
     confidence: float = 0.95,
     fallback: str = "last",
+    pairs: Mapping[str, str] | None = None,
     progress: bool = True,
 ) -> Report:
     """Build the full report of the runs under ``folders`` into ``out``.
 
     Args:
-        folders: run folders or folders of runs (searched recursively).
+        folders: run folders, folders of runs (searched recursively) or marl-eval json files
+            (:func:`~collabmarl.report.loading.load_results`).
         out: output folder; created if needed, files in it are overwritten.
         normalisation: ``minmax`` (per task, over every run in the report) or ``fixed``.
         bounds: YAML file of per-task bounds, required by ``fixed`` and used only by it.
@@ -81,6 +83,7 @@ def make_report(
         seed: seed of every bootstrap (the same seed gives the same numbers).
         confidence: CI coverage.
         fallback: final score of runs without ``collab_eval.json`` (``last`` or ``absolute``).
+        pairs: ``{C: BASE}``, algorithms to compare whatever their names (``--pair C=BASE``).
         progress: show a progress bar for the bootstrap work, on stderr.
 
     Raises:
@@ -88,7 +91,7 @@ def make_report(
     """
     _check_normalisation(normalisation, bounds)
     check_writable(out, "--out")
-    results = load_results(folders, fallback=fallback)
+    results = load_results(folders, fallback=fallback, pairs=pairs)
     if results.runs.empty:
         listed = "; ".join(f"{p.where}: {p.reason}" for p in results.problems)
         raise CollabError(f"no usable run among {len(results.problems)} found: {listed}")
@@ -99,6 +102,8 @@ def make_report(
     )
     metrics = compute(results, norm, reps=reps, seed=seed, confidence=confidence, progress=progress)
     metrics["settings"]["fallback"] = fallback
+    if pairs:
+        metrics["settings"]["pairs"] = dict(pairs)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     report = Report(out, results, norm, metrics)
