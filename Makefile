@@ -4,13 +4,14 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install browser test test-heavy lint demo clean
+.PHONY: install browser test test-heavy lint demo docs clean
 
 install: $(STAMP)
 
 # The CPU torch is installed first and pinned by constraints.txt, so that no dependency can
-# replace it with a multi-GB CUDA build. EXTRAS are the environment families the tests train on.
-EXTRAS := dev,pettingzoo,magent2
+# replace it with a multi-GB CUDA build. EXTRAS are what the tests use: the environment families
+# they train on and the docs tools they build with.
+EXTRAS := dev,pettingzoo,magent2,docs
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet torch==2.13.0
@@ -22,8 +23,8 @@ browser:
 	command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium)
 
 lint: install
-	$(BIN)/ruff check src tests benchmarks
-	$(BIN)/ruff format --check src tests benchmarks
+	$(BIN)/ruff check src tests benchmarks examples docs
+	$(BIN)/ruff format --check src tests benchmarks examples docs
 	$(BIN)/mypy
 
 # `make test` is the suite without the tests marked heavy (other environment families'
@@ -38,5 +39,9 @@ test-heavy: install browser
 demo: install
 	$(BIN)/collab demo
 
+# The documentation site, into site/ (mkdocs.yml sets strict: a warning fails the build).
+docs: install
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
+
 clean:
-	rm -rf $(VENV) demo
+	rm -rf $(VENV) demo site

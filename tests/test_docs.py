@@ -1,0 +1,114 @@
+"""The documentation site: `make docs` builds it strictly, its pages take the README's sections
+and the commands' --help texts, and a broken reference fails the build."""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from mkdocs.exceptions import PluginError
+
+ROOT = Path(__file__).resolve().parents[1]
+MKDOCS = [sys.executable, "-m", "mkdocs", "build", "--strict"]
+ENV = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+
+
+def _module(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "docs" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+hooks = _module("hooks")
+griffe_doctests = _module("griffe_doctests")
+
+
+def test_the_site_builds_with_the_readme_tour_and_every_commands_help(tmp_path):
+    done = subprocess.run(
+        [*MKDOCS, "--site-dir", str(tmp_path / "site")],
+        cwd=ROOT,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    site = tmp_path / "site"
+    tour = (site / "tour" / "index.html").read_text()
+    assert 'id="train-collab-train"' in tour and 'href="../paper-notes/"' in tour
+    train = (site / "commands" / "train" / "index.html").read_text()
+    assert "coalition.dynamic.&lt;key&gt;=" in train  # from cli.TRAIN_HELP
+    runs = (site / "commands" / "benchmark" / "index.html").read_text()
+    assert "rerun the same command to resume" in runs
+    entropy = (site / "reference" / "entropy" / "index.html").read_text()
+    assert "greedy_tree" in entropy
+    assert '<span class="gp">&gt;&gt;&gt;' in entropy  # doctests highlighted as code
+
+
+@pytest.mark.heavy
+def test_a_broken_link_fails_the_build(tmp_path):
+    copy = tmp_path / "repo"
+    shutil.copytree(ROOT / "docs", copy / "docs")
+    for name in ("mkdocs.yml", "README.md"):
+        shutil.copy(ROOT / name, copy / name)
+    (copy / "src").symlink_to(ROOT / "src")
+    with (copy / "docs" / "index.md").open("a") as page:
+        page.write("\nSee [the missing page](no-such-page.md).\n")
+    done = subprocess.run(
+        [*MKDOCS, "--site-dir", str(tmp_path / "site")],
+        cwd=copy,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode != 0
+    assert "no-such-page.md" in done.stderr
+
+
+README = """# title
+intro
+## A
+text [notes](docs/paper-notes.md)
+```bash
+# a comment, not a heading
+```
+### A.1
+more
+## B
+other
+"""
+
+
+def test_a_readme_section_runs_to_the_next_heading_of_its_level_with_headings_raised():
+    assert hooks.readme_section("A", README).splitlines() == [
+        "# A",
+        "text [notes](paper-notes.md)",
+        "```bash",
+        "# a comment, not a heading",
+        "```",
+        "## A.1",
+        "more",
+    ]
+    assert hooks.readme_section("B", README) == "# B\nother"
+
+
+def test_a_directive_naming_nothing_fails():
+    with pytest.raises(PluginError, match="no section headed 'C'"):
+        hooks.readme_section("C", README)
+    with pytest.raises(PluginError, match="collab nosuch --help"):
+        hooks.command_help("nosuch")
+
+
+def test_doctest_blocks_are_fenced_except_in_numpy_examples():
+    text = "Intro.\n\n    >>> f([1])[0]\n    [2][0]\n\nAfter.\n\nExamples\n--------\n>>> g()\n1"
+    assert griffe_doctests.fence_doctests(text) == (
+        "Intro.\n\n    ```pycon\n    >>> f([1])[0]\n    [2][0]\n    ```\n\nAfter.\n\n"
+        "Examples\n--------\n>>> g()\n1"
+    )

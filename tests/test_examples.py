@@ -1,0 +1,46 @@
+"""The scripts in examples/ run, in smoke mode, and print what their docstrings promise."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
+
+
+def _run(script: str, *args: str, cwd: Path) -> str:
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / script), *args, "--smoke"],
+        cwd=cwd,
+        env=ENV,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout
+
+
+def test_train_with_label(tmp_path):
+    out = _run("train_with_label.py", "--out", str(tmp_path / "runs"), cwd=tmp_path)
+    assert "c-mappo after 200 frames: mean return" in out
+    (folder,) = (tmp_path / "runs").iterdir()
+    assert folder.name.startswith("c-mappo_balance_mlp")
+    assert (folder / "collab_config.yaml").exists()
+
+
+def test_entropy_of_trajectory(tmp_path):
+    out = _run("entropy_of_trajectory.py", cwd=tmp_path)
+    header = out.splitlines()[0].split()
+    assert header == ["frame", "H1", "H2", "Hinf", "n_communities", "nmi"]
+    assert "last frame: communities" in out
+
+
+def test_report_from_sweep(tmp_path):
+    sweep = ROOT / "results" / "cpu-balance-wheel" / "sweep"
+    out = _run("report_from_sweep.py", str(sweep), "--out", str(tmp_path / "report"), cwd=tmp_path)
+    assert "P(c-mappo > mappo)" in out
+    assert (tmp_path / "report" / "index.html").exists()
