@@ -27,8 +27,8 @@ LAYERS = [
 package and any package of a lower layer; never one of its own layer or above."""
 
 MATHS = {"entropy", "stats"}
-OUTSIDE_MATHS = {"vmas", "torch", "torchrl", "tensordict", "benchmarl", "matplotlib", "ray",
-                 "hydra", "argparse", "PIL", "av"}  # fmt: skip
+OUTSIDE_MATHS = {"vmas", "pettingzoo", "magent2", "torch", "torchrl", "tensordict", "benchmarl",
+                 "matplotlib", "ray", "hydra", "argparse", "PIL", "av"}  # fmt: skip
 """What the maths packages must not import: simulators, the training stack, plotting, CLIs."""
 
 ROOT = Path(collabmarl.__file__).parent

@@ -30,7 +30,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("source", nargs="?", help="trajectory .npz/.csv, or a collab train run folder")
     p.add_argument("--random", action="store_true", help="roll out a uniform random policy")
-    p.add_argument("--task", default="vmas/balance", help="VMAS task for --random (vmas/NAME)")
+    p.add_argument("--task", default="vmas/balance",
+                   help="task for --random: vmas/*, pettingzoo/simple_*, magent/*")  # fmt: skip
     p.add_argument("--n-agents", type=int, default=None, help="scenario n_agents (--random)")
     p.add_argument("--episodes", type=int, default=1, help="episodes to roll out")
     p.add_argument("--steps", type=int, default=100, help="steps per episode")

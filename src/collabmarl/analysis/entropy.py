@@ -47,7 +47,7 @@ def collect_trajectories(
         task = random_source(random_task, labels=labels, task_config=config)
         env = task.env(episodes, seed)
         try:
-            trajs = record_rollout(env, n_steps=steps, seed=seed, labels=labels)
+            trajs = record_rollout(env, n_steps=steps, seed=seed, labels=labels, task=random_task)
         finally:
             env.close()
         return trajs, f"{random_task} (random policy)"

@@ -250,7 +250,8 @@ def policy_rollout(
 ) -> list[Trajectory]:
     """Record ``n_episodes`` episodes of a run's trained policy, acting deterministically.
 
-    Positions and velocities come from the VMAS state of each agent; each trajectory carries
+    Positions and velocities come from the state of each agent, as its environment family has
+    them (:func:`~collabmarl.rollout.states.state_reader`); each trajectory carries
     the run's coalition labels (for NMI/ARI against communities) when it trained with them
     and has one agent group.
     """
@@ -266,6 +267,7 @@ def policy_rollout(
             n_steps=run.max_steps if n_steps is None else n_steps,
             seed=seed,
             labels=None if labels is None else labels.tolist(),
+            task=run.task_name,
         )
         env.close()
     finally:

@@ -1,7 +1,8 @@
-"""The step loop, uniform random actions, and the VMAS state a rollout records.
+"""The step loop, uniform random actions, and the agents' states a rollout records.
 
 Every rollout here runs a TorchRL env (a BenchMARL task's, with its transforms, or a plain
-``VmasEnv``), so that the same policy object, or the same random actions, work everywhere.
+``VmasEnv``), so that the same policy object, or the same random actions, work everywhere; the
+positions and velocities come from the env's family (:mod:`.states`).
 """
 
 from __future__ import annotations
@@ -19,56 +20,18 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from collabmarl.entropy.trajectory import Trajectory
 from collabmarl.errors import CollabError
+from collabmarl.rollout.states import state_reader
 
 __all__ = [
-    "agent_states",
     "kept_random_state",
     "play",
     "random_policy",
     "random_rollout",
     "record_rollout",
-    "vmas_env",
 ]
 
 Policy = Callable[[Any], Any]
 """A TensorDict policy: reads a step's observations, writes its actions."""
-
-
-def vmas_env(env: Any) -> Any:
-    """The vmas ``Environment`` inside a TorchRL wrapper stack (TransformedEnv -> VmasEnv)."""
-    from vmas.simulator.environment import Environment
-
-    seen = env
-    for _ in range(16):
-        if isinstance(seen, Environment):
-            return seen
-        nxt = getattr(seen, "base_env", None)
-        if nxt is None or nxt is seen:
-            nxt = getattr(seen, "_env", None)
-        if nxt is None:
-            break
-        seen = nxt
-    raise CollabError(
-        f"env of type {type(env).__name__} is not a TorchRL wrapper of a VMAS environment; "
-        "record positions yourself and build a Trajectory"
-    )
-
-
-def agent_states(base: Any, agents: Sequence[Any] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and velocities ``[n_envs, n, d]`` (float64) of ``agents`` (default: all) of the
-    vmas env ``base``. A scenario with 3D state (``vmas/drones``) says so by offering
-    ``positions_3d()``; then d = 3 and every agent is returned."""
-    scenario = base.scenario
-    if hasattr(scenario, "positions_3d"):
-        pos, vel = scenario.positions_3d(), scenario.velocities_3d()
-    else:
-        members = base.agents if agents is None else agents
-        pos = torch.stack([a.state.pos for a in members], 1)
-        vel = torch.stack([a.state.vel for a in members], 1)
-    return (
-        pos.detach().cpu().numpy().astype(np.float64),
-        vel.detach().cpu().numpy().astype(np.float64),
-    )
 
 
 @contextlib.contextmanager
@@ -97,19 +60,29 @@ def kept_random_state() -> Iterator[None]:
 
 
 def random_policy(env: Any, generator: torch.Generator) -> Policy:
-    """Uniform random actions within each group's action bounds, drawn from ``generator``.
-
-    Needs continuous actions (build the env with ``continuous_actions=True``).
+    """Uniform random actions, drawn from ``generator``: within each group's action bounds for
+    continuous actions, one of the ``n`` actions for discrete ones (``Categorical`` or
+    ``OneHot``, as MAgent2's are; action masks are not read).
     """
+    from torchrl.data import Categorical, MultiCategorical, MultiOneHot, OneHot
 
     def act(td: Any) -> Any:
         for key in env.action_keys:
             spec = env.full_action_spec[key]
             space = getattr(spec, "space", None)
+            if isinstance(spec, OneHot | Categorical) and not isinstance(
+                spec, MultiOneHot | MultiCategorical
+            ):
+                n = int(spec.space.n)
+                shape = spec.shape[:-1] if isinstance(spec, OneHot) else spec.shape
+                index = torch.randint(n, shape, generator=generator)
+                value = torch.nn.functional.one_hot(index, n) if isinstance(spec, OneHot) else index
+                td.set(key, value.to(dtype=spec.dtype, device=spec.device))
+                continue
             if space is None or not hasattr(space, "low"):
                 raise CollabError(
-                    f"random actions need a bounded continuous action spec; {key} is "
-                    f"{type(spec).__name__}: build the env with continuous_actions=True"
+                    f"random actions need a bounded continuous or a discrete action spec; {key} "
+                    f"is {type(spec).__name__}: build the env with continuous_actions=True"
                 )
             u = torch.rand(spec.shape, generator=generator)
             td.set(key, (space.low + (space.high - space.low) * u).to(spec.device))
@@ -157,24 +130,31 @@ def record_rollout(
     seed: int = 0,
     labels: Sequence[int] | None = None,
     deterministic: bool = True,
+    task: str | None = None,
 ) -> list[Trajectory]:
-    """Roll out ``policy`` (None: random) in a TorchRL VMAS env; record every agent's position
-    and velocity from the VMAS state.
+    """Roll out ``policy`` (None: random) in a TorchRL env; record every agent's position and
+    velocity as its family has them (:func:`~collabmarl.rollout.states.state_reader`: VMAS,
+    PettingZoo MPE, MAgent2; ``task`` names the env in its error for any other).
 
     Frame 0 is the state after reset, then one frame per step: T = n_steps + 1. Each of the
     env's vectorised copies becomes one Trajectory (its ``episode``), carrying ``labels``.
     ``deterministic``: see :func:`play`.
     """
-    base = vmas_env(env)
     positions, velocities = [], []
+    reader = None
     for _ in play(env, policy, steps=n_steps, seed=seed, deterministic=deterministic):
-        pos, vel = agent_states(base)
+        if reader is None:  # after reset: a SerialEnv starts its copies there
+            reader = state_reader(env, task=task)
+        pos, vel = reader()
         positions.append(pos)
         velocities.append(vel)
+    assert reader is not None
     pos, vel = np.stack(positions), np.stack(velocities)  # [T, n_envs, n, d]
-    dt = float(base.scenario.world.dt)
     lab = None if labels is None else np.asarray(labels)
-    return [Trajectory(pos[:, e], vel[:, e], None, dt, lab, episode=e) for e in range(pos.shape[1])]
+    return [
+        Trajectory(pos[:, e], vel[:, e], None, reader.dt, lab, episode=e)
+        for e in range(pos.shape[1])
+    ]
 
 
 def random_rollout(
