@@ -1,6 +1,7 @@
 """What each frame shows on top of VMAS's own rendering: agents coloured by coalition label,
 short trails, community halos (VMAS geometry, so they share the camera), a caption strip with
-the return so far, and, for 3D tasks, a side view of altitude.
+the return so far, and, for 3D tasks, a side view of altitude. Other families (PettingZoo MPE,
+MAgent2) are drawn as a plain top view of the positions read (:func:`top_view`).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ __all__ = [
     "overlay_geoms",
     "caption",
     "side_view",
+    "top_view",
     "title_bar",
     "hstack_panels",
 ]
@@ -159,6 +161,53 @@ def side_view(
     for (a, b), col in zip(xz, rgb, strict=True):
         cx, cz = px(float(a), float(b))
         draw.ellipse([cx - 6, cz - 6, cx + 6, cz + 6], fill=col, outline=(0, 0, 0))
+    return np.asarray(img)
+
+
+def top_view(
+    xy: np.ndarray,
+    colors: Sequence[tuple[float, float, float]],
+    *,
+    size: int,
+    bounds: tuple[float, float, float, float],
+    trails: Sequence[np.ndarray] | None = None,
+    community: Sequence[int] | np.ndarray | None = None,
+    others: np.ndarray | None = None,
+) -> np.ndarray:
+    """A plain top view (x across, y up) of agents ``xy [n, 2]`` as a ``[size, size, 3]`` image,
+    for families whose own rendering collab-marl cannot draw on (PettingZoo MPE, MAgent2).
+    ``bounds`` is ``(x0, x1, y0, y1)``, fixed for an episode so the camera stays still;
+    ``community`` draws a halo of its colour around each agent; ``others [m, 2]`` (agents of
+    the other groups) are small grey dots."""
+    from PIL import Image, ImageDraw
+
+    img = Image.new("RGB", (size, size), (250, 250, 250))
+    draw = ImageDraw.Draw(img)
+    x0, x1, y0, y1 = bounds
+    span = max(x1 - x0, y1 - y0, 1e-9)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+
+    def px(x: float, y: float) -> tuple[float, float]:
+        return ((x - cx) / span * (size - 40) + size / 2, size / 2 - (y - cy) / span * (size - 40))
+
+    r = max(3.0, size / 70)
+    if others is not None:
+        for x, y in others:
+            a, b = px(float(x), float(y))
+            draw.ellipse([a - r / 2, b - r / 2, a + r / 2, b + r / 2], fill=(150, 150, 150))
+    if community is not None:
+        for (x, y), c in zip(xy, community, strict=True):
+            a, b = px(float(x), float(y))
+            halo = tuple(int(255 * v) for v in HALO_PALETTE[int(c) % len(HALO_PALETTE)])
+            draw.ellipse([a - 2.5 * r, b - 2.5 * r, a + 2.5 * r, b + 2.5 * r], fill=halo)
+    rgb = [tuple(int(255 * c) for c in col) for col in colors]
+    if trails is not None:
+        for trail, col in zip(trails, rgb, strict=True):
+            if len(trail) > 1:
+                draw.line([px(float(a), float(b)) for a, b in trail], fill=col, width=2)
+    for (x, y), col in zip(xy, rgb, strict=True):
+        a, b = px(float(x), float(y))
+        draw.ellipse([a - r, b - r, a + r, b + r], fill=col, outline=(0, 0, 0))
     return np.asarray(img)
 
 

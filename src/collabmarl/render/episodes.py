@@ -1,4 +1,6 @@
-"""Roll out a policy (a trained run's, or uniform random) in VMAS and render every step.
+"""Roll out a policy (a trained run's, or uniform random) and render every step: VMAS with its
+own renderer, PettingZoo MPE and MAgent2 as a plain top view of the positions read
+(:func:`~collabmarl.rollout.states.state_reader`; landmarks and walls are not drawn).
 
 A :class:`~collabmarl.experiment.sources.PolicySource` says what acts and on which task;
 :func:`render_episodes` runs ``episodes`` vectorised copies of the env from one seed, so that two
@@ -22,7 +24,8 @@ from collabmarl.entropy.trajectory import Trajectory
 from collabmarl.errors import CollabError
 from collabmarl.experiment.sources import PolicySource
 from collabmarl.render import draw
-from collabmarl.rollout import agent_states, play, vmas_env
+from collabmarl.rollout import agent_states, play, state_reader, vmas_env
+from collabmarl.rollout.states import simulators
 
 __all__ = ["RenderConfig", "Rendered", "render_episodes"]
 
@@ -93,6 +96,13 @@ def render_episodes(source: PolicySource, config: RenderConfig) -> Rendered:
     """
     steps = config.steps if config.steps is not None else source.max_steps
     env = source.env(config.episodes, config.seed)
+    from vmas.simulator.environment import Environment
+
+    if not isinstance(simulators(env)[0], Environment):
+        try:
+            return _render_top_view(env, source, config, steps)
+        finally:
+            env.close()
     base = vmas_env(env)
     groups = source.task.group_map(env)
     by_name = {a.name: a for a in base.agents}
@@ -245,6 +255,86 @@ class _Scene:
             label_update=None if update is None else
             {"iteration": update.iteration, "frames": update.frames},
         )  # fmt: skip
+
+
+def _render_top_view(env: Any, source: PolicySource, config: RenderConfig, steps: int) -> Rendered:
+    """Roll out, then draw each frame as a top view with a camera fixed over the episode."""
+    groups = source.task.group_map(env)
+    if isinstance(groups, list):  # a SerialEnv answers with one group map per copy
+        groups = groups[0]
+    first = next(iter(groups))
+    labels = source.labels
+    if labels is not None and len(labels) != len(groups[first]):
+        raise CollabError(f"{len(labels)} labels for {len(groups[first])} agents of {first!r}")
+    n_env = config.episodes
+    returns, alive = np.zeros(n_env), np.ones(n_env, dtype=bool)
+    lengths = np.zeros(n_env, dtype=np.int64)
+    history: list[np.ndarray] = []  # [n_env, n_all, d] positions of every agent
+    vel_history: list[np.ndarray] = []
+    reader, members = None, np.zeros(0, dtype=np.int64)
+    for t, td in enumerate(play(env, source.policy, steps=steps, seed=config.seed)):
+        if reader is None:  # after reset: a SerialEnv starts its copies there
+            reader = state_reader(env, task=source.task_name)
+            members = np.array([reader.names.index(name) for name in groups[first]])
+        pos, vel = reader()
+        history.append(pos)
+        vel_history.append(vel)
+        lengths[alive] += 1
+        if t > 0:
+            rewards = [td["next", g, "reward"].reshape(n_env, -1).mean(-1) for g in groups]
+            reward = torch.stack(rewards).mean(0).cpu().numpy()
+            returns[alive] += reward[alive]
+            alive &= ~td["next", "done"].reshape(-1).cpu().numpy()
+            if not alive.any():
+                break
+    assert reader is not None
+    pos_all, vel_all = np.stack(history), np.stack(vel_history)  # [T, n_env, n_all, d]
+    pos, vel = pos_all[:, :, members], vel_all[:, :, members]
+    palette = draw.distinct_palette([(0.6, 0.6, 0.6)])
+    colors: list[RGB] = [
+        palette[int(labels[i]) % len(palette)] if labels is not None else palette[0]
+        for i in range(len(members))
+    ]
+    rest = np.setdiff1d(np.arange(pos_all.shape[2]), members)
+    label_text = "-" if labels is None else ",".join(str(int(v)) for v in labels)
+    origin = ", ".join(t for t in (source.label_origin, source.labels_set) if t)
+    frames: list[list[np.ndarray]] = [[] for _ in range(n_env)]
+    for e in range(n_env):
+        xy = pos_all[: lengths[e], e, :, :2]
+        bounds = (xy[..., 0].min(), xy[..., 0].max(), xy[..., 1].min(), xy[..., 1].max())
+        for t in range(int(lengths[e])):
+            hist = [h for h in pos[max(0, t - 2) : t + 1]]
+            vels = [v for v in vel[max(0, t - 2) : t + 1]]
+            community = (
+                _communities(hist, vels, e, reader.dt, config.graph) if config.communities
+                else None
+            )  # fmt: skip
+            trails = [pos[max(0, t - config.trail) : t + 1, e, i, :2] for i in range(len(members))]
+            img = draw.top_view(
+                pos[t, e, :, :2], colors, size=config.size, bounds=bounds,
+                trails=trails if config.trail else None, community=community,
+                others=pos_all[t, e, rest, :2] if rest.size else None,
+            )  # fmt: skip
+            line1 = f"{source.title}  ep {e}  step {t}/{steps}  ({source.task_name}, top view)"
+            line2 = f"labels {label_text} ({origin})"
+            if community is not None:
+                line2 += f"  communities {_groups(community)}"
+            frames[e].append(draw.caption(img, [line1, line2]))
+    update = source.label_update
+    return Rendered(
+        source=source.title,
+        frames=[np.stack(f) for f in frames],
+        returns=[float(r) for r in returns],
+        trajectories=[
+            Trajectory(pos[: lengths[e], e], vel[: lengths[e], e], None, reader.dt, labels,
+                       episode=e)
+            for e in range(n_env)
+        ],
+        labels=None if labels is None else [int(v) for v in labels],
+        colors=[tuple(float(c) for c in col) for col in colors],
+        label_update=None if update is None else
+        {"iteration": update.iteration, "frames": update.frames},
+    )  # fmt: skip
 
 
 def _communities(
