@@ -124,5 +124,47 @@ def main() -> None:
               f"{gi.mean():>15.4f} {gi.max():>14.4f}")  # fmt: skip
 
 
+def pursuit_speed(steps: int = 50, seed: int = 0) -> None:
+    """Time per structural-entropy frame on ``magent/adversarial_pursuit`` (issue 13): 75 agents
+    (25 predators, 50 prey) of a random policy, positions in grid cells and velocities one-step
+    differences (``collabmarl.rollout.states``). The rollout is timed apart; each graph setting
+    is timed warm (after a 2-frame warm-up) over all ``steps + 1`` frames, with the solver mix.
+    Run: ``.venv/bin/python benchmarks/entropy_speed.py --pursuit [--steps N]``."""
+    from collabmarl.entropy import GraphConfig
+    from collabmarl.experiment.sources import random_source
+    from collabmarl.rollout import record_rollout
+
+    env = random_source("magent/adversarial_pursuit").env(1, seed)
+    t0 = time.perf_counter()
+    try:
+        (tr,) = record_rollout(env, n_steps=steps, seed=seed)
+    finally:
+        env.close()
+    print(f"adversarial_pursuit: {tr.n_agents} agents, {tr.n_frames} frames; random rollout "
+          f"{(time.perf_counter() - t0) / steps * 1e3:.1f} ms per step")  # fmt: skip
+    for alpha in (1.0, 0.01):
+        graph = GraphConfig(alpha=alpha, tau=0.05)
+        entropy_timeline(Trajectory(tr.positions[:2], tr.velocities[:2], dt=tr.dt), graph=graph,
+                         progress=False)  # fmt: skip
+        t0 = time.perf_counter()
+        table = entropy_timeline(tr, graph=graph, progress=False)
+        per = (time.perf_counter() - t0) / tr.n_frames
+        mix = ", ".join(f"{k} {v}" for k, v in table["method"].value_counts().items())
+        print(f"  alpha {alpha:<5} tau 0.05: {per * 1e3:8.2f} ms per SE frame ({mix}; mean "
+              f"{table['n_edges'].mean():.0f} edges, {table['n_communities'].mean():.1f} "
+              "communities)")  # fmt: skip
+
+
+def _pursuit_main() -> None:
+    parser = argparse.ArgumentParser(description=pursuit_speed.__doc__)
+    parser.add_argument("--pursuit", action="store_true", help="time SE on adversarial_pursuit")
+    parser.add_argument("--steps", type=int, default=50, help="rollout steps (frames - 1)")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    pursuit_speed(args.steps, args.seed)
+
+
 if __name__ == "__main__":
-    main()
+    import sys
+
+    _pursuit_main() if "--pursuit" in sys.argv else main()
