@@ -150,3 +150,14 @@ def test_random_actions_on_discrete_specs_are_in_range():
         assert int(action.min()) >= 0 and int(action.max()) < moves[group]
         torch.testing.assert_close(action, again[group, "action"])
     assert moves["prey"] == 9 and len(torch.unique(td["prey", "action"])) > 1
+
+
+def test_a_pettingzoo_rollout_stops_at_the_end_of_its_episode():
+    """PettingZoo envs refuse a step past max_cycles; the rollout ends there instead."""
+    source = random_source("pettingzoo/simple_spread", task_config={"max_cycles": 5})
+    env = source.env(2, seed=0)
+    try:
+        trajectories = record_rollout(env, n_steps=9, seed=0)
+    finally:
+        env.close()
+    assert [tr.n_frames for tr in trajectories] == [6, 6]  # reset + 5 steps

@@ -138,16 +138,22 @@ def record_rollout(
 
     Frame 0 is the state after reset, then one frame per step: T = n_steps + 1. Each of the
     env's vectorised copies becomes one Trajectory (its ``episode``), carrying ``labels``.
+    A PettingZoo or MAgent2 env cannot step past the end of its episode (``max_cycles``), so
+    there the rollout stops once every copy is done: T is then at most ``max_cycles + 1``.
     ``deterministic``: see :func:`play`.
     """
     positions, velocities = [], []
     reader = None
-    for _ in play(env, policy, steps=n_steps, seed=seed, deterministic=deterministic):
+    for t, td in enumerate(
+        play(env, policy, steps=n_steps, seed=seed, deterministic=deterministic)
+    ):
         if reader is None:  # after reset: a SerialEnv starts its copies there
             reader = state_reader(env, task=task)
         pos, vel = reader()
         positions.append(pos)
         velocities.append(vel)
+        if t > 0 and reader.family != "vmas" and bool(td["next", "done"].all()):
+            break
     assert reader is not None
     pos, vel = np.stack(positions), np.stack(velocities)  # [T, n_envs, n, d]
     lab = None if labels is None else np.asarray(labels)
