@@ -72,3 +72,24 @@ def test_render_communities_on_mpe_produces_frames(tmp_path: Path) -> None:
         p.name for p in out.iterdir()
     }
     assert json.loads((out / "render.json").read_text())["frames"] == 3
+
+
+@pytest.mark.heavy
+def test_collab_entropy_and_render_of_a_trained_pettingzoo_run(tmp_path: Path) -> None:
+    """A smoke C-MAPPO run on simple_spread (25-step episodes): its policy's rollout is
+    measured and rendered, and stops at the episode's end although --steps asks for more."""
+    from collabmarl.experiment.build import train
+    from collabmarl.render.cli import main as render_main
+    from collabmarl.runs import find_runs
+
+    train(["algorithm=mappo", "task=pettingzoo/simple_spread", "task.max_cycles=25",
+           "experiment=smoke", f"experiment.save_folder={tmp_path / 'runs'}"])  # fmt: skip
+    (run,) = find_runs(tmp_path / "runs")
+    out = tmp_path / "entropy"
+    assert main([str(run), "--steps", "40", "--out", str(out), "--no-progress"]) == 0
+    table = pd.read_csv(out / "timeline.csv")
+    assert len(table) == 26 and table["nmi"].notna().all()  # the run's labels, roundrobin:3
+    assert (
+        render_main([str(run), "--communities", "--size", "160", "--out", str(tmp_path / "r")]) == 0
+    )
+    assert json.loads((tmp_path / "r" / "render.json").read_text())["frames"] == 26
