@@ -99,7 +99,8 @@ def test_dynamic_settings_compose_through_hydra():
         (["coalition.dynamic.start=se"], r"start='se' is not a static layout"),
         (
             ["task=pettingzoo/simple_spread"],
-            r"layout=se measures agents' positions .* task='pettingzoo/simple_spread' has none",
+            r"layout=se relabels during training from the VMAS state, and "
+            r"task='pettingzoo/simple_spread' is not a VMAS task",
         ),
     ],
 )

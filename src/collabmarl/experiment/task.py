@@ -216,10 +216,10 @@ def n_agents_per_group(task_name: str, config: dict[str, Any]) -> dict[str, int]
 def make_task(task_name: str, config: dict[str, Any], coalition: CoalitionConfig) -> CollabTask:
     """Build the task, resolving ``layout=auto`` and checking labels before any training env.
 
-    A dynamic layout (``se``, ``shuffle``) measures agents' positions and velocities, which a
-    task has when it is a VMAS task: every VMAS agent has ``state.pos`` and ``state.vel`` (and
-    a 3D scenario such as ``vmas/drones`` offers ``positions_3d()``). Its measuring rollout
-    must be at least as long as its graph's window.
+    A dynamic layout (``se``, ``shuffle``) measures agents' positions and velocities during
+    training from the VMAS state, so it needs a VMAS task: every VMAS agent has ``state.pos``
+    and ``state.vel`` (and a 3D scenario such as ``vmas/drones`` offers ``positions_3d()``).
+    Its measuring rollout must be at least as long as its graph's window.
 
     Raises:
         CollabError: for a task of a family collab-marl does not build (:data:`REFUSED`, or
@@ -235,9 +235,10 @@ def make_task(task_name: str, config: dict[str, Any], coalition: CoalitionConfig
     family = _family(task_name, base)
     if coalition.is_dynamic and not isinstance(base, VmasClass):
         raise CollabError(
-            f"coalition.layout={coalition.layout} measures agents' positions and velocities from "
-            f"the VMAS state, and task={task_name!r} has none; use a vmas/* task or a static "
-            "layout."
+            f"coalition.layout={coalition.layout} relabels during training from the VMAS state, "
+            f"and task={task_name!r} is not a VMAS task (collab entropy and collab render read "
+            "its positions; relabeling during training does not); use a vmas/* task or a "
+            "static layout."
         )
     if coalition.layout == "auto":
         coalition = dataclasses.replace(coalition, layout=default_layout(task_name)[0])
