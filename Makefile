@@ -9,8 +9,9 @@ STAMP := $(VENV)/.installed
 install: $(STAMP)
 
 # The CPU torch is installed first and pinned by constraints.txt, so that no dependency can
-# replace it with a multi-GB CUDA build. EXTRAS are the environment families the tests train on.
-EXTRAS := dev,pettingzoo,magent2
+# replace it with a multi-GB CUDA build. EXTRAS are the environment families the tests train on
+# and the loggers they log to (tensorboard, mlflow-skinny, wandb).
+EXTRAS := dev,pettingzoo,magent2,loggers
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet torch==2.13.0

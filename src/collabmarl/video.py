@@ -6,6 +6,7 @@ even sizes, so :func:`write_mp4` pads an odd height or width by one edge row or 
 
 from __future__ import annotations
 
+import io
 from collections.abc import Sequence
 from fractions import Fraction
 from pathlib import Path
@@ -15,7 +16,7 @@ import numpy as np
 
 from collabmarl.errors import CollabError
 
-__all__ = ["as_frames", "write_mp4", "write_gif", "read_video"]
+__all__ = ["as_frames", "gif_bytes", "write_mp4", "write_gif", "read_video"]
 
 
 def as_frames(frames: Any) -> np.ndarray:
@@ -72,17 +73,25 @@ def write_mp4(frames: Any, path: str | Path, *, fps: float = 20, crf: int = 23) 
 
 def write_gif(frames: Any, path: str | Path, *, fps: float = 20) -> Path:
     """Write an animated GIF (looping) with Pillow; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(gif_bytes(frames, fps=fps))
+    return path
+
+
+def gif_bytes(frames: Any, *, fps: float = 20) -> bytes:
+    """Frames as an animated GIF (looping), encoded with Pillow: the file :func:`write_gif`
+    writes, and the image TensorBoard shows as a video."""
     from PIL import Image
 
     arr = as_frames(frames)
     duration = int(round(1000 / float(_check_fps(fps))))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(f) for f in arr]
+    buffer = io.BytesIO()
     # disposal=1 and optimize=False keep every frame whole, so frame counts survive a read back.
-    images[0].save(path, save_all=True, append_images=images[1:], duration=duration, loop=0,
-                   optimize=False, disposal=1)  # fmt: skip
-    return path
+    images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:],
+                   duration=duration, loop=0, optimize=False, disposal=1)  # fmt: skip
+    return buffer.getvalue()
 
 
 def read_video(path: str | Path) -> np.ndarray:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import functools
 import os
+import tempfile
 from collections import deque
 from pathlib import Path
 from typing import Any
@@ -10,6 +12,9 @@ from typing import Any
 import torch
 from benchmarl.experiment import Experiment
 from benchmarl.experiment.callback import Callback
+from benchmarl.experiment.logger import Logger
+from torchrl.record.loggers.mlflow import MLFlowLogger
+from torchrl.record.loggers.tensorboard import TensorboardLogger
 from torchrl.record.loggers.wandb import WandbLogger
 
 from collabmarl.errors import CollabError
@@ -18,7 +23,7 @@ from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabTask
 from collabmarl.scenarios.registry import extras_for
-from collabmarl.video import write_mp4
+from collabmarl.video import gif_bytes, write_mp4
 
 __all__ = ["CollabExperiment"]
 
@@ -33,7 +38,9 @@ class CollabExperiment(Experiment):
       trusts), see :func:`~collabmarl.experiment.resume.load_checkpoint`;
     - :meth:`stop_after_iteration` checkpoints and stops at the end of the current iteration
       (what SIGTERM asks for, see :mod:`collabmarl.experiment.preemption`);
-    - videos are written through PyAV, and a task's own callbacks (football's goals, see
+    - the loggers' hyper-parameters hold the coalition settings, MLflow's store is
+      ``RUN/mlruns`` and videos are written through PyAV (:meth:`_setup_logger`);
+    - a task's own callbacks (football's goals, see
       :func:`~collabmarl.scenarios.registry.extras_for`) are added;
     - a dynamic coalition layout (``se``, ``shuffle``) adds the
       :class:`~collabmarl.experiment.relabel.Relabel` callback, which relabels during training
@@ -83,17 +90,57 @@ class CollabExperiment(Experiment):
         self.name = self.folder_name.name
 
     def _setup_logger(self) -> None:
-        """BenchMARL's loggers, with videos written as mp4 through PyAV.
+        """BenchMARL's loggers, with three changes (README, "Loggers"):
 
-        TorchRL's CSV logger encodes mp4 with torchvision, which cannot be imported here
-        (``docs/stack.md``); every logger but wandb (which encodes videos itself) gets a
-        ``log_video`` that writes ``videos/<name>_<step>.mp4`` with PyAV instead, in the folder
-        TorchRL would have used.
+        - each logger's hyper-parameters hold the coalition settings too
+          (:meth:`~collabmarl.labeling.CoalitionConfig.hparams`), beside BenchMARL's own;
+        - MLflow's file store is ``RUN/mlruns``: TorchRL puts it in the run folder itself,
+          where MLflow takes every other folder (checkpoints, the csv and TensorBoard logs) for
+          a broken experiment and warns about it. MLflow 3 refuses a file store unless
+          ``MLFLOW_ALLOW_FILE_STORE`` is set, which this sets when it is not;
+        - videos are written through PyAV (:class:`_PyAVVideo`).
         """
-        super()._setup_logger()
+        loggers = list(self.config.loggers)
+        self._mlflow = "mlflow" in loggers  # read by the logger setter
+        if self._mlflow:
+            os.environ.setdefault("MLFLOW_ALLOW_FILE_STORE", "true")
+        self.config.loggers = [name for name in loggers if name != "mlflow"]
+        try:
+            super()._setup_logger()
+        finally:
+            self.config.loggers = loggers
+        self._mlflow = False
+
+    @property
+    def logger(self) -> Logger:
+        return self._logger
+
+    @logger.setter
+    def logger(self, logger: Logger) -> None:
+        """BenchMARL's ``_setup_logger`` sets its :class:`Logger` here, then logs the
+        hyper-parameters through it (and wandb's config at its init is the same dict, which
+        ``log_hparams`` updates): the MLflow logger is added and the coalition settings are
+        bound to ``log_hparams`` before that call."""
+        if getattr(self, "_mlflow", False):
+            self.config.loggers = [*self.config.loggers, "mlflow"]  # as asked, in the hparams
+            uri = (Path(self.folder_name) / "mlruns").resolve().as_uri()
+            logger.loggers.append(_MLFlowLogger(exp_name=self.name, tracking_uri=uri))
+        for each in logger.loggers:
+            each.log_video = _PyAVVideo(each)  # type: ignore[method-assign]
+        coalition: dict[str, Any] = {}
+        if isinstance(self.task, CollabTask):
+            groups = {group: len(agents) for group, agents in self.group_map.items()}
+            coalition = self.task.coalition.hparams(groups)
+        logger.log_hparams = functools.partial(_log_hparams, logger.loggers, coalition)  # type: ignore[method-assign]
+        self._logger = logger
+
+    def close(self) -> None:
+        """BenchMARL's close, which finishes a wandb run, and ends the MLflow run too (else the
+        next run in this process could not start one)."""
+        super().close()
         for logger in self.logger.loggers:
-            if not isinstance(logger, WandbLogger):
-                logger.log_video = _PyAVVideo(logger)  # type: ignore[method-assign]
+            if isinstance(logger, _MLFlowLogger):
+                logger.end()
 
     def stop_after_iteration(self) -> None:
         """Checkpoint at the end of the iteration in progress, then raise
@@ -147,8 +194,49 @@ class CollabExperiment(Experiment):
         self._base_algorithm_name = value
 
 
+def _log_hparams(loggers: list[Any], extra: dict[str, Any], **hparams: Any) -> None:
+    """BenchMARL's ``Logger.log_hparams``, with ``extra`` (the coalition settings) added, and
+    TensorBoard given each value whole: BenchMARL's flattening takes a string for a sequence,
+    so it logs ``algorithm_name=c-mappo`` as ``algorithm_name_0=c``, ``algorithm_name_1=-``...
+    As in BenchMARL, TensorBoard gets what is not a number or a string as text."""
+    hparams = {**extra, **hparams}
+    for logger in loggers:
+        if isinstance(logger, TensorboardLogger):
+            scalars = (int, float, str, torch.Tensor)
+            logger.log_hparams(
+                {k: v if isinstance(v, scalars) else str(v) for k, v in hparams.items()}
+            )
+        else:
+            logger.log_hparams(hparams)
+
+
+class _MLFlowLogger(MLFlowLogger):
+    """TorchRL's MLflow logger, with MLflow's own artifact location (inside each run's folder):
+    TorchRL's is the store's root, where each run's artifacts would make a folder that MLflow
+    reads as a broken experiment."""
+
+    def _create_experiment(self) -> Any:
+        self._mlflow_kwargs.pop("artifact_location", None)
+        return super()._create_experiment()
+
+    def end(self) -> None:
+        """End this logger's run, if it is MLflow's active run."""
+        import mlflow
+
+        active = mlflow.active_run()
+        if active is not None and active.info.run_id == self.experiment.info.run_id:
+            mlflow.end_run()
+
+
 class _PyAVVideo:
-    """``log_video(name, video [1, T, C, H, W] uint8, step)`` for a TorchRL logger, via PyAV."""
+    """``log_video(name, video [1, T, C, H, W] uint8, step)`` for a TorchRL logger, via PyAV.
+
+    TorchRL's loggers encode videos with torchvision (CSV, MLflow) or moviepy (TensorBoard,
+    wandb), neither of which can be imported here (``docs/stack.md``). The mp4 goes where the
+    logger keeps its files: ``videos/<name>_<step>.mp4`` in the CSV or TensorBoard log folder
+    (and TensorBoard's event file gets it as a GIF, which its Images tab plays), the MLflow
+    run's ``videos`` artifacts, the wandb run's files (logged as a ``wandb.Video``).
+    """
 
     def __init__(self, logger: Any):
         self.logger = logger
@@ -159,9 +247,36 @@ class _PyAVVideo:
             raise CollabError(f"video of shape {tuple(video.shape)} is not [N, T, C, H, W]")
         if step is None:
             step, self.counter = self.counter, self.counter + 1
-        frames = video.flatten(0, 1).permute(0, 2, 3, 1).expand(-1, -1, -1, 3)
+        rgb = video.flatten(0, 1).permute(0, 2, 3, 1).expand(-1, -1, -1, 3)
+        frames = rgb.to(torch.uint8).cpu().numpy()
         fps = kwargs.get("fps", getattr(self.logger, "video_fps", 20))
+        file = f"{name.replace('/', '_')}_{step}.mp4"
+        if isinstance(self.logger, MLFlowLogger):
+            import mlflow
+
+            with tempfile.TemporaryDirectory() as tmp:
+                path = write_mp4(frames, Path(tmp) / file, fps=fps)
+                run_id = self.logger.experiment.info.run_id
+                mlflow.MlflowClient().log_artifact(run_id, str(path), "videos")
+            return
+        if isinstance(self.logger, WandbLogger):
+            import wandb
+
+            run = self.logger.experiment
+            path = write_mp4(frames, Path(run.dir) / "videos" / file, fps=fps)
+            run.log({name: wandb.Video(str(path), format="mp4")}, commit=kwargs.get("commit"))
+            return
         # Where TorchRL would have put it: the CSV logger's experiment folder, else log_dir.
         folder = getattr(getattr(self.logger, "experiment", None), "log_dir", self.logger.log_dir)
-        path = Path(folder) / "videos" / f"{name}_{step}.mp4"
-        write_mp4(frames.to(torch.uint8).cpu().numpy(), path, fps=fps)
+        write_mp4(frames, Path(folder) / "videos" / file, fps=fps)
+        if isinstance(self.logger, TensorboardLogger):
+            from tensorboard.compat.proto.summary_pb2 import Summary
+
+            image = Summary.Image(
+                height=frames.shape[1],
+                width=frames.shape[2],
+                colorspace=3,
+                encoded_image_string=gif_bytes(frames, fps=fps),
+            )
+            summary = Summary(value=[Summary.Value(tag=name, image=image)])
+            self.logger.experiment._get_file_writer().add_summary(summary, step)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import json
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields
 from functools import cache
@@ -295,6 +296,47 @@ class CoalitionConfig:
         if self.label and self._kind == "individual" and self.encoding == "onehot":
             return "ida" if self.aggregate else "id"
         return ("c" if self.label else "") + ("a" if self.aggregate else "")
+
+    def hparams(
+        self, n_agents: Mapping[str, int] | None = None
+    ) -> dict[str, bool | int | float | str]:
+        """The settings as flat ``coalition_*`` scalars, which every logger takes as
+        hyper-parameters (TensorBoard's hparams, MLflow's params, wandb's config); a layout, a
+        label list or None is written as JSON. With ``n_agents`` (agents per group) and a
+        layout resolved for the task (not ``auto``), the labels each group starts from too.
+
+        >>> CoalitionConfig(layout="contiguous:2").hparams({"agents": 4})
+        ... # doctest: +NORMALIZE_WHITESPACE
+        {'coalition_variant': 'c', 'coalition_layout': 'contiguous:2',
+         'coalition_encoding': 'scalar', 'coalition_label': True, 'coalition_aggregate': False,
+         'coalition_labels_agents': '[0, 0, 1, 1]'}
+        >>> CoalitionConfig(layout="se").hparams()["coalition_dynamic_graph_tau"]
+        0.5
+        """
+        values: dict[str, Any] = {
+            "variant": self.variant or "none",
+            "layout": self.layout,
+            "encoding": self.encoding,
+            "label": self.label,
+            "aggregate": self.aggregate,
+        }
+        if self.name is not None:
+            values["name"] = self.name
+        if self.is_dynamic:
+            dynamic = asdict(self.dynamic_config)
+            graph = dynamic.pop("graph")
+            values.update({f"dynamic_{k}": v for k, v in dynamic.items()})
+            values.update({f"dynamic_graph_{k}": v for k, v in graph.items()})
+        for group, n in (n_agents or {}).items() if self.layout != "auto" else ():
+            labels = self.initial_labels(n, group=group)
+            if labels is not None:
+                values[f"labels_{group}"] = labels.tolist()
+        return {
+            f"coalition_{key}": value
+            if isinstance(value, bool | int | float | str)
+            else json.dumps(value)
+            for key, value in values.items()
+        }
 
     def algorithm_name(self, base: str) -> str:
         """Name that every output carries, e.g. ``c-mappo`` for base ``mappo``.
