@@ -90,14 +90,15 @@ class CollabExperiment(Experiment):
         self.name = self.folder_name.name
 
     def _setup_logger(self) -> None:
-        """BenchMARL's loggers, with three changes (README, "Loggers"):
+        """BenchMARL's loggers, with these changes (README, "Loggers"):
 
         - each logger's hyper-parameters hold the coalition settings too
-          (:meth:`~collabmarl.labeling.CoalitionConfig.hparams`), beside BenchMARL's own;
+          (:meth:`~collabmarl.labeling.CoalitionConfig.hparams`), beside BenchMARL's own, and
+          TensorBoard gets each one whole (:func:`_log_hparams`);
         - MLflow's file store is ``RUN/mlruns``: TorchRL puts it in the run folder itself,
           where MLflow takes every other folder (checkpoints, the csv and TensorBoard logs) for
-          a broken experiment and warns about it. MLflow 3 refuses a file store unless
-          ``MLFLOW_ALLOW_FILE_STORE`` is set, which this sets when it is not;
+          a broken experiment and warns about it. MLflow 3.18 refuses a file store unless
+          ``MLFLOW_ALLOW_FILE_STORE`` is set, which this sets when it is unset;
         - videos are written through PyAV (:class:`_PyAVVideo`).
         """
         loggers = list(self.config.loggers)
