@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from collabmarl.experiment.build import train
-from collabmarl.experiment.collab import _log_hparams, _PyAVVideo
+from collabmarl.experiment.collab import _log_hparams, _MLFlowLogger, _PyAVVideo
 from collabmarl.labeling import CoalitionConfig
 
 for _extra in ("tensorboard", "mlflow", "wandb"):  # the loggers extra (make install has it)
@@ -190,6 +190,24 @@ def test_tensorboard_gets_each_hparam_whole_and_videos_as_gifs(tmp_path):
     assert (image.step, image.width, image.height) == (7, 6, 8)
     assert image.encoded_image_string.startswith(b"GIF8")
     assert (tmp_path / "x" / "videos" / "eval_video_7.mp4").is_file()
+
+
+def test_an_ended_mlflow_run_lets_the_next_run_of_the_process_start(tmp_path, monkeypatch):
+    import mlflow
+
+    monkeypatch.setenv("MLFLOW_ALLOW_FILE_STORE", "true")
+    uri = (tmp_path / "mlruns").as_uri()
+    first = _MLFlowLogger(exp_name="a", tracking_uri=uri)
+    first.end()
+    second = _MLFlowLogger(exp_name="b", tracking_uri=uri)  # MLflow: "Run ... is already active"
+    second.end()
+    assert mlflow.active_run() is None
+    client = mlflow.MlflowClient(tracking_uri=uri)
+    for logger in (first, second):
+        run = client.get_run(logger.experiment.info.run_id)
+        assert run.info.status == "FINISHED"
+        assert run.info.artifact_uri.startswith(Path(tmp_path / "mlruns").as_uri())
+        assert run.info.run_id in run.info.artifact_uri  # inside the run's folder
 
 
 def test_coalition_hparams_of_a_dynamic_layout_hold_its_settings():
