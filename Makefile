@@ -10,8 +10,9 @@ install: $(STAMP)
 
 # The CPU torch is installed first and pinned by constraints.txt, so that no dependency can
 # replace it with a multi-GB CUDA build. EXTRAS are what the tests use: the environment families
-# they train on and the docs tools they build with.
-EXTRAS := dev,pettingzoo,magent2,docs
+# they train on, the loggers they log to (tensorboard, mlflow-skinny, wandb) and the docs tools
+# they build with.
+EXTRAS := dev,pettingzoo,magent2,loggers,docs
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet torch==2.13.0
