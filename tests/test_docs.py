@@ -29,15 +29,15 @@ hooks = _module("hooks")
 griffe_doctests = _module("griffe_doctests")
 
 
+def _build(cwd: Path, site: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*MKDOCS, "--site-dir", str(site)],
+        cwd=cwd, env=ENV, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+
+
 def test_the_site_builds_with_the_readme_tour_and_every_commands_help(tmp_path):
-    done = subprocess.run(
-        [*MKDOCS, "--site-dir", str(tmp_path / "site")],
-        cwd=ROOT,
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    done = _build(ROOT, tmp_path / "site")
     assert done.returncode == 0, done.stderr[-3000:]
     site = tmp_path / "site"
     tour = (site / "tour" / "index.html").read_text()
@@ -60,14 +60,7 @@ def test_a_broken_link_fails_the_build(tmp_path):
     (copy / "src").symlink_to(ROOT / "src")
     with (copy / "docs" / "index.md").open("a") as page:
         page.write("\nSee [the missing page](no-such-page.md).\n")
-    done = subprocess.run(
-        [*MKDOCS, "--site-dir", str(tmp_path / "site")],
-        cwd=copy,
-        env=ENV,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    done = _build(copy, tmp_path / "site")
     assert done.returncode != 0
     assert "no-such-page.md" in done.stderr
 
