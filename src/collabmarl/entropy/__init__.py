@@ -5,9 +5,10 @@ figure in :mod:`collabmarl.analysis`).
 
 Modules, bottom up: ``validation`` (input checks), ``tree`` (H^T of a given tree), ``kernels``
 (numba kernels of the exact solvers), ``exact`` (subset DPs), ``counting`` (a(n), enumeration),
-``brute`` (brute-force twins), ``greedy`` (large swarms), ``graphs`` (eq. 3.5/3.6),
-``communities`` (H^2 partition, NMI/ARI), ``trajectory`` (the data, and its files),
-``timeline``.
+``brute`` (brute-force twins), ``partition_kernels`` and ``partition`` (greedy partitions:
+merges and local search), ``hierarchy`` (greedy trees of height k), ``greedy`` (large swarms),
+``graphs`` (eq. 3.5/3.6), ``communities`` (H^2 partition, NMI/ARI), ``trajectory`` (the data,
+and its files), ``timeline``.
 
 References: Li & Pan (2016), IEEE Trans. Inf. Theory 62(6). doi:10.1109/TIT.2016.2555904
 """

@@ -1,12 +1,13 @@
-"""Greedy low-entropy encoding trees for swarms of hundreds to tens of thousands of agents.
+r"""Greedy low-entropy encoding trees for swarms of hundreds to tens of thousands of agents.
 
-Communities are merged on a heap, adjacent pairs only: merging two communities with no edge
-between them never lowers H^2 (``docs/paper-notes.md`` §6), so on a sparse graph each step
-costs O(deg log m).
-Each candidate's entropy change is O(1) from (vol, g) of the two communities and the cut between
-them. ``height=None`` instead merges root children under a new binary node, whose change is
-:math:`(2 w_{XY} / \\mathrm{vol}\\,G) \\log_2 (\\mathrm{vol}(X \\cup Y) / \\mathrm{vol}\\,G) \\le 0`
-(``docs/paper-notes.md`` §3), giving a full hierarchy.
+- ``height=2``: communities, by merging adjacent pairs on a heap and then a local search
+  (:mod:`collabmarl.entropy.partition`). Merging two communities with no edge between them never
+  lowers H^2 (``docs/paper-notes.md`` §6), so on a sparse graph each step costs O(deg log m).
+- ``height=k >= 3``: a hierarchy of such partitions, cut to height k
+  (:mod:`collabmarl.entropy.hierarchy`).
+- ``height=None``: root children merged under a new binary node, whose change is
+  :math:`(2 w_{XY} / \mathrm{vol}\,G) \log_2 (\mathrm{vol}(X \cup Y) / \mathrm{vol}\,G) \le 0`
+  (``docs/paper-notes.md`` §3), giving a full hierarchy.
 
 References
 ----------
@@ -15,29 +16,38 @@ Li & Pan (2016), IEEE Trans. Inf. Theory 62(6). doi:10.1109/TIT.2016.2555904
 
 from __future__ import annotations
 
-import heapq
-import math
 from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
 
+from collabmarl.entropy.hierarchy import greedy_hierarchy
+from collabmarl.entropy.partition import (
+    Units,
+    binary_merges,
+    entropy_change,
+    greedy_partition,
+    modules_of,
+)
 from collabmarl.entropy.tree import EncodingTree, degree_entropy
 from collabmarl.entropy.validation import Tree, check_height, check_weights
 from collabmarl.errors import CollabError
 
 __all__ = ["greedy_tree"]
 
-_STOP = 1e-12
-
 
 def greedy_tree(
-    weights: Any, height: int | None = 2, *, allow_self_loops: bool = False
+    weights: Any,
+    height: int | None = 2,
+    *,
+    refine: bool = True,
+    restarts: int = 50,
+    seed: int = 0,
+    allow_self_loops: bool = False,
 ) -> EncodingTree:
-    r"""A low-entropy encoding tree by greedy merging of adjacent communities (not exact).
+    r"""A low-entropy encoding tree of height <= ``height`` for a large swarm (not exact).
 
-    ``height=2`` starts from singletons and repeatedly merges the adjacent pair of communities
-    whose merge lowers
+    ``height=2`` returns communities, a partition that lowers
 
     .. math::
 
@@ -45,20 +55,39 @@ def greedy_tree(
               \log_2\frac{\mathrm{vol}\,G}{\mathrm{vol}\,X}
               + \sum_{i \in X} \frac{d_i}{\mathrm{vol}\,G}\log_2\frac{\mathrm{vol}\,X}{d_i}\right]
 
-    the most, until no merge lowers it. ``height=None`` builds a binary hierarchy by merging the
-    pair of root children with the most negative change; ``height=1`` is the flat tree.
+    First the adjacent pair of communities whose merge lowers H^2 the most is merged, from single
+    agents, until no merge lowers it. With ``refine`` a local search follows (single agents move
+    to the adjacent community, or a new one, that lowers H^2 the most; whole communities dissolve
+    into their neighbours or merge; ``restarts`` random perturbations of the best partition are
+    searched again, from ``seed``); it never raises H^2 (:mod:`collabmarl.entropy.partition`).
+
+    ``height=k >= 3`` adds groups of communities above them and sub-communities below them, and
+    cuts that hierarchy to height k by an exact dynamic programme over its contractions
+    (:mod:`collabmarl.entropy.hierarchy`); its H^k never rises with k and never exceeds the
+    ``height=2`` result. ``height=None`` merges root children under new binary nodes, whose change
+    is :math:`(2 w_{XY} / \mathrm{vol}\,G) \log_2 (\mathrm{vol}(X \cup Y) / \mathrm{vol}\,G)
+    \le 0` (``docs/paper-notes.md`` §3), giving a full hierarchy; ``height=1`` is the flat tree.
 
     Parameters
     ----------
     weights : scipy.sparse matrix or array_like, shape [n, n]
         Symmetric, non-negative, finite, zero diagonal. Use
         :func:`collabmarl.entropy.proximity_graph` to build one without a dense n x n matrix.
-    height : {2, None, 1}, default 2
+    height : int >= 1 or None, default 2
+    refine : bool, default True
+        Local search after the merges (height >= 2). False gives the merges alone.
+    restarts : int >= 0, default 50
+        Perturbations of the local search (with ``refine``, in every partition of the tree);
+        each costs O(n) plus a search of one community and its neighbours.
+    seed : int >= 0, default 0
+        Seed of the perturbations: the same seed gives the same tree.
+    allow_self_loops : bool, default False
+        Drop a non-zero diagonal instead of raising.
 
     Returns
     -------
     EncodingTree
-        With ``method="greedy"``: an upper bound on H^2 (or H^inf).
+        With ``method="greedy"``: an upper bound on H^k (or H^inf).
 
     References
     ----------
@@ -74,11 +103,7 @@ def greedy_tree(
     ((0, 1), (2, 3))
     """
     height = check_height(height)
-    if height not in (None, 1, 2):
-        raise CollabError(
-            f"greedy_tree(height={height}) is not available; use height=2 (communities), None "
-            "(binary hierarchy) or 1, or optimal_tree for an exact height-k tree"
-        )
+    _check_search(refine, restarts, seed)
     w = sp.csr_array(check_weights(weights, allow_self_loops=allow_self_loops))
     n = w.shape[0]
     deg = np.asarray(w.sum(axis=1)).ravel()
@@ -86,126 +111,44 @@ def greedy_tree(
     if height == 1 or vol_g <= 0:
         entropy = degree_entropy(deg) if vol_g > 0 else 0.0
         return EncodingTree(tuple(range(n)), entropy, n, "greedy", height)
-    if height == 2:
-        root, entropy = _merge_two(w, deg, vol_g)
-    else:
+    opts: dict[str, Any] = {"refine": refine, "restarts": restarts, "seed": seed}
+    if height is None:
         root, entropy = _merge_binary(w, deg, vol_g)
+    elif height == 2:
+        agents = Units.agents(w, deg, vol_g)
+        label = greedy_partition(agents, **opts)
+        root = tuple(tuple(m) if len(m) > 1 else m[0] for m in modules_of(label))
+        entropy = max(degree_entropy(deg) + entropy_change(agents, label), 0.0)
+    else:
+        root, entropy = greedy_hierarchy(w, deg, height, **opts)
     return EncodingTree(root, entropy, n, "greedy", height)
 
 
-def _adjacency(w: sp.csr_array) -> list[dict[int, float]]:
-    ip, ix, data = w.indptr, w.indices.tolist(), w.data.tolist()
-    return [
-        dict(zip(ix[ip[i] : ip[i + 1]], data[ip[i] : ip[i + 1]], strict=True))
-        for i in range(w.shape[0])
-    ]
-
-
-def _merge_two(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree, float]:
-    n = w.shape[0]
-    adj = _adjacency(w)
-    vol = deg.tolist()
-    g = deg.tolist()
-    inv = 1.0 / vol_g
-    log2, log_v = math.log2, math.log2(vol_g)
-
-    def phi(v: float, cut: float) -> float:
-        return (cut * (log_v - log2(v)) + v * log2(v)) * inv
-
-    cost = [phi(vol[i], g[i]) if vol[i] > 0 else 0.0 for i in range(n)]
-    stamp = [0] * n
-    members = [[i] for i in range(n)]
-    alive = [True] * n
-    heap: list[tuple[float, int, int, int, int]] = []
-    for a in range(n):
-        for b, wab in adj[a].items():
-            if a < b:
-                delta = phi(vol[a] + vol[b], g[a] + g[b] - 2.0 * wab) - cost[a] - cost[b]
-                heap.append((delta, a, b, 0, 0))
-    heapq.heapify(heap)
-    tol = _STOP * (1.0 + log_v)
-    while heap:
-        delta, a, b, sa, sb = heapq.heappop(heap)
-        if not (alive[a] and alive[b]) or stamp[a] != sa or stamp[b] != sb:
-            continue
-        if delta >= -tol:
-            break
-        if len(adj[a]) < len(adj[b]):
-            a, b = b, a  # keep a, absorb b: the smaller adjacency moves
-        wab = _absorb(adj, a, b)
-        vol[a] += vol[b]
-        g[a] = max(g[a] + g[b] - 2.0 * wab, 0.0)
-        cost[a] = phi(vol[a], g[a])
-        members[a].extend(members[b])
-        members[b] = []
-        alive[b] = False
-        stamp[a] += 1
-        for x, wx in adj[a].items():
-            d = phi(vol[a] + vol[x], g[a] + g[x] - 2.0 * wx) - cost[a] - cost[x]
-            lo, hi = (a, x) if a < x else (x, a)
-            heapq.heappush(heap, (d, lo, hi, stamp[lo], stamp[hi]))
-    live = deg > 0
-    shannon = float(np.sum(deg[live] * np.log2(deg[live]))) * inv
-    entropy = sum(cost[i] for i in range(n) if alive[i]) - shannon
-    modules = sorted(sorted(m) for m, keep in zip(members, alive, strict=True) if keep)
-    root = tuple(tuple(m) if len(m) > 1 else m[0] for m in modules)
-    return root, max(float(entropy), 0.0)
+def _check_search(refine: Any, restarts: Any, seed: Any) -> None:
+    if not isinstance(refine, bool | np.bool_):
+        raise CollabError(f"refine={refine!r} must be True or False (False: the merges alone)")
+    for name, value in (("restarts", restarts), ("seed", seed)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+            raise CollabError(
+                f"{name}={value!r} is not allowed; use an int >= 0"
+                + (" (0: no perturbations)" if name == "restarts" else "")
+            )
 
 
 def _merge_binary(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree, float]:
     n = w.shape[0]
-    adj = _adjacency(w)
-    vol = deg.tolist()
-    stamp = [0] * n
-    node: list[Tree | None] = list(range(n))
-    first = list(range(n))  # smallest agent under each root child, to order children
-    alive = [True] * n
-    scale = 2.0 / vol_g
-    log2, log_v = math.log2, math.log2(vol_g)
-    heap = [
-        (scale * wab * (log2(vol[a] + vol[b]) - log_v), a, b, 0, 0)
-        for a in range(n)
-        for b, wab in adj[a].items()
-        if a < b
-    ]
-    heapq.heapify(heap)
-    entropy = degree_entropy(deg)
-    while heap:
-        delta, a, b, sa, sb = heapq.heappop(heap)
-        if not (alive[a] and alive[b]) or stamp[a] != sa or stamp[b] != sb:
-            continue
-        if delta >= -_STOP:
-            break
-        entropy += delta
-        left, right = (a, b) if first[a] < first[b] else (b, a)
-        merged = (node[left], node[right])
-        if len(adj[a]) < len(adj[b]):
-            a, b = b, a
-        _absorb(adj, a, b)
-        vol[a] += vol[b]
-        node[a], node[b] = merged, None
-        first[a] = min(first[a], first[b])
-        alive[b] = False
-        stamp[a] += 1
-        for x, wx in adj[a].items():
-            d = scale * wx * (log2(vol[a] + vol[x]) - log_v)
-            lo, hi = (a, x) if a < x else (x, a)
-            heapq.heappush(heap, (d, lo, hi, stamp[lo], stamp[hi]))
-    kids = sorted((first[i], i) for i in range(n) if alive[i])
-    children = [node[i] for _, i in kids]
+    merges = binary_merges(Units.agents(w, deg, vol_g))
+    node: list[Tree] = list(range(n))
+    first = list(range(n))  # smallest agent under each node, to order children
+    top = set(range(n))
+    for x, y, _, _ in merges:
+        left, right = (x, y) if first[x] < first[y] else (y, x)
+        node.append((node[left], node[right]))
+        first.append(first[left])
+        top -= {x, y}
+        top.add(len(node) - 1)
+    entropy = max(degree_entropy(deg) + sum(delta for *_, delta in merges), 0.0)
+    children = [node[i] for i in sorted(top, key=first.__getitem__)]
     if len(children) == 1 and isinstance(children[0], tuple):
-        return children[0], max(float(entropy), 0.0)
-    return tuple(children), max(float(entropy), 0.0)
-
-
-def _absorb(adj: list[dict[int, float]], a: int, b: int) -> float:
-    """Merge community ``b`` into ``a`` in the adjacency lists; returns the weight w(a, b)."""
-    wab = adj[a].pop(b)
-    del adj[b][a]
-    for x, wx in adj[b].items():
-        adj[a][x] = adj[a].get(x, 0.0) + wx
-        ax = adj[x]
-        del ax[b]
-        ax[a] = ax.get(a, 0.0) + wx
-    adj[b] = {}
-    return wab
+        return children[0], entropy
+    return tuple(children), entropy
