@@ -334,3 +334,72 @@ def test_monotone_in_height(a: np.ndarray) -> None:
     tol = 1e-9
     assert h[None] <= h[4] + tol <= h[3] + 2 * tol <= h[2] + 3 * tol <= h[1] + 4 * tol
     assert h[None] >= -tol
+
+
+def _reference_binary_dp(big_g, big_l, c):  # type: ignore[no-untyped-def]
+    """The H^inf DP as the solver ran it before issue 14 (pure Python, the same sums in the same
+    order): f[S] = min over splits, the first candidate lower by more than a relative 1e-12."""
+    size = len(big_g)
+    f, h, split = np.zeros(size), c.copy(), np.zeros(size, dtype=np.int64)
+    for s in range(1, size):
+        lowbit = s & -s
+        r = s ^ lowbit
+        if r == 0:
+            continue
+        best, arg, sub = np.inf, 0, 0
+        while sub != r:
+            a = lowbit | sub
+            cand = (big_g[a] + big_g[s ^ a]) * big_l[s] + h[a] + h[s ^ a]
+            if cand < best - 1e-12 * (1.0 + abs(cand)):
+                best, arg = cand, a
+            sub = (sub - r) & r
+        f[s], h[s], split[s] = best, c[s] + best, arg
+    return f, split
+
+
+def _reference_partition_dp(universe, lam, big_g, h):  # type: ignore[no-untyped-def]
+    """The partition DP as the solver ran it before issue 14 (pure Python)."""
+    p, choice = np.zeros(universe + 1), np.zeros(universe + 1, dtype=np.int64)
+    r = 0
+    while True:
+        r = (r - universe) & universe
+        if r == 0:
+            return p, choice
+        lowbit = r & -r
+        rest = r ^ lowbit
+        best, arg, sub = np.inf, 0, 0
+        while True:
+            x = lowbit | sub
+            cand = lam * big_g[x] + h[x] + p[r ^ x]
+            if cand < best - 1e-12 * (1.0 + abs(cand)):
+                best, arg = cand, x
+            if sub == rest:
+                break
+            sub = (sub - rest) & rest
+        p[r], choice[r] = best, arg
+
+
+@pytest.mark.parametrize("kind", ["dense", "sparse", "integer", "kernel"])
+def test_subset_dps_equal_todays_solver_bit_for_bit(kind: str, make_graph) -> None:  # type: ignore[no-untyped-def]
+    """Issue 14's faster DPs (one array for G and h; part costs summed once) give exactly the
+    values and choices of the DPs they replaced, ties included, on random graphs."""
+    from collabmarl.entropy import kernels as K
+
+    for seed in range(3):
+        w = make_graph(np.random.default_rng([seed, 14]), 9, kind)
+        if not w.any():
+            continue
+        big_g, big_l, c, sum_g, sum_c = K.subset_stats(w, float(w.sum()))
+        f, split = K.binary_dp(big_g, big_l, c)
+        ref_f, ref_split = _reference_binary_dp(big_g, big_l, c)
+        np.testing.assert_array_equal(f, ref_f)
+        np.testing.assert_array_equal(split, ref_split)
+        module = c + K.flat_cost(big_l, sum_g, sum_c)
+        size = len(big_g)
+        p, choice, q = np.zeros(size), np.zeros(size, dtype=np.int64), np.zeros(size)
+        K.partition_dp(size - 1, float(np.log2(w.sum())), big_g, module, p, choice, q)
+        ref_p, ref_choice = _reference_partition_dp(
+            size - 1, float(np.log2(w.sum())), big_g, module
+        )
+        np.testing.assert_array_equal(p, ref_p)
+        np.testing.assert_array_equal(choice, ref_choice)

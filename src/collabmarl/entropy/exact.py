@@ -113,7 +113,7 @@ def minimum_entropy(
     return optimal_tree(weights, height, allow_self_loops=allow_self_loops).entropy
 
 
-def optimal_tree_unchecked(w: np.ndarray, height: int | None) -> EncodingTree:
+def optimal_tree_unchecked(w: np.ndarray | sp.csr_array, height: int | None) -> EncodingTree:
     r""":func:`optimal_tree` without its input checks, for matrices that are valid already.
 
     Same minimum, same tree and same tie rule as :func:`optimal_tree`:
@@ -126,9 +126,10 @@ def optimal_tree_unchecked(w: np.ndarray, height: int | None) -> EncodingTree:
 
     Parameters
     ----------
-    w : numpy.ndarray, shape [n, n]
-        Dense float64 weights as :func:`~collabmarl.entropy.validation.check_weights` returns
-        them: symmetric, non-negative, finite, zero diagonal. Not checked.
+    w : numpy.ndarray or scipy.sparse.csr_array, shape [n, n]
+        Float64 weights as :func:`~collabmarl.entropy.validation.check_weights` returns them:
+        symmetric, non-negative, finite, zero diagonal. Not checked. A sparse matrix becomes
+        dense only over its agents with an edge.
     height : int >= 1 or None
         As :func:`~collabmarl.entropy.validation.check_height` returns it. Not checked.
 
@@ -146,7 +147,7 @@ def optimal_tree_unchecked(w: np.ndarray, height: int | None) -> EncodingTree:
     True
     """
     n = w.shape[0]
-    deg = w.sum(axis=1)
+    deg = np.asarray(w.sum(axis=1)).ravel()
     vol_total = float(deg.sum())
     active = np.flatnonzero(deg > 0)
     isolated = [int(i) for i in np.flatnonzero(deg <= 0)]
@@ -154,7 +155,12 @@ def optimal_tree_unchecked(w: np.ndarray, height: int | None) -> EncodingTree:
         entropy = degree_entropy(deg) if active.size else 0.0
         return EncodingTree(tuple(range(n)), entropy, n, "exact", height)
     m = active.size
-    sub = np.ascontiguousarray(w[np.ix_(active, active)])
+    if height != 2 and m > EXACT_MAX_AGENTS[None]:  # refuse before a dense copy
+        _check_range(m, None if height is None or height >= m - 1 else "k", height)
+    if isinstance(w, np.ndarray):
+        sub = np.ascontiguousarray(w[np.ix_(active, active)])
+    else:
+        sub = np.ascontiguousarray(w[np.ix_(active, active)].toarray())
     if height is None or height >= m - 1:
         _check_range(m, None, height)
         entropy, local = _solve_inf(sub, vol_total)
@@ -217,9 +223,9 @@ def _solve_two(w: np.ndarray, vol_total: float) -> tuple[float, list[Tree]]:
         # Cost of module X as a root child whose own children are its agents.
         module = c + K.flat_cost(big_l, sum_g, sum_c)
         size = 1 << idx.size
-        p = np.zeros(size)
+        p, q = np.zeros(size), np.zeros(size)
         choice = np.zeros(size, dtype=np.int64)
-        entropy += K.partition_dp(size - 1, lam, big_g, module, p, choice)
+        entropy += K.partition_dp(size - 1, lam, big_g, module, p, choice, q)
         rest = size - 1
         while rest:
             x = int(choice[rest])
@@ -237,9 +243,9 @@ def _solve_k(w: np.ndarray, vol_total: float, height: int) -> tuple[float, Tree]
         levels.append(K.height_level(big_l, big_g, c, c + levels[-1], f_inf, level))
     size = 1 << w.shape[0]
     full = size - 1
-    p = np.zeros(size)
+    p, q = np.zeros(size), np.zeros(size)
     choice = np.zeros(size, dtype=np.int64)
-    entropy = K.partition_dp(full, big_l[full], big_g, c + levels[-1], p, choice)
+    entropy = K.partition_dp(full, big_l[full], big_g, c + levels[-1], p, choice, q)
 
     def build(mask: int, level: int) -> Tree:
         k = bin(mask).count("1")
@@ -252,7 +258,7 @@ def _solve_k(w: np.ndarray, vol_total: float, height: int) -> tuple[float, Tree]
         h_prev = c + levels[level - 2]
         pp = np.zeros(size)
         ch = np.zeros(size, dtype=np.int64)
-        K.partition_dp(mask, big_l[mask], big_g, h_prev, pp, ch)
+        K.partition_dp(mask, big_l[mask], big_g, h_prev, pp, ch, q)
         parts = []
         rest = mask
         while rest:

@@ -62,10 +62,16 @@ def binary_dp(
     big_g: np.ndarray, big_l: np.ndarray, c: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
     """H^inf DP: f[S] = min over splits S = A | B (A holds the lowest agent) of the two terms
-    and f[A] + f[B]. Returns f and the chosen A per S."""
+    and f[A] + f[B]. Returns f and the chosen A per S.
+
+    G and h = c + f of a subset sit side by side in one [2^n, 2] array, so that a candidate
+    reads two cache lines, not four (the DP is bound by memory at n = 20); only a candidate
+    below the best is tested against the tie rule."""
     size = big_g.shape[0]
     f = np.zeros(size)
-    h = c.copy()
+    gh = np.empty((size, 2))
+    gh[:, 0] = big_g
+    gh[:, 1] = c
     split = np.zeros(size, dtype=np.int64)
     for s in range(1, size):
         lowbit = s & -s
@@ -79,13 +85,13 @@ def binary_dp(
         while sub != r:
             a = lowbit | sub
             b = s ^ a
-            cand = (big_g[a] + big_g[b]) * ls + h[a] + h[b]
-            if cand < best - _TIE * (1.0 + abs(cand)):
+            cand = (gh[a, 0] + gh[b, 0]) * ls + gh[a, 1] + gh[b, 1]
+            if cand < best and cand < best - _TIE * (1.0 + abs(cand)):
                 best = cand
                 arg = a
             sub = (sub - r) & r
         f[s] = best
-        h[s] = c[s] + best
+        gh[s, 1] = c[s] + best
         split[s] = arg
     return f, split
 
@@ -99,13 +105,20 @@ def flat_cost(
 
 
 @njit(cache=True)
-def partition_dp(
-    universe: int, lam: float, big_g: np.ndarray, h: np.ndarray, p: np.ndarray, choice: np.ndarray
-) -> float:  # pragma: no cover
+def partition_dp(universe: int, lam: float, big_g: np.ndarray, h: np.ndarray, p: np.ndarray,
+                 choice: np.ndarray, q: np.ndarray) -> float:  # fmt: skip  # pragma: no cover
     """min over partitions {X_j} of ``universe`` of sum_j (lam G[X_j] + h[X_j]).
 
     Fills p[R] and choice[R] (the part holding R's lowest agent) for every submask R of universe.
+    The part costs q[X] = lam G[X] + h[X] go into the scratch ``q`` first, once per submask, so
+    that a candidate reads two arrays, not three (the DP is bound by memory at n = 20).
     """
+    x = 0
+    while True:
+        q[x] = lam * big_g[x] + h[x]
+        if x == universe:
+            break
+        x = (x - universe) & universe
     p[0] = 0.0
     r = 0
     while True:
@@ -119,8 +132,8 @@ def partition_dp(
         sub = 0
         while True:
             x = lowbit | sub
-            cand = lam * big_g[x] + h[x] + p[r ^ x]
-            if cand < best - _TIE * (1.0 + abs(cand)):
+            cand = q[x] + p[r ^ x]
+            if cand < best and cand < best - _TIE * (1.0 + abs(cand)):
                 best = cand
                 arg = x
             if sub == rest:
@@ -145,6 +158,7 @@ def height_level(
     size = big_g.shape[0]
     f = np.zeros(size)
     p = np.zeros(size)
+    q = np.zeros(size)
     choice = np.zeros(size, dtype=np.int64)
     for s in range(1, size):
         k = 0
@@ -157,5 +171,5 @@ def height_level(
         if k - 1 <= level:
             f[s] = f_inf[s]
         else:
-            f[s] = partition_dp(s, lam_all[s], big_g, h_prev, p, choice)
+            f[s] = partition_dp(s, lam_all[s], big_g, h_prev, p, choice, q)
     return f
