@@ -7,16 +7,19 @@ velocities and accelerations are central finite differences with the given ``dt`
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 from scipy.spatial import cKDTree
 
 from collabmarl.errors import CollabError
 
-__all__ = ["GraphConfig", "interaction_graph", "proximity_graph"]
+__all__ = ["GraphConfig", "interaction_graph", "proximity_graph", "proximity_graphs"]
 
 Kernel = Literal["gaussian", "inverse"]
 
@@ -115,14 +118,7 @@ def interaction_graph(
     ((1, 3, 3), 0.3679, 0.0)
     """
     cfg = GraphConfig(**config)
-    pos = _check_frames(positions, "positions")
-    need_v_for_a = cfg.needs_acceleration and accelerations is None
-    vel = _derived(
-        velocities, pos, "velocities", "positions", dt, cfg.needs_velocity or need_v_for_a
-    )
-    acc = None
-    if cfg.needs_acceleration:
-        acc = _derived(accelerations, pos, "accelerations", "velocities", dt, True, source=vel)
+    pos, vel, acc = _dynamics(cfg, positions, velocities, accelerations, dt)
     dv2 = _sq_dist(vel) if cfg.needs_velocity else None
     w = _kernel(cfg, _pair_sq(pos), dv2, _sq_dist(acc))
     n = pos.shape[1]
@@ -188,8 +184,11 @@ def proximity_graph(
         dst = idx.ravel()
         keep = src != dst
         pairs.append(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1))
-    pair = np.unique(np.concatenate(pairs), axis=0)
-    i, j = pair[:, 0], pair[:, 1]
+    if k is None:
+        i, j = pairs[1][:, 0], pairs[1][:, 1]  # query_pairs gives each pair once, i < j
+    else:
+        key = np.unique(np.concatenate(pairs) @ np.array([n, 1], dtype=np.int64))
+        i, j = key // n, key % n
     parts: list[np.ndarray | None] = []
     for name, arr, needed in (
         ("velocities", velocities, cfg.needs_velocity),
@@ -212,8 +211,76 @@ def proximity_graph(
     weights = _kernel(cfg, np.sum((pos[i] - pos[j]) ** 2, axis=1), parts[0], parts[1])
     keep = weights > cfg.tau
     i, j, weights = i[keep], j[keep], weights[keep]
-    w = sp.coo_array((np.r_[weights, weights], (np.r_[i, j], np.r_[j, i])), shape=(n, n))
-    return sp.csr_array(w)
+    return _symmetric_csr(i, j, weights, n)
+
+
+def proximity_graphs(
+    positions: Any,
+    velocities: Any = None,
+    accelerations: Any = None,
+    *,
+    dt: float | None = None,
+    radius: float | None = None,
+    k: int | None = None,
+    **config: Any,
+) -> Iterator[sp.csr_array]:
+    r"""The sparse twin of :func:`interaction_graph`: one sparse matrix per frame, lazily.
+
+    Frame t holds the kernel weights (eq. 3.5/3.6) of the pairs :func:`proximity_graph` finds
+    (within ``radius`` and/or among each agent's ``k`` nearest), kept where W > tau; with
+    ``window > 1`` it aggregates frames t-window+1..t as :func:`interaction_graph` does
+    (``mean`` over the frames available, or ``sum``). Missing velocities and accelerations are
+    the same central finite differences with ``dt``. Where every pair of agents is a candidate
+    (a radius beyond the swarm's diameter) the weights equal :func:`interaction_graph`'s.
+
+    .. math:: W^{(t)}_{ij} = \frac{1}{|F_t|} \sum_{s \in F_t} W_{ij}(s)\,
+              [\, \|x_i(s) - x_j(s)\| \le r \,], \qquad F_t = \{t - \mathrm{window} + 1,
+              \dots, t\} \cap \{0, \dots\}
+
+    Parameters
+    ----------
+    positions, velocities, accelerations, dt
+        As :func:`interaction_graph` takes them ([T, n, d]).
+    radius, k
+        As :func:`proximity_graph` takes them.
+    **config
+        Fields of :class:`GraphConfig`.
+
+    Yields
+    ------
+    scipy.sparse.csr_array [n, n]
+        Symmetric, zero diagonal, no stored zeros.
+
+    Examples
+    --------
+    >>> x = np.array([[[0.0, 0.0], [0.5, 0.0], [3.0, 0.0]]] * 2)
+    >>> [g.nnz for g in proximity_graphs(x, radius=1.0, beta=0, gamma=0)]
+    [2, 2]
+    """
+    cfg = GraphConfig(**config)
+    pos, vel, acc = _dynamics(cfg, positions, velocities, accelerations, dt)
+    kernel = {f: getattr(cfg, f) for f in ("kernel", "alpha", "beta", "gamma", "eps", "tau")}
+    recent: deque[sp.csr_array] = deque(maxlen=cfg.window)
+    for t in range(pos.shape[0]):
+        recent.append(
+            proximity_graph(
+                pos[t],
+                None if vel is None else vel[t],
+                None if acc is None else acc[t],
+                radius=radius,
+                k=k,
+                **kernel,
+            )
+        )
+        if cfg.window == 1:
+            yield recent[0]
+            continue
+        total = recent[0]
+        for g in list(recent)[1:]:
+            total = total + g
+        if cfg.reduce == "mean":
+            total = total / len(recent)
+        yield sp.csr_array(total)
 
 
 def _kernel(
@@ -232,6 +299,73 @@ def _kernel(
     if da2 is not None:
         denom += cfg.gamma * np.sqrt(da2)
     return 1.0 / denom
+
+
+def _symmetric_csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> sp.csr_array:
+    """The symmetric CSR matrix with w at (i, j) and (j, i), each pair given once, i != j, in
+    canonical form (sorted columns, no duplicates)."""
+    indptr, indices, data = _csr_kernel(
+        np.ascontiguousarray(i, dtype=np.int64), np.ascontiguousarray(j, dtype=np.int64),
+        np.ascontiguousarray(w, dtype=np.float64), n,
+    )  # fmt: skip
+    out = sp.csr_array((data, indices, indptr), shape=(n, n))
+    out.has_canonical_format = True
+    return out
+
+
+@njit(cache=True)
+def _csr_kernel(
+    i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """Counting sort of both directions of each pair by row, then each row by column (short
+    rows by insertion)."""
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for t in range(i.shape[0]):
+        indptr[i[t] + 1] += 1
+        indptr[j[t] + 1] += 1
+    for r in range(n):
+        indptr[r + 1] += indptr[r]
+    fill = indptr[:-1].copy()
+    indices = np.empty(2 * i.shape[0], dtype=np.int64)
+    data = np.empty(2 * i.shape[0])
+    for t in range(i.shape[0]):
+        for a, b in ((i[t], j[t]), (j[t], i[t])):
+            indices[fill[a]] = b
+            data[fill[a]] = w[t]
+            fill[a] += 1
+    for r in range(n):
+        lo, hi = indptr[r], indptr[r + 1]
+        if hi - lo > 32:
+            order = np.argsort(indices[lo:hi], kind="mergesort")
+            indices[lo:hi] = indices[lo:hi][order]
+            data[lo:hi] = data[lo:hi][order]
+            continue
+        for p in range(lo + 1, hi):  # insertion sort: short rows
+            c, x = indices[p], data[p]
+            q = p - 1
+            while q >= lo and indices[q] > c:
+                indices[q + 1] = indices[q]
+                data[q + 1] = data[q]
+                q -= 1
+            indices[q + 1] = c
+            data[q + 1] = x
+    return indptr, indices, data
+
+
+def _dynamics(
+    cfg: GraphConfig, positions: Any, velocities: Any, accelerations: Any, dt: float | None
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Positions [T, n, d] and the velocities and accelerations the kernel needs (given, or
+    finite differences), checked."""
+    pos = _check_frames(positions, "positions")
+    need_v_for_a = cfg.needs_acceleration and accelerations is None
+    vel = _derived(
+        velocities, pos, "velocities", "positions", dt, cfg.needs_velocity or need_v_for_a
+    )
+    acc = None
+    if cfg.needs_acceleration:
+        acc = _derived(accelerations, pos, "accelerations", "velocities", dt, True, source=vel)
+    return pos, vel, acc
 
 
 def _sq_dist(x: np.ndarray | None) -> np.ndarray | None:

@@ -8,6 +8,8 @@ r"""Greedy low-entropy encoding trees for swarms of hundreds to tens of thousand
 - ``height=None``: root children merged under a new binary node, whose change is
   :math:`(2 w_{XY} / \mathrm{vol}\,G) \log_2 (\mathrm{vol}(X \cup Y) / \mathrm{vol}\,G) \le 0`
   (``docs/paper-notes.md`` §3), giving a full hierarchy.
+- ``start``: a warm start from given communities (e.g. the previous frame's), searched locally
+  instead of merged from single agents (``docs/paper-notes.md`` §6).
 
 References
 ----------
@@ -21,6 +23,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
+from collabmarl.entropy import partition_kernels as PK
 from collabmarl.entropy.hierarchy import greedy_hierarchy
 from collabmarl.entropy.partition import (
     Units,
@@ -33,7 +36,7 @@ from collabmarl.entropy.tree import EncodingTree, degree_entropy
 from collabmarl.entropy.validation import Tree, check_height, check_weights
 from collabmarl.errors import CollabError
 
-__all__ = ["greedy_tree"]
+__all__ = ["greedy_levels", "greedy_tree", "greedy_tree_unchecked"]
 
 
 def greedy_tree(
@@ -43,6 +46,7 @@ def greedy_tree(
     refine: bool = True,
     restarts: int = 50,
     seed: int = 0,
+    start: Any = None,
     allow_self_loops: bool = False,
 ) -> EncodingTree:
     r"""A low-entropy encoding tree of height <= ``height`` for a large swarm (not exact).
@@ -68,6 +72,16 @@ def greedy_tree(
     is :math:`(2 w_{XY} / \mathrm{vol}\,G) \log_2 (\mathrm{vol}(X \cup Y) / \mathrm{vol}\,G)
     \le 0` (``docs/paper-notes.md`` §3), giving a full hierarchy; ``height=1`` is the flat tree.
 
+    **Warm start.** With ``start`` (a community label per agent, e.g. the ``communities()`` of
+    the previous frame's tree) nothing is merged from single agents: each community of ``start``
+    is split into its connected parts in ``weights`` (an agent without edges alone), which never
+    raises H^2 (merging parts with no edge between them never lowers it), and the local search
+    runs from there (without its second run from single agents). So edges may appear, vanish or
+    change weight between ``start``'s graph and this one. ``height=k >= 3`` takes the result as
+    its communities; ``height=None`` puts binary nodes inside each community and then over the
+    communities (the same binary merges, under each community and then under the root), so its
+    entropy is at most the communities' H^2 (``docs/paper-notes.md`` §6).
+
     Parameters
     ----------
     weights : scipy.sparse matrix or array_like, shape [n, n]
@@ -75,12 +89,15 @@ def greedy_tree(
         :func:`collabmarl.entropy.proximity_graph` to build one without a dense n x n matrix.
     height : int >= 1 or None, default 2
     refine : bool, default True
-        Local search after the merges (height >= 2). False gives the merges alone.
+        Local search after the merges (height >= 2). False gives the merges alone (with
+        ``start``: its connected parts alone).
     restarts : int >= 0, default 50
         Perturbations of the local search (with ``refine``, in every partition of the tree);
         each costs O(n) plus a search of one community and its neighbours.
     seed : int >= 0, default 0
         Seed of the perturbations: the same seed gives the same tree.
+    start : array_like [n] of int, optional
+        Communities to start from (warm start); None: merge from single agents.
     allow_self_loops : bool, default False
         Drop a non-zero diagonal instead of raising.
 
@@ -101,10 +118,48 @@ def greedy_tree(
     >>> W[1, 2] = W[2, 1] = 0.1
     >>> greedy_tree(W).as_tuple()
     ((0, 1), (2, 3))
+    >>> greedy_tree(W, start=[0, 0, 0, 0]).as_tuple()  # one community to start: split again
+    ((0, 1), (2, 3))
     """
     height = check_height(height)
     _check_search(refine, restarts, seed)
     w = sp.csr_array(check_weights(weights, allow_self_loops=allow_self_loops))
+    return greedy_tree_unchecked(
+        w, height, refine=refine, restarts=restarts, seed=seed, start=_check_start(start, w)
+    )
+
+
+def greedy_tree_unchecked(
+    w: sp.csr_array,
+    height: int | None,
+    *,
+    refine: bool = True,
+    restarts: int = 50,
+    seed: int = 0,
+    start: np.ndarray | None = None,
+) -> EncodingTree:
+    r""":func:`greedy_tree` without its input checks, for graphs that are valid already (the
+    timeline's own, frame after frame); the same tree for the same input.
+
+    .. math:: H^T(G) = -\sum_{\alpha \neq \lambda} \frac{g_\alpha}{\mathrm{vol}(G)}
+              \log_2 \frac{\mathrm{vol}(\alpha)}{\mathrm{vol}(\alpha^-)}
+
+    Parameters
+    ----------
+    w : scipy.sparse.csr_array [n, n]
+        As :func:`~collabmarl.entropy.validation.check_weights` returns it: symmetric,
+        non-negative, finite, zero diagonal, no stored zeros. Not checked.
+    height, refine, restarts, seed, start
+        As :func:`greedy_tree` takes them (``start`` an int array [n] or None). Not checked.
+
+    References
+    ----------
+    Li & Pan (2016), IEEE Trans. Inf. Theory 62(6). doi:10.1109/TIT.2016.2555904
+
+    >>> W = sp.csr_array(np.ones((4, 4)) - np.eye(4))
+    >>> greedy_tree_unchecked(W, 2) == greedy_tree(W)
+    True
+    """
     n = w.shape[0]
     deg = np.asarray(w.sum(axis=1)).ravel()
     vol_g = float(deg.sum())
@@ -112,16 +167,60 @@ def greedy_tree(
         entropy = degree_entropy(deg) if vol_g > 0 else 0.0
         return EncodingTree(tuple(range(n)), entropy, n, "greedy", height)
     opts: dict[str, Any] = {"refine": refine, "restarts": restarts, "seed": seed}
+    agents = Units.agents(w, deg, vol_g)
     if height is None:
-        root, entropy = _merge_binary(w, deg, vol_g)
+        if start is None:
+            root, entropy = _merge_binary(agents, deg)
+        else:
+            root, entropy = _binary_over(agents, deg, greedy_partition(agents, **opts, start=start))
     elif height == 2:
-        agents = Units.agents(w, deg, vol_g)
-        label = greedy_partition(agents, **opts)
+        label = greedy_partition(agents, **opts, start=start)
         root = tuple(tuple(m) if len(m) > 1 else m[0] for m in modules_of(label))
-        entropy = max(degree_entropy(deg) + entropy_change(agents, label), 0.0)
+        entropy = _two_level(agents, deg, label)
     else:
-        root, entropy = greedy_hierarchy(w, deg, height, **opts)
+        root, entropy = greedy_hierarchy(w, deg, height, **opts, start=start)
     return EncodingTree(root, entropy, n, "greedy", height)
+
+
+def greedy_levels(
+    w: sp.csr_array, start: np.ndarray | None = None, *, restarts: int = 50, seed: int = 0
+) -> tuple[np.ndarray, float, float]:
+    r"""The greedy communities of ``w``, their H^2 and the H^inf bound of the binary hierarchy
+    over them, without building the trees: ``greedy_tree_unchecked(w, 2, start=start)`` and
+    ``greedy_tree_unchecked(w, None, start=labels, refine=False)`` in one go (the same
+    numbers), for a timeline's frames.
+
+    .. math:: H^\infty \le H^2 + \sum \frac{2 w_{XY}}{\mathrm{vol}\,G}
+              \log_2 \frac{\mathrm{vol}(X \cup Y)}{\mathrm{vol}\,P}
+
+    over the binary merges inside each community P and then over the communities under the
+    root (``docs/paper-notes.md`` §3, §6). ``w`` as :func:`greedy_tree_unchecked` takes it, with
+    at least one edge.
+
+    Returns
+    -------
+    labels : numpy.ndarray [n]
+        Community per agent, numbered by smallest agent (as ``EncodingTree.communities``).
+    h2, h_inf : float
+
+    >>> W = sp.csr_array(np.ones((4, 4)) - np.eye(4))
+    >>> labels, h2, h_inf = greedy_levels(W)
+    >>> labels.tolist(), round(h2, 4) == round(greedy_tree(W).entropy, 4), h_inf <= h2
+    ([0, 0, 1, 1], True, True)
+    """
+    deg = np.asarray(w.sum(axis=1)).ravel()
+    agents = Units.agents(w, deg, float(deg.sum()))
+    label = greedy_partition(agents, refine=True, restarts=restarts, seed=seed, start=start)
+    h2 = _two_level(agents, deg, label)
+    parts = PK.connected_parts(agents.arrays(), label)
+    _, inner_d, _, _, outer_d, _ = PK.binarize(agents.arrays(), parts, agents.scale)
+    h_inf = _two_level(agents, deg, parts) + float(inner_d.sum()) + float(outer_d.sum())
+    return PK.renumber(label), h2, max(h_inf, 0.0)
+
+
+def _two_level(agents: Units, deg: np.ndarray, label: np.ndarray) -> float:
+    """H^2 of the partition ``label`` of the agents: H^1 plus the change of grouping them."""
+    return max(degree_entropy(deg) + entropy_change(agents, label), 0.0)
 
 
 def _check_search(refine: Any, restarts: Any, seed: Any) -> None:
@@ -135,9 +234,22 @@ def _check_search(refine: Any, restarts: Any, seed: Any) -> None:
             )
 
 
-def _merge_binary(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree, float]:
+def _check_start(start: Any, w: sp.csr_array) -> np.ndarray | None:
+    if start is None:
+        return None
+    lab = np.asarray(start)
     n = w.shape[0]
-    merges = binary_merges(Units.agents(w, deg, vol_g))
+    if lab.shape != (n,) or lab.dtype.kind not in "iu":
+        raise CollabError(
+            f"start has shape {lab.shape} and dtype {lab.dtype}; give one integer community "
+            f"label per agent ({n}), e.g. the previous tree's communities()"
+        )
+    return lab.astype(np.int64)
+
+
+def _merge_binary(agents: Units, deg: np.ndarray) -> tuple[Tree, float]:
+    n = deg.size
+    merges = binary_merges(agents)
     node: list[Tree] = list(range(n))
     first = list(range(n))  # smallest agent under each node, to order children
     top = set(range(n))
@@ -152,3 +264,38 @@ def _merge_binary(w: sp.csr_array, deg: np.ndarray, vol_g: float) -> tuple[Tree,
     if len(children) == 1 and isinstance(children[0], tuple):
         return children[0], entropy
     return tuple(children), entropy
+
+
+def _binary_over(agents: Units, deg: np.ndarray, label: np.ndarray) -> tuple[Tree, float]:
+    """Binary nodes inside each community of ``label`` and then over the communities
+    (:func:`~collabmarl.entropy.partition_kernels.binarize`); H = H^2 of ``label`` plus the
+    changes of those merges."""
+    inner, inner_d, top, outer, outer_d, module = PK.binarize(agents.arrays(), label, agents.scale)
+    entropy = _two_level(agents, deg, label) + float(inner_d.sum()) + float(outer_d.sum())
+    entropy = max(entropy, 0.0)
+    node: dict[int, Tree] = {}
+    for a, b in inner.tolist():
+        x, y = node.pop(a, a), node.pop(b, b)
+        node[a] = (x, y) if _first(x) < _first(y) else (y, x)
+    kids: dict[int, list[Tree]] = {}
+    for u in sorted(set(top.tolist())):  # each community's children
+        kids.setdefault(int(module[u]), []).append(node.get(u, u))
+    part: list[Tree] = [
+        tuple(sorted(kids[j], key=_first)) if len(kids[j]) > 1 else kids[j][0]
+        for j in range(len(kids))
+    ]
+    for a, b in outer.tolist():
+        x, y = part[a], part[b]
+        part[a] = (x, y) if _first(x) < _first(y) else (y, x)
+        part[b] = None
+    children = sorted((c for c in part if c is not None), key=_first)
+    if len(children) == 1 and isinstance(children[0], tuple):
+        return children[0], entropy
+    return tuple(children), entropy
+
+
+def _first(tree: Tree) -> int:
+    """The smallest agent of a tree whose children are ordered by their smallest agent."""
+    while not isinstance(tree, int):
+        tree = tree[0]
+    return tree

@@ -3,7 +3,8 @@ cut down to height k by an exact dynamic programme over the ways to contract it.
 
 The hierarchy has three parts, each a greedy partition of :mod:`collabmarl.entropy.partition`:
 
-1. the communities, the greedy H^2 partition of the agents (as ``greedy_tree(height=2)``);
+1. the communities, the greedy H^2 partition of the agents (as ``greedy_tree(height=2)``, from
+   given communities with a warm start);
 2. above them, groups of the root's children, put in as long as a partition lowers H;
 3. below them, each community split into sub-communities, recursively, as long as a split
    lowers H;
@@ -51,6 +52,7 @@ def greedy_hierarchy(
     refine: bool,
     restarts: int,
     seed: int,
+    start: np.ndarray | None = None,
 ) -> tuple[Tree, float]:
     r"""A tree of height <= ``height`` (>= 2) and its entropy, for a graph with vol(G) > 0.
 
@@ -58,7 +60,8 @@ def greedy_hierarchy(
               \log_2 \frac{\mathrm{vol}(\alpha)}{\mathrm{vol}(\alpha^-)}
 
     ``refine``, ``restarts`` and ``seed`` go to every partition
-    (:func:`~collabmarl.entropy.partition.greedy_partition`).
+    (:func:`~collabmarl.entropy.partition.greedy_partition`); ``start``, communities to start
+    from, to the first (a warm start).
 
     >>> W = np.zeros((6, 6))
     >>> for i, j in [(0, 1), (0, 2), (1, 2), (3, 4), (3, 5), (4, 5), (2, 3)]:
@@ -72,7 +75,7 @@ def greedy_hierarchy(
     vol_g = float(deg.sum())
     agents = Units.agents(w, deg, vol_g)
     table = _Table(deg)
-    label = greedy_partition(agents, **opts)
+    label = greedy_partition(agents, **opts, start=start)
     top, _ = agents.coarsen(label)
     nodes = []
     for j, members in enumerate(modules_of(label)):

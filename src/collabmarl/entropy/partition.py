@@ -15,12 +15,15 @@ vol_P costs, up to a constant that does not depend on the partition,
 Two searches, both on adjacent pairs only (merging modules with no edge between them never lowers
 the cost, ``docs/paper-notes.md`` §6):
 
-- :func:`merge_units`: the heap merge of the adjacent pair with the most negative change, in
-  pure Python (the greedy of HISEvent);
+- :func:`merge_units`: the heap merge of the adjacent pair with the most negative change (the
+  greedy of HISEvent);
 - :func:`refine_units`: local moves from that merge and from single units (the node-moving phase of
   Louvain, with each change O(deg) from vol, g and s), merges of whole modules at coarser levels,
-  and perturbations of the best partition (iterated local search), in numba
-  (:mod:`collabmarl.entropy.partition_kernels`).
+  and perturbations of the best partition (iterated local search).
+
+Both run in numba (:mod:`collabmarl.entropy.partition_kernels`). A search can also start from a
+given partition, e.g. the previous frame's communities (a warm start, :func:`greedy_partition`
+with ``start``).
 
 References
 ----------
@@ -32,7 +35,6 @@ Lourenço, Martin & Stützle, "Iterated Local Search", Handbook of Metaheuristic
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass
 
@@ -40,7 +42,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from collabmarl.entropy import partition_kernels as PK
-from collabmarl.entropy.partition_kernels import Graph
+from collabmarl.entropy.partition_kernels import STOP, Graph, Scale
 
 __all__ = [
     "Units",
@@ -51,9 +53,6 @@ __all__ = [
     "modules_of",
     "refine_units",
 ]
-
-#: A change must lower the cost by more than this, times 1 + |log2 vol_P|, to be taken.
-_STOP = 1e-12
 
 
 @dataclass(frozen=True)
@@ -83,11 +82,16 @@ class Units:
     @property
     def tol(self) -> float:
         """A change must be below -tol to be taken."""
-        return _STOP * (1.0 + abs(self.log_parent))
+        return STOP * (1.0 + abs(self.log_parent))
 
     def arrays(self) -> Graph:
         """The tuple the numba kernels take."""
         return (self.indptr, self.indices, self.weights, self.vol, self.cut, self.s)
+
+    @property
+    def scale(self) -> Scale:
+        """(log2 vol_P, 1 / vol(G), tolerance), as the numba kernels take it."""
+        return (self.log_parent, 1.0 / self.vol_total, self.tol)
 
     @staticmethod
     def agents(w: sp.csr_array, deg: np.ndarray, vol_total: float) -> Units:
@@ -109,16 +113,35 @@ class Units:
         return Units(ip, ix, wx, vol, cut, cut, self.log_parent, self.vol_total), unit
 
 
-def greedy_partition(units: Units, *, refine: bool, restarts: int, seed: int) -> np.ndarray:
+def greedy_partition(
+    units: Units, *, refine: bool, restarts: int, seed: int, start: np.ndarray | None = None
+) -> np.ndarray:
     """Module of each unit [m]: :func:`merge_units`, then :func:`refine_units` if ``refine``.
+
+    With ``start`` (a module per unit, any integers) there are no merges: the modules of
+    ``start`` are split into their connected parts (units of volume 0 alone), which never
+    raises the cost (``docs/paper-notes.md`` §6); with ``refine``, each module is searched again
+    from its single units and split where that lowers the cost (the move that undoes an earlier
+    merge, :func:`~collabmarl.entropy.partition_kernels.split_modules`), and
+    :func:`refine_units` searches from there (``warm=True``): a warm start, e.g. from the
+    previous frame's communities.
 
     >>> w = sp.csr_array(np.array([[0, 1, .1, 0], [1, 0, 0, 0], [.1, 0, 0, 1], [0, 0, 1, 0.]]))
     >>> d = w.sum(axis=1)
     >>> greedy_partition(Units.agents(w, d, 4.2), refine=True, restarts=5, seed=0).tolist()
     [0, 0, 2, 2]
+    >>> u = Units.agents(w, d, 4.2)
+    >>> greedy_partition(u, refine=False, restarts=0, seed=0, start=np.zeros(4)).tolist()
+    [0, 0, 0, 0]
     """
-    label = merge_units(units)
-    return refine_units(units, label, restarts, seed) if refine else label
+    if start is None:
+        label = merge_units(units)
+        return refine_units(units, label, restarts, seed) if refine else label
+    label = PK.connected_parts(units.arrays(), PK.renumber(np.asarray(start, dtype=np.int64)))
+    if not refine:
+        return label
+    PK.split_modules(units.arrays(), label, units.scale)
+    return refine_units(units, label, restarts, seed, warm=True)
 
 
 def entropy_change(units: Units, label: np.ndarray) -> float:
@@ -134,8 +157,7 @@ def entropy_change(units: Units, label: np.ndarray) -> float:
     >>> round(entropy_change(Units.agents(w, d, 4.2), np.array([0, 0, 2, 2])), 4)
     -0.9524
     """
-    graph = units.arrays()
-    scale = (units.log_parent, 1.0 / units.vol_total, units.tol)
+    graph, scale = units.arrays(), units.scale
     single = np.arange(units.vol.size, dtype=np.int64)
     grouped = PK.partition_cost(graph, np.ascontiguousarray(label, dtype=np.int64), scale)
     return float(grouped - PK.partition_cost(graph, single, scale))
@@ -154,50 +176,7 @@ def merge_units(units: Units) -> np.ndarray:
     >>> merge_units(Units.agents(w, d, float(d.sum()))).tolist()
     [0, 0, 2, 2]
     """
-    adj = _adjacency(units.indptr, units.indices, units.weights)
-    m = len(adj)
-    vol, g, s = units.vol.tolist(), units.cut.tolist(), units.s.tolist()
-    inv, log_p, log2 = 1.0 / units.vol_total, units.log_parent, math.log2
-
-    def phi(v: float, cut: float, weight: float) -> float:
-        lv = log2(v)
-        return (cut * (log_p - lv) + weight * lv) * inv
-
-    cost = [phi(vol[a], g[a], s[a]) if vol[a] > 0 else 0.0 for a in range(m)]
-    stamp = [0] * m
-    label = list(range(m))
-    members = [[a] for a in range(m)]
-    heap: list[tuple[float, int, int, int, int]] = []
-    for a in range(m):
-        for b, wab in adj[a].items():
-            if a < b:
-                delta = phi(vol[a] + vol[b], g[a] + g[b] - 2.0 * wab, s[a] + s[b])
-                heap.append((delta - cost[a] - cost[b], a, b, 0, 0))
-    heapq.heapify(heap)
-    tol = units.tol
-    while heap:
-        delta, a, b, sa, sb = heapq.heappop(heap)
-        if not (members[a] and members[b]) or stamp[a] != sa or stamp[b] != sb:
-            continue
-        if delta >= -tol:
-            break
-        if len(adj[a]) < len(adj[b]):
-            a, b = b, a  # keep a, absorb b: the smaller adjacency moves
-        wab = _absorb(adj, a, b)
-        vol[a] += vol[b]
-        g[a] = max(g[a] + g[b] - 2.0 * wab, 0.0)
-        s[a] += s[b]
-        cost[a] = phi(vol[a], g[a], s[a])
-        for u in members[b]:
-            label[u] = a
-        members[a].extend(members[b])
-        members[b] = []
-        stamp[a] += 1
-        for x, wx in adj[a].items():
-            d = phi(vol[a] + vol[x], g[a] + g[x] - 2.0 * wx, s[a] + s[x]) - cost[a] - cost[x]
-            lo, hi = (a, x) if a < x else (x, a)
-            heapq.heappush(heap, (d, lo, hi, stamp[lo], stamp[hi]))
-    return np.asarray(label, dtype=np.int64)
+    return PK.merges(units.arrays(), units.scale, False)[0]
 
 
 def binary_merges(units: Units) -> list[tuple[int, int, float, float]]:
@@ -216,68 +195,19 @@ def binary_merges(units: Units) -> list[tuple[int, int, float, float]]:
     >>> [(x, y) for x, y, _, _ in binary_merges(Units.agents(w, d, 4.2))]
     [(0, 1), (2, 3)]
     """
-    adj = _adjacency(units.indptr, units.indices, units.weights)
-    m = len(adj)
-    vol = units.vol.tolist()
-    node = list(range(m))  # the node each slot stands for
-    stamp = [0] * m
-    alive = [True] * m
-    scale = 2.0 / units.vol_total
-    log2, log_p = math.log2, units.log_parent
-    heap = [
-        (scale * wab * (log2(vol[a] + vol[b]) - log_p), a, b, 0, 0)
-        for a in range(m)
-        for b, wab in adj[a].items()
-        if a < b
-    ]
-    heapq.heapify(heap)
-    merges = []
-    tol = units.tol
-    while heap:
-        delta, a, b, sa, sb = heapq.heappop(heap)
-        if not (alive[a] and alive[b]) or stamp[a] != sa or stamp[b] != sb:
-            continue
-        if delta >= -tol:
-            break
-        if len(adj[a]) < len(adj[b]):
-            a, b = b, a
-        merges.append((node[a], node[b], _absorb(adj, a, b), delta))
-        vol[a] += vol[b]
-        node[a] = m + len(merges) - 1
-        alive[b] = False
-        stamp[a] += 1
-        for x, wx in adj[a].items():
-            d = scale * wx * (log2(vol[a] + vol[x]) - log_p)
-            lo, hi = (a, x) if a < x else (x, a)
-            heapq.heappush(heap, (d, lo, hi, stamp[lo], stamp[hi]))
-    return merges
+    _, pairs, weight, delta = PK.merges(units.arrays(), units.scale, True)
+    m = units.vol.size
+    node = list(range(m))  # the node each module stands for
+    out = []
+    for t, (x, y) in enumerate(pairs.tolist()):
+        out.append((node[x], node[y], float(weight[t]), float(delta[t])))
+        node[x] = m + t
+    return out
 
 
-def _adjacency(
-    indptr: np.ndarray, indices: np.ndarray, weights: np.ndarray
-) -> list[dict[int, float]]:
-    """Row i of a CSR matrix as a dict {j: w_ij}, for merges that rewrite it in place."""
-    ip, ix, data = indptr.tolist(), indices.tolist(), weights.tolist()
-    return [
-        dict(zip(ix[ip[i] : ip[i + 1]], data[ip[i] : ip[i + 1]], strict=True))
-        for i in range(len(ip) - 1)
-    ]
-
-
-def _absorb(adj: list[dict[int, float]], a: int, b: int) -> float:
-    """Merge module ``b`` into ``a`` in the adjacency lists; returns the weight w(a, b)."""
-    wab = adj[a].pop(b)
-    del adj[b][a]
-    for x, wx in adj[b].items():
-        adj[a][x] = adj[a].get(x, 0.0) + wx
-        ax = adj[x]
-        del ax[b]
-        ax[a] = ax.get(a, 0.0) + wx
-    adj[b] = {}
-    return wab
-
-
-def refine_units(units: Units, start: np.ndarray, restarts: int, seed: int) -> np.ndarray:
+def refine_units(
+    units: Units, start: np.ndarray, restarts: int, seed: int, *, warm: bool = False
+) -> np.ndarray:
     r"""Improve the partition ``start`` [m] of ``units`` by local search; never raises its cost.
 
     The cost is :math:`\sum_X \phi(X)` (module docstring). Three moves, each taken only when it
@@ -295,12 +225,15 @@ def refine_units(units: Units, start: np.ndarray, restarts: int, seed: int) -> n
     3. **Coarser levels**: the modules become units and move as in 1 (merges of whole modules, and
        moves of merged blocks), as in Louvain's aggregation.
 
-    The search runs from ``start`` and from single units and keeps the better. Then, ``restarts``
-    times (iterated local search, draws from ``numpy.random.default_rng(seed)``): pick a random
-    unit, take its module and the modules adjacent to it, move 3 of their units at random to a
-    neighbour's module (or a new one), search those modules again as above, and keep the result
-    if their cost is lower. Only those modules change, so their cost decides; a perturbation
-    costs O(m) plus the search of that region.
+    The search runs from ``start`` and from single units, and keeps the better; a ``warm``
+    search (``start`` a near-optimal partition, e.g. the previous frame's) runs from ``start``
+    alone and without move 2, which changed nothing there in the benchmark's swarms and costs a
+    third of the search. Then, ``restarts`` times (iterated local search, draws from
+    ``numpy.random.default_rng(seed)``): pick a random unit, take its module and the modules
+    adjacent to it, move 3 of their units at random to a neighbour's module (or a new one),
+    search those modules again as above, and keep the result if their cost is lower. Only those
+    modules change, so their cost decides; a perturbation costs O(m) plus the search of that
+    region. ``start`` holds module ids in 0..m-1.
 
     Returns
     -------
@@ -313,16 +246,15 @@ def refine_units(units: Units, start: np.ndarray, restarts: int, seed: int) -> n
     >>> modules_of(refine_units(u, np.arange(4), restarts=2, seed=0))
     [[0, 1], [2, 3]]
     """
-    graph = units.arrays()
-    scale = (units.log_parent, 1.0 / units.vol_total, units.tol)
+    graph, scale = units.arrays(), units.scale
     best = np.ascontiguousarray(start, dtype=np.int64).copy()
-    PK.improve(graph, best, scale)
-    best_cost = PK.partition_cost(graph, best, scale)
-    single = np.arange(best.size, dtype=np.int64)
-    PK.improve(graph, single, scale)
-    cost = PK.partition_cost(graph, single, scale)
-    if cost < best_cost - units.tol:
-        best, best_cost = single, cost
+    PK.improve(graph, best, scale, not warm)
+    if not warm:
+        best_cost = PK.partition_cost(graph, best, scale)
+        single = np.arange(best.size, dtype=np.int64)
+        PK.improve(graph, single, scale)
+        if PK.partition_cost(graph, single, scale) < best_cost - units.tol:
+            best = single
     if restarts == 0:
         return best
     # Per restart: the unit that picks the region, then (unit, join?, neighbour) per kicked unit.

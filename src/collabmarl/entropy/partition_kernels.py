@@ -16,6 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+#: A change must lower the cost by more than this, times 1 + |log2 vol_P|, to be taken.
+STOP = 1e-12
 #: Units moved at random to start each perturbation of the best partition.
 KICK = 3
 #: Chance that a perturbed unit joins a neighbour's module rather than a new one.
@@ -253,6 +255,482 @@ def _dissolve(graph: Graph, label: np.ndarray, stats: Stats,
 
 
 @njit(cache=True)
+def _find(parent: np.ndarray, x: int) -> int:  # pragma: no cover
+    """The module a merged-away module now belongs to (union-find, path halving)."""
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+@njit(cache=True)
+def _heap_push(key: np.ndarray, pair: np.ndarray, stamps: np.ndarray, count: int, k: float,
+               p: int, st: int) -> None:  # fmt: skip  # pragma: no cover
+    """Add (k, p, st) to the heap key[:count] (min first by key, then by pair)."""
+    i = count
+    while i > 0:
+        up = (i - 1) >> 1
+        if k < key[up] or (k == key[up] and p < pair[up]):
+            key[i], pair[i], stamps[i] = key[up], pair[up], stamps[up]
+            i = up
+        else:
+            break
+    key[i], pair[i], stamps[i] = k, p, st
+
+
+@njit(cache=True)
+def _heap_fix(key: np.ndarray, pair: np.ndarray, stamps: np.ndarray, i: int,
+              count: int) -> None:  # fmt: skip  # pragma: no cover
+    """Move entry i down to its place in the heap key[:count]."""
+    k, p, st = key[i], pair[i], stamps[i]
+    while True:
+        c = 2 * i + 1
+        if c >= count:
+            break
+        if c + 1 < count and (
+            key[c + 1] < key[c] or (key[c + 1] == key[c] and pair[c + 1] < pair[c])
+        ):
+            c += 1
+        if key[c] < k or (key[c] == k and pair[c] < p):
+            key[i], pair[i], stamps[i] = key[c], pair[c], stamps[c]
+            i = c
+        else:
+            break
+    key[i], pair[i], stamps[i] = k, p, st
+
+
+@njit(cache=True)
+def _merge_change(binary: bool, scale: Scale, vol: np.ndarray, cut: np.ndarray, s: np.ndarray,
+                  cost: np.ndarray, a: int, x: int,
+                  w: float) -> float:  # fmt: skip  # pragma: no cover
+    """Change of H when modules a and x (weight w between them) merge: phi(a | x) - phi(a) -
+    phi(x) for a partition, (2 w / vol G) log2(vol(a | x) / vol P) under a new binary node."""
+    if binary:
+        return 2.0 * scale[1] * w * (np.log2(vol[a] + vol[x]) - scale[0])
+    merged = _phi(vol[a] + vol[x], cut[a] + cut[x] - 2.0 * w, s[a] + s[x], scale)
+    return merged - cost[a] - cost[x]
+
+
+#: Graphs of at most this many units merge on dense matrices (:func:`_merges_dense`).
+DENSE = 48
+
+
+@njit(cache=True)
+def _row_min(change: np.ndarray, alive: np.ndarray, a: int) -> tuple[float, int]:
+    """The smallest change[a, b] over live b > a, and the first b that has it."""
+    best, arg = np.inf, -1
+    for b in range(a + 1, change.shape[0]):
+        if alive[b] and change[a, b] < best:
+            best, arg = change[a, b], b
+    return best, arg
+
+
+@njit(cache=True)
+def _merges_dense(graph: Graph, scale: Scale, binary: bool) -> tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]:  # fmt: skip  # pragma: no cover
+    """:func:`merges` on dense matrices, for small graphs: the same merges in the same order
+    (the pair with the least change, ties to the lower (lo, hi); the module with more
+    neighbours keeps its id), with each row's least change kept up to date instead of a heap.
+    """
+    ip, ix, wx, uvol, ucut, us = graph
+    m = uvol.shape[0]
+    tol = -scale[2]
+    vol = uvol.copy()
+    cut = ucut.copy()
+    s = us.copy()
+    cost = np.zeros(m)
+    if not binary:
+        for a in range(m):
+            cost[a] = _phi(vol[a], cut[a], s[a], scale)
+    w = np.zeros((m, m))
+    edge = np.zeros((m, m), dtype=np.bool_)
+    for a in range(m):
+        for p in range(ip[a], ip[a + 1]):
+            w[a, ix[p]] = wx[p]
+            edge[a, ix[p]] = True
+    n_nb = np.diff(ip)
+    change = np.full((m, m), np.inf)
+    for a in range(m):
+        for b in range(a + 1, m):
+            if edge[a, b]:
+                d = _merge_change(binary, scale, vol, cut, s, cost, a, b, w[a, b])
+                if d < tol:
+                    change[a, b] = d
+    alive = np.ones(m, dtype=np.bool_)
+    row = np.full(m, np.inf)
+    arg = np.full(m, -1, dtype=np.int64)
+    for a in range(m):
+        row[a], arg[a] = _row_min(change, alive, a)
+    parent = np.arange(m)
+    k = max(m - 1, 0)
+    pairs = np.empty((k, 2), dtype=np.int64)
+    pair_w = np.empty(k)
+    pair_d = np.empty(k)
+    n_merges = 0
+    while True:
+        a, best = -1, np.inf
+        for x in range(m):
+            if alive[x] and row[x] < best:
+                a, best = x, row[x]
+        if a < 0:
+            break
+        b = arg[a]
+        if n_nb[a] < n_nb[b]:
+            a, b = b, a  # keep a, absorb b
+        w_ab = w[a, b]
+        alive[b] = False
+        parent[b] = a
+        count = 0
+        for x in range(m):
+            if not alive[x] or x == a:
+                continue
+            if edge[b, x]:
+                if edge[a, x]:
+                    n_nb[x] -= 1
+                    w[a, x] = w[a, x] + w[b, x]
+                else:
+                    w[a, x] = 0.0 + w[b, x]
+                    edge[a, x] = edge[x, a] = True
+                w[x, a] = w[a, x]
+            count += edge[a, x]
+        n_nb[a] = count
+        vol[a] += vol[b]
+        cut[a] = max(cut[a] + cut[b] - 2.0 * w_ab, 0.0)
+        s[a] += s[b]
+        if not binary:
+            cost[a] = _phi(vol[a], cut[a], s[a], scale)
+        pairs[n_merges, 0] = a
+        pairs[n_merges, 1] = b
+        pair_w[n_merges] = w_ab
+        pair_d[n_merges] = best
+        n_merges += 1
+        for x in range(m):
+            if not alive[x] or x == a:
+                continue
+            d = np.inf
+            if edge[a, x]:
+                d = _merge_change(binary, scale, vol, cut, s, cost, a, x, w[a, x])
+                if not d < tol:
+                    d = np.inf
+            lo, hi = (a, x) if a < x else (x, a)
+            change[lo, hi] = d
+        for x in range(m):
+            if not alive[x]:
+                continue
+            if x == a or arg[x] == a or arg[x] == b:
+                row[x], arg[x] = _row_min(change, alive, x)
+            elif x < a and (change[x, a] < row[x] or (change[x, a] == row[x] and a < arg[x])):
+                row[x], arg[x] = change[x, a], a
+    label = np.empty(m, dtype=np.int64)
+    for u in range(m):
+        label[u] = _find(parent, u)
+    return label, pairs[:n_merges], pair_w[:n_merges], pair_d[:n_merges]
+
+
+@njit(cache=True)
+def merges(graph: Graph, scale: Scale, binary: bool) -> tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]:  # fmt: skip  # pragma: no cover
+    """Greedy merging of adjacent modules from single units: pop the pair with the most
+    negative change from a heap (ties to the lower pair of ids), merge it, push the new
+    module's pairs, until no change is below -tolerance (:func:`_merge_change`).
+
+    Each module keeps a list of (unit, weight) entries for its edges, compacted when it merges;
+    a unit in a list stands for the module it has merged into since (union-find). The module
+    with more neighbouring modules absorbs the other and keeps its id. A pair whose change is
+    not below -tolerance never merges, so it is not pushed.
+
+    Returns the module of each unit [m] (the id of a unit in it), and per merge, in order, the
+    two module ids [k, 2] (the keeper first), the weight between them [k] and the change [k].
+    """
+    ip, ix, wx, uvol, ucut, us = graph
+    m = uvol.shape[0]
+    if m <= DENSE:
+        return _merges_dense(graph, scale, binary)
+    tol = -scale[2]
+    vol = uvol.copy()
+    cut = ucut.copy()
+    s = us.copy()
+    cost = np.zeros(m)
+    if not binary:
+        for a in range(m):
+            cost[a] = _phi(vol[a], cut[a], s[a], scale)
+    parent = np.arange(m)
+    stamp = np.zeros(m, dtype=np.int64)
+    n_nb = np.diff(ip)
+    # Edge lists, in one pool: module a's are pool[begin[a] : begin[a] + length[a]].
+    pool_id = ix.copy()
+    pool_w = wx.copy()
+    begin = ip[:-1].copy()
+    length = n_nb.copy()
+    room = n_nb.copy()
+    used = ix.shape[0]
+    # The heap: change, pair lo * m + hi, and the two stamps (lo << 32 | hi) when pushed.
+    key = np.empty(max(ix.shape[0], 16))
+    pair = np.empty(key.shape[0], dtype=np.int64)
+    stamps = np.zeros(key.shape[0], dtype=np.int64)
+    count = 0
+    for a in range(m):
+        for p in range(ip[a], ip[a + 1]):
+            b = ix[p]
+            if a < b:
+                d = _merge_change(binary, scale, vol, cut, s, cost, a, b, wx[p])
+                if d < tol:
+                    key[count] = d
+                    pair[count] = a * m + b
+                    count += 1
+    for i in range(count // 2 - 1, -1, -1):
+        _heap_fix(key, pair, stamps, i, count)
+    k = max(m - 1, 0)
+    pairs = np.empty((k, 2), dtype=np.int64)
+    pair_w = np.empty(k)
+    pair_d = np.empty(k)
+    n_merges = 0
+    acc_a = np.zeros(m)
+    acc_b = np.zeros(m)
+    side = np.zeros(m, dtype=np.int8)
+    touched = np.empty(m, dtype=np.int64)
+    while count:
+        delta, a, b, st = key[0], pair[0] // m, pair[0] % m, stamps[0]
+        count -= 1
+        if count:
+            key[0], pair[0], stamps[0] = key[count], pair[count], stamps[count]
+            _heap_fix(key, pair, stamps, 0, count)
+        if parent[a] != a or parent[b] != b or stamp[a] != st >> 32 or stamp[b] != st & 0xFFFFFFFF:
+            continue
+        if n_nb[a] < n_nb[b]:
+            a, b = b, a  # keep a, absorb b
+        # The merged module's neighbours and weights; w(a, b) from a's list.
+        w_ab = 0.0
+        nt = 0
+        for p in range(begin[a], begin[a] + length[a]):
+            x = _find(parent, pool_id[p])
+            if x == b:
+                w_ab += pool_w[p]
+            elif x != a:
+                if side[x] == 0:
+                    touched[nt] = x
+                    nt += 1
+                side[x] = 1
+                acc_a[x] += pool_w[p]
+        for p in range(begin[b], begin[b] + length[b]):
+            x = _find(parent, pool_id[p])
+            if x != a and x != b:
+                if side[x] == 0:
+                    touched[nt] = x
+                    nt += 1
+                side[x] |= 2
+                acc_b[x] += pool_w[p]
+        parent[b] = a
+        vol[a] += vol[b]
+        cut[a] = max(cut[a] + cut[b] - 2.0 * w_ab, 0.0)
+        s[a] += s[b]
+        if not binary:
+            cost[a] = _phi(vol[a], cut[a], s[a], scale)
+        stamp[a] += 1
+        pairs[n_merges, 0] = a
+        pairs[n_merges, 1] = b
+        pair_w[n_merges] = w_ab
+        pair_d[n_merges] = delta
+        n_merges += 1
+        if nt > room[a]:
+            if used + 2 * nt > pool_id.shape[0]:
+                grown = max(2 * pool_id.shape[0], used + 2 * nt)
+                new_id = np.empty(grown, dtype=np.int64)
+                new_w = np.empty(grown)
+                new_id[:used] = pool_id[:used]
+                new_w[:used] = pool_w[:used]
+                pool_id, pool_w = new_id, new_w
+            begin[a] = used
+            room[a] = 2 * nt
+            used += 2 * nt
+        length[a] = nt
+        length[b] = 0
+        n_nb[a] = nt
+        n_nb[b] = 0
+        if count + nt > key.shape[0]:
+            grown = max(2 * key.shape[0], count + nt)
+            new_key = np.empty(grown)
+            new_pair = np.empty(grown, dtype=np.int64)
+            new_stamps = np.empty(grown, dtype=np.int64)
+            new_key[:count] = key[:count]
+            new_pair[:count] = pair[:count]
+            new_stamps[:count] = stamps[:count]
+            key, pair, stamps = new_key, new_pair, new_stamps
+        for t in range(nt):
+            x = touched[t]
+            if side[x] == 3:
+                n_nb[x] -= 1  # x saw a and b, now one module
+            w = acc_a[x] + acc_b[x]
+            pool_id[begin[a] + t] = x
+            pool_w[begin[a] + t] = w
+            acc_a[x] = 0.0
+            acc_b[x] = 0.0
+            side[x] = 0
+            d = _merge_change(binary, scale, vol, cut, s, cost, a, x, w)
+            if d < tol:
+                lo, hi = (a, x) if a < x else (x, a)
+                _heap_push(key, pair, stamps, count, d, lo * m + hi, stamp[lo] << 32 | stamp[hi])
+                count += 1
+    label = np.empty(m, dtype=np.int64)
+    for u in range(m):
+        label[u] = _find(parent, u)
+    return label, pairs[:n_merges], pair_w[:n_merges], pair_d[:n_merges]
+
+
+@njit(cache=True)
+def connected_parts(graph: Graph, label: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """Each module of ``label`` split into its connected parts (edges inside the module), and
+    units of volume 0 on their own; parts numbered 0, 1, ... by their first unit. Merging
+    parts with no edge between them never lowers the cost (``docs/paper-notes.md`` §6), so
+    the split never raises it."""
+    ip, ix, uvol = graph[0], graph[1], graph[3]
+    m = label.shape[0]
+    out = np.full(m, -1, dtype=np.int64)
+    stack = np.empty(m, dtype=np.int64)
+    k = 0
+    for u in range(m):
+        if out[u] >= 0:
+            continue
+        out[u] = k
+        if uvol[u] > 0.0:
+            stack[0] = u
+            top = 1
+            while top:
+                top -= 1
+                v = stack[top]
+                for p in range(ip[v], ip[v + 1]):
+                    x = ix[p]
+                    if out[x] < 0 and label[x] == label[u] and uvol[x] > 0.0:
+                        out[x] = k
+                        stack[top] = x
+                        top += 1
+        k += 1
+    return out
+
+
+@njit(cache=True)
+def _induced(graph: Graph, index: np.ndarray, pos: np.ndarray) -> Graph:  # pragma: no cover
+    """:func:`restrict` in O(size + edges) with a scratch ``pos`` [m] of -1 (left as found)."""
+    ip, ix, wx, uvol, ucut, us = graph
+    size = index.shape[0]
+    for q in range(size):
+        pos[index[q]] = q
+    sip = np.zeros(size + 1, dtype=np.int64)
+    for q in range(size):
+        v = index[q]
+        sip[q + 1] = sip[q]
+        for p in range(ip[v], ip[v + 1]):
+            if pos[ix[p]] >= 0:
+                sip[q + 1] += 1
+    six = np.empty(sip[size], dtype=np.int64)
+    swx = np.empty(sip[size])
+    for q in range(size):
+        v = index[q]
+        t = sip[q]
+        for p in range(ip[v], ip[v + 1]):
+            if pos[ix[p]] >= 0:
+                six[t] = pos[ix[p]]
+                swx[t] = wx[p]
+                t += 1
+    for q in range(size):
+        pos[index[q]] = -1
+    return sip, six, swx, uvol[index], ucut[index], us[index]
+
+
+@njit(cache=True)
+def split_modules(graph: Graph, label: np.ndarray, scale: Scale) -> int:  # pragma: no cover
+    """Search each module again from its single units (:func:`improve` without dissolving,
+    inside the module only; its edges to other modules stay in the cut), and split the module
+    into the result where that lowers the cost: the move that undoes a merge, which unit moves
+    cannot. Changes ``label`` in place (new modules take unused ids); returns how many modules
+    split."""
+    m = label.shape[0]
+    order = np.argsort(label, kind="mergesort")
+    size = np.zeros(m, dtype=np.int64)
+    for u in range(m):
+        size[label[u]] += 1
+    free = np.empty(m, dtype=np.int64)
+    n_free = 0
+    for a in range(m - 1, -1, -1):
+        if size[a] == 0:
+            free[n_free] = a
+            n_free += 1
+    pos = np.full(m, -1, dtype=np.int64)
+    split = 0
+    q = 0
+    while q < m:
+        a = label[order[q]]
+        index = order[q : q + size[a]]
+        q += size[a]
+        if index.shape[0] < 2:
+            continue
+        sub = _induced(graph, index, pos)
+        parts = np.arange(index.shape[0])
+        improve(sub, parts, scale, False)
+        parts = renumber(parts)
+        whole = np.zeros(index.shape[0], dtype=np.int64)
+        if partition_cost(sub, parts, scale) < partition_cost(sub, whole, scale) - scale[2]:
+            split += 1
+            ids = np.empty(parts.max() + 1, dtype=np.int64)
+            ids[0] = a  # the part of the module's first unit keeps its id
+            for j in range(1, ids.shape[0]):
+                n_free -= 1
+                ids[j] = free[n_free]
+            for t in range(index.shape[0]):
+                label[index[t]] = ids[parts[t]]
+    return split
+
+
+@njit(cache=True)
+def binarize(graph: Graph, label: np.ndarray, scale: Scale) -> tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray
+]:  # fmt: skip  # pragma: no cover
+    """Binary merges (``merges(..., binary=True)``) inside each module of ``label``, its units
+    as children of the module, and then of the modules, as children of the node the units
+    hang under (``scale``). Merges inside different modules are independent, so their changes
+    add up.
+
+    Returns, inside the modules: the merges as unit ids [k1, 2] (keeper first), their changes
+    [k1] and the unit each unit ends under [m]; over the modules: the merges as module ids
+    [k2, 2] (modules numbered as :func:`aggregate` numbers them), their changes [k2] and the
+    module of each unit [m]."""
+    ip, ix, wx, uvol, ucut, us = graph
+    m = uvol.shape[0]
+    coarse, module = aggregate(graph, label)
+    k = coarse[3].shape[0]
+    order = np.argsort(module, kind="mergesort")
+    start = np.zeros(k + 1, dtype=np.int64)
+    for u in range(m):
+        start[module[u] + 1] += 1
+    for j in range(k):
+        start[j + 1] += start[j]
+    pos = np.full(m, -1, dtype=np.int64)
+    inner = np.empty((max(m - 1, 0), 2), dtype=np.int64)
+    inner_d = np.empty(max(m - 1, 0))
+    top = np.arange(m)
+    n_inner = 0
+    for j in range(k):
+        index = order[start[j] : start[j + 1]]
+        size = index.shape[0]
+        if size < 3:
+            continue  # one or two children: no merge lowers H
+        sub = _induced(graph, index, pos)
+        log_p = np.log2(coarse[3][j])
+        lab, pairs, _, deltas = merges(sub, (log_p, scale[1], STOP * (1.0 + abs(log_p))), True)
+        for t in range(pairs.shape[0]):
+            inner[n_inner, 0] = index[pairs[t, 0]]
+            inner[n_inner, 1] = index[pairs[t, 1]]
+            inner_d[n_inner] = deltas[t]
+            n_inner += 1
+        for q in range(size):
+            top[index[q]] = index[lab[q]]
+    _, outer, _, outer_d = merges(coarse, scale, True)
+    return inner[:n_inner], inner_d[:n_inner], top, outer, outer_d, module
+
+
+@njit(cache=True)
 def aggregate(graph: Graph, label: np.ndarray) -> tuple[Graph, np.ndarray]:  # pragma: no cover
     """The modules of ``label`` as units (their graph, vol, cut, s), and the unit of each."""
     ip, ix, wx, uvol, ucut, us = graph
@@ -310,12 +788,14 @@ def aggregate(graph: Graph, label: np.ndarray) -> tuple[Graph, np.ndarray]:  # p
 
 
 @njit(cache=True)
-def improve(graph: Graph, label: np.ndarray, scale: Scale) -> None:  # pragma: no cover
-    """Unit moves and dissolves, then moves at coarser levels, until no level changes."""
+def improve(graph: Graph, label: np.ndarray, scale: Scale,
+            dissolve: bool = True) -> None:  # fmt: skip  # pragma: no cover
+    """Unit moves and (with ``dissolve``) dissolves, then moves at coarser levels, until no
+    level changes."""
     while True:
         stats = _module_stats(graph, label, scale)
         _unit_moves(graph, label, stats, scale)
-        while _dissolve(graph, label, stats, scale):
+        while dissolve and _dissolve(graph, label, stats, scale):
             _unit_moves(graph, label, stats, scale)
         changed = False
         while True:

@@ -2,16 +2,18 @@
 
 Per frame: H^1, H^2 and H^inf (exact where the graph is within range, else greedy, as the
 ``method`` column says), the communities of the optimal height-2 tree, and their NMI/ARI against
-given coalition labels.
+given coalition labels. Greedy frames start from the previous frame's communities (a warm start,
+``docs/paper-notes.md`` §6), and a frame whose graph has moved far from the last one solved from
+single agents is solved from single agents again.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 import pandas as pd
@@ -21,23 +23,37 @@ from tqdm.auto import tqdm
 
 from collabmarl.entropy.communities import community_ari, community_nmi
 from collabmarl.entropy.exact import EXACT_MAX_AGENTS, optimal_tree_unchecked
-from collabmarl.entropy.graphs import GraphConfig, interaction_graph
-from collabmarl.entropy.greedy import greedy_tree
+from collabmarl.entropy.graphs import GraphConfig, interaction_graph, proximity_graphs
+from collabmarl.entropy.greedy import greedy_levels, greedy_tree_unchecked
 from collabmarl.entropy.trajectory import Trajectory
 from collabmarl.entropy.tree import degree_entropy
 from collabmarl.errors import CollabError
 
-__all__ = ["entropy_timeline", "timeline_json", "TIMELINE_COLUMNS", "MAX_GRAPH_CELLS"]
+__all__ = [
+    "entropy_timeline",
+    "graph_change",
+    "timeline_json",
+    "TIMELINE_COLUMNS",
+    "MAX_GRAPH_CELLS",
+    "REBUILD",
+]
 
 #: Most weights (frames x agents x agents) of one episode's interaction graphs, which are held
 #: in memory at once: 5e7 float64 is 400 MB per array.
 MAX_GRAPH_CELLS = 50_000_000
+
+#: Default of ``rebuild``: the relative change of the graph since the last frame solved from
+#: single agents beyond which a frame is solved from single agents again (:func:`graph_change`).
+REBUILD = 0.5
 
 #: Columns of the table, in order.
 TIMELINE_COLUMNS = [
     "episode", "frame", "time", "n_agents", "n_edges", "vol",
     "H1", "H2", "Hinf", "method", "n_communities", "communities", "nmi", "ari",
 ]  # fmt: skip
+
+Graph: TypeAlias = "np.ndarray | sp.csr_array"
+"""One frame's weights: dense [n, n], or sparse on the radius path."""
 
 
 def entropy_timeline(
@@ -46,6 +62,9 @@ def entropy_timeline(
     graph: GraphConfig | None = None,
     labels: Any = None,
     progress: bool | None = None,
+    radius: float | None = None,
+    warm_start: bool = True,
+    rebuild: float = REBUILD,
 ) -> pd.DataFrame:
     r"""Per-frame structural entropy of a trajectory, as a tidy table.
 
@@ -54,6 +73,23 @@ def entropy_timeline(
     .. math:: H^1(G_t) \ge H^2(G_t) \ge H^\infty(G_t)
 
     in bits, and the communities (children of the root of the optimal height-2 tree).
+
+    Frames within the exact range (:data:`EXACT_MAX_AGENTS`) are solved exactly; the others by
+    :func:`~collabmarl.entropy.greedy_tree`. **Warm start** (``warm_start=True``): a greedy frame
+    starts from the previous frame's communities, split into their connected parts and searched
+    locally (``greedy_tree(start=...)``, ``docs/paper-notes.md`` §6), so edges that appear,
+    vanish or change weight cost only a local search. It is solved from single agents instead
+    when it is the episode's first greedy frame or when the graph has moved far from the last
+    frame r so solved:
+
+    .. math:: \delta_t = \frac{\sum_{ij} |W_{t,ij} - W_{r,ij}|}{\sum_{ij} W_{r,ij}}
+              > \mathrm{rebuild}
+
+    (:func:`graph_change`). Its H^inf is then the binary hierarchy over its communities
+    (``greedy_tree(height=None, start=communities, refine=False)``), at most its H^2.
+    ``method`` says ``exact``, ``greedy`` (from single agents) or ``warm``. With
+    ``warm_start=False`` every greedy frame is solved from single agents, H^inf by binary merges
+    from single agents, as before warm starts existed.
 
     Parameters
     ----------
@@ -66,12 +102,22 @@ def entropy_timeline(
         nmi/ari columns are NaN.
     progress : bool or None
         Show a tqdm bar; None: only on a terminal.
+    radius : float > 0, optional
+        Sparse graphs: only pairs of agents within ``radius`` are weighed, found with a KD-tree
+        (:func:`~collabmarl.entropy.graphs.proximity_graphs`), frame by frame, with no n x n
+        matrix and no :data:`MAX_GRAPH_CELLS` limit: for large swarms. None (default): every
+        pair, the dense graphs of :func:`interaction_graph`.
+    warm_start : bool, default True
+        Start greedy frames from the previous frame's communities (above).
+    rebuild : float >= 0, default :data:`REBUILD`
+        Solve a greedy frame from single agents when :math:`\delta_t` exceeds it; 0: every
+        frame whose graph changed.
 
     Returns
     -------
     pandas.DataFrame
         Columns :data:`TIMELINE_COLUMNS`; ``communities`` is the label per agent as a
-        space-separated string, ``method`` is ``exact`` or ``greedy``.
+        space-separated string, ``method`` is ``exact``, ``greedy`` or ``warm``.
 
     References
     ----------
@@ -89,27 +135,101 @@ def entropy_timeline(
     if not trajs or not all(isinstance(t, Trajectory) for t in trajs):
         raise CollabError("trajectory must be a Trajectory or a non-empty list of them")
     cfg = graph if graph is not None else GraphConfig()
+    _check_options(radius, warm_start, rebuild)
     for tr in trajs:
         cells = tr.n_frames * tr.n_agents**2
-        if cells > MAX_GRAPH_CELLS:
+        if radius is None and cells > MAX_GRAPH_CELLS:
             raise CollabError(
                 f"episode {tr.episode}: {tr.n_frames} frames x {tr.n_agents}^2 agent pairs is "
                 f"{cells:,} weights, more than the {MAX_GRAPH_CELLS:,} held at once; use fewer "
-                "frames or agents (proximity_graph handles one large frame)"
+                "frames or agents, or sparse graphs (radius=...)"
             )
     total = sum(t.n_frames for t in trajs)
     rows: list[dict[str, Any]] = []
     with tqdm(total=total, disable=None if progress is None else not progress, unit="frame") as bar:
         for tr in trajs:
             truth = _labels(labels if labels is not None else tr.labels, tr.n_agents)
-            weights = interaction_graph(
-                tr.positions, tr.velocities, tr.accelerations, dt=tr.dt, **asdict(cfg)
-            )
             cache: dict[tuple[int, ...], tuple[float, float]] = {}
-            for f in range(tr.n_frames):
-                rows.append(_frame_row(weights[f], truth, cache, tr, f))
+            solver = _Greedy(warm_start, rebuild)
+            for f, w in enumerate(_graphs(tr, cfg, radius)):
+                rows.append(_frame_row(w, truth, cache, tr, f, solver))
                 bar.update(1)
     return pd.DataFrame(rows, columns=TIMELINE_COLUMNS)
+
+
+def graph_change(w: Graph, ref: Graph) -> float:
+    r"""Relative L1 change of a weight matrix from a reference one, the timeline's rebuild rule:
+
+    .. math:: \delta = \frac{\sum_{ij} |W_{ij} - R_{ij}|}{\sum_{ij} R_{ij}}
+
+    (inf when R has no edge). Edges that appear, vanish or change weight all count.
+
+    >>> graph_change(np.array([[0, 1.0], [1.0, 0]]), np.array([[0, 2.0], [2.0, 0]]))
+    0.5
+    """
+    total = float(ref.sum())
+    diff = abs(w - ref)
+    return float(diff.sum()) / total if total > 0 else float("inf")
+
+
+def _check_options(radius: Any, warm_start: Any, rebuild: Any) -> None:
+    if radius is not None and (
+        isinstance(radius, bool)
+        or not isinstance(radius, int | float | np.integer | np.floating)
+        or not np.isfinite(radius)
+        or radius <= 0
+    ):
+        raise CollabError(f"radius={radius!r} must be a finite number > 0, or None (dense)")
+    if not isinstance(warm_start, bool | np.bool_):
+        raise CollabError(f"warm_start={warm_start!r} must be True or False")
+    if (
+        isinstance(rebuild, bool)
+        or not isinstance(rebuild, int | float | np.integer | np.floating)
+        or not rebuild >= 0
+    ):
+        raise CollabError(
+            f"rebuild={rebuild!r} must be a number >= 0 (the relative change of the graph that "
+            f"forces a solve from single agents; default {REBUILD})"
+        )
+
+
+def _graphs(tr: Trajectory, cfg: GraphConfig, radius: float | None) -> Iterator[Graph]:
+    """The frames' weight matrices: dense [n, n] arrays, or sparse with a radius."""
+    args = (tr.positions, tr.velocities, tr.accelerations)
+    if radius is None:
+        yield from interaction_graph(*args, dt=tr.dt, **asdict(cfg))
+    else:
+        yield from proximity_graphs(*args, dt=tr.dt, radius=float(radius), **asdict(cfg))
+
+
+class _Greedy:
+    """The greedy frames of one episode: warm starts and the rebuild rule."""
+
+    def __init__(self, warm_start: bool, rebuild: float) -> None:
+        self.warm_start = warm_start
+        self.rebuild = rebuild
+        self.previous: np.ndarray | None = None  # the last frame's communities
+        self.reference: Graph | None = None  # the last graph solved from single agents
+
+    def solve(self, w: Graph) -> tuple[np.ndarray, float, float, str]:
+        """The frame's communities, H^2, H^inf and method."""
+        csr = sp.csr_array(w)
+        if not self.warm_start:
+            two = greedy_tree_unchecked(csr, 2)
+            h_inf = greedy_tree_unchecked(csr, None).entropy
+            return two.communities(), two.entropy, h_inf, "greedy"
+        warm = self.previous is not None and self.reference is not None
+        if warm and graph_change(w, self.reference) > self.rebuild:
+            warm = False
+        if not warm:
+            self.reference = w
+        labels, h2, h_inf = greedy_levels(csr, self.previous if warm else None)
+        self.previous = labels
+        return labels, h2, h_inf, "warm" if warm else "greedy"
+
+    def seen(self, labels: np.ndarray) -> None:
+        """An exact frame: its communities are the next warm start."""
+        self.previous = labels
 
 
 def _labels(labels: Any, n: int) -> np.ndarray | None:
@@ -122,41 +242,43 @@ def _labels(labels: Any, n: int) -> np.ndarray | None:
 
 
 def _frame_row(
-    w: np.ndarray,
+    w: Graph,
     truth: np.ndarray | None,
     cache: dict[tuple[int, ...], tuple[float, float]],
     tr: Trajectory,
     frame: int,
+    solver: _Greedy,
 ) -> dict[str, Any]:
-    deg = w.sum(axis=1)
+    deg = np.asarray(w.sum(axis=1)).ravel()
     active = deg > 0
-    n_comp, comp = connected_components(sp.csr_array(w), directed=False)
+    _, comp = connected_components(sp.csr_array(w), directed=False)
     biggest = int(np.bincount(comp[active]).max()) if active.any() else 0
     exact = biggest <= EXACT_MAX_AGENTS[2] and int(active.sum()) <= EXACT_MAX_AGENTS[None]
     if exact:
         two = optimal_tree_unchecked(w, 2)
+        comm, h2, method = two.communities(), two.entropy, "exact"
         h_inf = optimal_tree_unchecked(w, None).entropy
+        solver.seen(comm)
     else:
-        two = greedy_tree(w, 2)
-        h_inf = greedy_tree(w, None).entropy
-    comm = two.communities()
+        comm, h2, h_inf, method = solver.solve(w)
     key = tuple(comm.tolist())
     nmi = ari = float("nan")
     if truth is not None:
         if key not in cache:
             cache[key] = (community_nmi(comm, truth), community_ari(comm, truth))
         nmi, ari = cache[key]
+    n_edges = int(np.count_nonzero(np.triu(w, 1))) if isinstance(w, np.ndarray) else w.nnz // 2
     return {
         "episode": tr.episode,
         "frame": frame,
         "time": frame * tr.dt if tr.dt is not None else float(frame),
         "n_agents": tr.n_agents,
-        "n_edges": int(np.count_nonzero(np.triu(w, 1))),
+        "n_edges": n_edges,
         "vol": float(deg.sum()),
         "H1": degree_entropy(deg),
-        "H2": two.entropy,
+        "H2": h2,
         "Hinf": h_inf,
-        "method": "exact" if exact else "greedy",
+        "method": method,
         "n_communities": int(comm.max()) + 1,
         "communities": " ".join(map(str, key)),
         "nmi": nmi,
