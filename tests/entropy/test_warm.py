@@ -198,7 +198,7 @@ def test_rebuild_rule_and_the_switch_off() -> None:
         ({"radius": 0.0}, r"radius=0.0 must be a finite number > 0, or None \(dense\)"),
         ({"radius": "1"}, r"radius='1' must be a finite number"),
         ({"warm_start": 1}, r"warm_start=1 must be True or False"),
-        ({"rebuild": -0.1}, r"rebuild=-0.1 must be a number >= 0 .*default 0.5"),
+        ({"rebuild": -0.1}, r"rebuild=-0.1 must be a number >= 0 .*default 1.0"),
         ({"rebuild": float("nan")}, r"rebuild=nan must be a number >= 0"),
     ],
 )

@@ -75,12 +75,15 @@ def greedy_tree(
     **Warm start.** With ``start`` (a community label per agent, e.g. the ``communities()`` of
     the previous frame's tree) nothing is merged from single agents: each community of ``start``
     is split into its connected parts in ``weights`` (an agent without edges alone), which never
-    raises H^2 (merging parts with no edge between them never lowers it), and the local search
-    runs from there (without its second run from single agents). So edges may appear, vanish or
-    change weight between ``start``'s graph and this one. ``height=k >= 3`` takes the result as
-    its communities; ``height=None`` puts binary nodes inside each community and then over the
-    communities (the same binary merges, under each community and then under the root), so its
-    entropy is at most the communities' H^2 (``docs/paper-notes.md`` §6).
+    raises H^2 (merging parts with no edge between them never lowers it); each community is
+    searched again from its own single agents and split where that lowers H^2 (the move that
+    undoes a merge); then the local search runs from there (without dissolving and without its
+    second run from single agents). So edges may appear, vanish or change weight between
+    ``start``'s graph and this one; H^2 is at most that of ``start`` in ``weights``.
+    ``height=k >= 3`` takes the result as its communities; ``height=None`` puts binary nodes
+    inside each community and then over the communities (the same binary merges, under each
+    community and then under the root), so its entropy is at most the communities' H^2
+    (``docs/paper-notes.md`` §6).
 
     Parameters
     ----------

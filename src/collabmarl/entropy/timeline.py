@@ -44,7 +44,7 @@ MAX_GRAPH_CELLS = 50_000_000
 
 #: Default of ``rebuild``: the relative change of the graph since the last frame solved from
 #: single agents beyond which a frame is solved from single agents again (:func:`graph_change`).
-REBUILD = 0.5
+REBUILD = 1.0
 
 #: Columns of the table, in order.
 TIMELINE_COLUMNS = [
