@@ -168,12 +168,14 @@ def proximity_graph(
     if radius is None and k is None:
         raise CollabError("proximity_graph needs radius=... or k=... to choose candidate pairs")
     n = pos.shape[0]
-    tree = cKDTree(pos)
+    # Radius alone: the unbalanced tree builds in half the time and finds the same pairs.
+    fast = k is None
+    tree = cKDTree(pos, balanced_tree=not fast, compact_nodes=not fast)
     pairs = [np.empty((0, 2), dtype=np.int64)]
     if radius is not None:
         if not np.isfinite(radius) or radius <= 0:
             raise CollabError(f"radius={radius} must be finite and > 0")
-        pairs.append(tree.query_pairs(radius, output_type="ndarray").astype(np.int64))
+        pairs.append(tree.query_pairs(radius, output_type="ndarray").astype(np.int64, copy=False))
     if k is not None:
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
             raise CollabError(f"k={k!r} must be an int >= 1")
@@ -207,8 +209,8 @@ def proximity_graph(
         if a.shape != pos.shape:
             raise CollabError(f"{name} has shape {a.shape} but positions has {pos.shape}")
         _finite(a, name)
-        parts.append(np.sum((a[i] - a[j]) ** 2, axis=1))
-    weights = _kernel(cfg, np.sum((pos[i] - pos[j]) ** 2, axis=1), parts[0], parts[1])
+        parts.append(_pair_sq_kernel(a, i, j))
+    weights = _kernel(cfg, _pair_sq_kernel(pos, i, j), parts[0], parts[1])
     keep = weights > cfg.tau
     i, j, weights = i[keep], j[keep], weights[keep]
     return _symmetric_csr(i, j, weights, n)
@@ -287,7 +289,7 @@ def _kernel(
     cfg: GraphConfig, dx2: np.ndarray, dv2: np.ndarray | None, da2: np.ndarray | None
 ) -> np.ndarray:
     if cfg.kernel == "gaussian":
-        expo = dx2.copy()
+        expo = dx2.copy() if dv2 is not None or da2 is not None else dx2
         if dv2 is not None:
             expo += cfg.beta * dv2
         if da2 is not None:
@@ -310,6 +312,21 @@ def _symmetric_csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> sp.cs
     )  # fmt: skip
     out = sp.csr_array((data, indices, indptr), shape=(n, n))
     out.has_canonical_format = True
+    return out
+
+
+@njit(cache=True)
+def _pair_sq_kernel(x: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """Squared distance of each pair (i[t], j[t]), summed over the axes in order (as
+    ``np.sum((x[i] - x[j]) ** 2, axis=1)``), without the [pairs, d] temporaries."""
+    out = np.empty(i.shape[0])
+    for t in range(i.shape[0]):
+        a, b = i[t], j[t]
+        total = 0.0
+        for k in range(x.shape[1]):
+            diff = x[a, k] - x[b, k]
+            total += diff * diff
+        out[t] = total
     return out
 
 
