@@ -18,6 +18,7 @@ Li & Pan (2016), IEEE Trans. Inf. Theory 62(6). doi:10.1109/TIT.2016.2555904
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -36,7 +37,7 @@ from collabmarl.entropy.tree import EncodingTree, degree_entropy
 from collabmarl.entropy.validation import Tree, check_height, check_weights
 from collabmarl.errors import CollabError
 
-__all__ = ["greedy_levels", "greedy_tree", "greedy_tree_unchecked"]
+__all__ = ["Levels", "greedy_levels", "greedy_tree", "greedy_tree_unchecked", "warm_levels"]
 
 
 def greedy_tree(
@@ -211,14 +212,75 @@ def greedy_levels(
     >>> labels.tolist(), round(h2, 4) == round(greedy_tree(W).entropy, 4), h_inf <= h2
     ([0, 0, 1, 1], True, True)
     """
+    levels = warm_levels(w, start, restarts=restarts, seed=seed)
+    return levels.labels, levels.h2, levels.h_inf
+
+
+@dataclass(frozen=True)
+class Levels:
+    """What :func:`warm_levels` returns: the communities, their H^2, the H^inf bound and the
+    binary hierarchy behind it, which the next frame may reuse."""
+
+    labels: np.ndarray
+    """[n] community per agent, numbered by smallest agent."""
+    h2: float
+    h_inf: float
+    module: np.ndarray
+    """[n] the connected part of its community each agent's binary subtree hangs under."""
+    start: np.ndarray
+    """[k + 1] part j's merges are rows start[j]:start[j + 1] of ``pairs``."""
+    pairs: np.ndarray
+    """[K, 2] the binary merges inside the parts, as agent ids (the set of the first absorbs
+    the set of the second)."""
+
+
+def warm_levels(
+    w: sp.csr_array,
+    start: np.ndarray | None = None,
+    *,
+    restarts: int = 50,
+    seed: int = 0,
+    active: np.ndarray | None = None,
+    split: np.ndarray | None = None,
+    previous: Levels | None = None,
+) -> Levels:
+    r""":func:`greedy_levels` with two savings for a timeline's warm frames
+    (``docs/paper-notes.md`` §6); with neither it is :func:`greedy_levels`, the same numbers.
+
+    - ``active`` (a bool per agent, with ``start``): only that region is searched
+      (``greedy_partition(..., active=..., split=...)``, ``split`` the modules searched
+      from single agents); H^2 is still at most that of ``start``.
+    - ``previous`` (the last frame's result): each connected part of a community with exactly
+      the agents of one of ``previous``'s parts keeps its binary subtree, whose changes
+      :math:`rac{2 w_{XY}}{\mathrm{vol}\,G} \log_2 rac{\mathrm{vol}(X \cup Y)}{\mathrm{vol}\,P}`
+      are summed again on ``w``; the other parts and the communities under the root are merged
+      afresh (:func:`~collabmarl.entropy.partition_kernels.binarize_warm`). The result is the
+      exact entropy of a binary tree below the communities, so still an upper bound on
+      H^inf and at most H^2, but not always the tree the greedy would build on ``w``.
+
+    >>> W = sp.csr_array(np.ones((4, 4)) - np.eye(4))
+    >>> a = warm_levels(W)
+    >>> b = warm_levels(W, a.labels, active=np.zeros(4, dtype=bool), previous=a)
+    >>> b.labels.tolist(), b.h2 == a.h2, b.h_inf == a.h_inf
+    ([0, 0, 1, 1], True, True)
+    """
     deg = np.asarray(w.sum(axis=1)).ravel()
     agents = Units.agents(w, deg, float(deg.sum()))
-    label = greedy_partition(agents, refine=True, restarts=restarts, seed=seed, start=start)
+    label = greedy_partition(
+        agents, refine=True, restarts=restarts, seed=seed, start=start, active=active, split=split
+    )
     h2 = _two_level(agents, deg, label)
     parts = PK.connected_parts(agents.arrays(), label)
-    _, inner_d, _, _, outer_d, _ = PK.binarize(agents.arrays(), parts, agents.scale)
+    if previous is None:
+        prev = (np.full(deg.size, -1, dtype=np.int64), np.zeros(1, dtype=np.int64))
+        prev_pairs = np.empty((0, 2), dtype=np.int64)
+    else:
+        prev, prev_pairs = (previous.module, previous.start), previous.pairs
+    pairs, first, inner_d, outer_d, module, _ = PK.binarize_warm(
+        agents.arrays(), parts, agents.scale, *prev, prev_pairs
+    )
     h_inf = _two_level(agents, deg, parts) + float(inner_d.sum()) + float(outer_d.sum())
-    return PK.renumber(label), h2, max(h_inf, 0.0)
+    return Levels(PK.renumber(label), h2, max(h_inf, 0.0), module, first, pairs)
 
 
 def _two_level(agents: Units, deg: np.ndarray, label: np.ndarray) -> float:

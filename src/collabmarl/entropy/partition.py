@@ -114,7 +114,14 @@ class Units:
 
 
 def greedy_partition(
-    units: Units, *, refine: bool, restarts: int, seed: int, start: np.ndarray | None = None
+    units: Units,
+    *,
+    refine: bool,
+    restarts: int,
+    seed: int,
+    start: np.ndarray | None = None,
+    active: np.ndarray | None = None,
+    split: np.ndarray | None = None,
 ) -> np.ndarray:
     """Module of each unit [m]: :func:`merge_units`, then :func:`refine_units` if ``refine``.
 
@@ -125,6 +132,15 @@ def greedy_partition(
     merge, :func:`~collabmarl.entropy.partition_kernels.split_modules`), and
     :func:`refine_units` searches from there (``warm=True``): a warm start, e.g. from the
     previous frame's communities.
+
+    ``active`` (with ``start``; a bool per unit, None: all) limits that search to a region:
+    only modules with an active unit are searched from single units, the unit moves start from
+    the active units (a unit that moves makes its neighbours active, as in the fast local
+    moving of Louvain), and the perturbations pick their region from the active units; the
+    other modules keep their ``start`` (after the split into connected parts) unless a move
+    reaches them. The moves at coarser levels still see every module. No active unit: only the
+    split into connected parts. ``split`` (a bool per unit; default ``active``) picks the
+    modules searched from single units instead. The cost is still at most that of ``start``.
 
     >>> w = sp.csr_array(np.array([[0, 1, .1, 0], [1, 0, 0, 0], [.1, 0, 0, 1], [0, 0, 1, 0.]]))
     >>> d = w.sum(axis=1)
@@ -140,8 +156,13 @@ def greedy_partition(
     label = PK.connected_parts(units.arrays(), PK.renumber(np.asarray(start, dtype=np.int64)))
     if not refine:
         return label
-    PK.split_modules(units.arrays(), label, units.scale)
-    return refine_units(units, label, restarts, seed, warm=True)
+    every = active is None
+    active = np.ones(label.size, dtype=np.bool_) if every else np.asarray(active, dtype=np.bool_)
+    if not active.any():
+        return label
+    hot = active if split is None else np.asarray(split, dtype=np.bool_)
+    PK.split_modules(units.arrays(), label, units.scale, hot)
+    return refine_units(units, label, restarts, seed, warm=True, active=None if every else active)
 
 
 def entropy_change(units: Units, label: np.ndarray) -> float:
@@ -206,7 +227,13 @@ def binary_merges(units: Units) -> list[tuple[int, int, float, float]]:
 
 
 def refine_units(
-    units: Units, start: np.ndarray, restarts: int, seed: int, *, warm: bool = False
+    units: Units,
+    start: np.ndarray,
+    restarts: int,
+    seed: int,
+    *,
+    warm: bool = False,
+    active: np.ndarray | None = None,
 ) -> np.ndarray:
     r"""Improve the partition ``start`` [m] of ``units`` by local search; never raises its cost.
 
@@ -233,7 +260,9 @@ def refine_units(
     adjacent to it, move 3 of their units at random to a neighbour's module (or a new one),
     search those modules again as above, and keep the result if their cost is lower. Only those
     modules change, so their cost decides; a perturbation costs O(m) plus the search of that
-    region. ``start`` holds module ids in 0..m-1.
+    region. ``start`` holds module ids in 0..m-1. ``active`` (a bool per unit, with ``warm``)
+    starts the unit moves from those units only and draws the perturbed regions among them
+    (:func:`greedy_partition`).
 
     Returns
     -------
@@ -248,7 +277,12 @@ def refine_units(
     """
     graph, scale = units.arrays(), units.scale
     best = np.ascontiguousarray(start, dtype=np.int64).copy()
-    PK.improve(graph, best, scale, not warm)
+    if active is not None and warm:
+        pool = np.flatnonzero(np.asarray(active, dtype=np.bool_) & (units.vol > 0))
+        PK.improve_local(graph, best, scale, np.array(active, dtype=np.bool_))
+    else:
+        pool = np.flatnonzero(units.vol > 0)
+        PK.improve(graph, best, scale, not warm)
     if not warm:
         best_cost = PK.partition_cost(graph, best, scale)
         single = np.arange(best.size, dtype=np.int64)
@@ -259,7 +293,7 @@ def refine_units(
         return best
     # Per restart: the unit that picks the region, then (unit, join?, neighbour) per kicked unit.
     draws = np.random.default_rng(seed).random((restarts, 1 + 3 * PK.KICK))
-    PK.perturb_and_search(graph, best, scale, draws)
+    PK.perturb_and_search(graph, best, scale, draws, pool)
     return best
 
 

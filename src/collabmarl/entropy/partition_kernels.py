@@ -179,6 +179,99 @@ def _unit_moves(graph: Graph, label: np.ndarray, stats: Stats,
 
 
 @njit(cache=True)
+def _unit_moves_local(graph: Graph, label: np.ndarray, stats: Stats, scale: Scale,
+                      active: np.ndarray) -> int:  # fmt: skip  # pragma: no cover
+    """:func:`_unit_moves` over the ``active`` units only: each visit clears its flag, and a
+    unit that moves activates its neighbours; sweeps in order until none is active. Changes
+    ``active`` in place."""
+    ip, ix = graph[0], graph[1]
+    uvol, ucut, us = graph[3], graph[4], graph[5]
+    size = stats[3]
+    m = uvol.shape[0]
+    acc = np.zeros(m)
+    seen = np.zeros(m, dtype=np.bool_)
+    touched = np.empty(m, dtype=np.int64)
+    empty = np.empty(m, dtype=np.int64)
+    n_empty = 0
+    for a in range(m - 1, -1, -1):
+        if size[a] == 0:
+            empty[n_empty] = a
+            n_empty += 1
+    queue = np.flatnonzero(active)
+    total = 0
+    while queue.shape[0]:
+        for u in queue:
+            if not active[u]:
+                continue
+            active[u] = False
+            if uvol[u] <= 0.0:
+                continue
+            a = label[u]
+            nt = _links(graph, label, u, acc, seen, touched)
+            rem = _leave(graph, stats, scale, u, a, acc[a])
+            best, to = 0.0, a
+            if size[a] > 1:
+                alone = rem + _phi(uvol[u], ucut[u], us[u], scale)
+                if alone < best:
+                    best, to = alone, -1
+            for t in range(nt):
+                b = touched[t]
+                if b != a:
+                    delta = rem + _join(graph, stats, scale, u, b, acc[b])
+                    if delta < best:
+                        best, to = delta, b
+            if to != a and best < -scale[2]:
+                if to == -1:
+                    n_empty -= 1
+                    to = empty[n_empty]
+                _move(graph, label, stats, scale, u, to, acc[a], acc[to])
+                if size[a] == 0:
+                    empty[n_empty] = a
+                    n_empty += 1
+                total += 1
+                for p in range(ip[u], ip[u + 1]):
+                    active[ix[p]] = True
+            for t in range(nt):
+                acc[touched[t]] = 0.0
+                seen[touched[t]] = False
+        queue = np.flatnonzero(active)
+    return total
+
+
+@njit(cache=True)
+def improve_local(graph: Graph, label: np.ndarray, scale: Scale,
+                  active: np.ndarray) -> None:  # fmt: skip  # pragma: no cover
+    """:func:`improve` without dissolving, its unit moves from the ``active`` units only
+    (:func:`_unit_moves_local`), then moves at coarser levels over all modules; after a coarse
+    move the units of the modules it merged, and their neighbours, are searched again.
+    ``active`` is used up."""
+    ip, ix = graph[0], graph[1]
+    m = label.shape[0]
+    while True:
+        stats = _module_stats(graph, label, scale)
+        _unit_moves_local(graph, label, stats, scale, active)
+        changed = False
+        while True:
+            coarse, unit = aggregate(graph, label)
+            k = coarse[3].shape[0]
+            clabel = np.arange(k)
+            if _unit_moves(coarse, clabel, _module_stats(coarse, clabel, scale), scale) == 0:
+                break
+            count = np.zeros(k, dtype=np.int64)
+            for c in range(k):
+                count[clabel[c]] += 1
+            for u in range(m):
+                label[u] = clabel[unit[u]]
+                if count[label[u]] > 1:
+                    active[u] = True
+                    for p in range(ip[u], ip[u + 1]):
+                        active[ix[p]] = True
+            changed = True
+        if not changed:
+            return
+
+
+@njit(cache=True)
 def _dissolve(graph: Graph, label: np.ndarray, stats: Stats,
               scale: Scale) -> bool:  # fmt: skip  # pragma: no cover
     """Try to empty each module into its adjacent modules; keep each attempt that lowers the
@@ -640,17 +733,21 @@ def _induced(graph: Graph, index: np.ndarray, pos: np.ndarray) -> Graph:  # prag
 
 
 @njit(cache=True)
-def split_modules(graph: Graph, label: np.ndarray, scale: Scale) -> int:  # pragma: no cover
-    """Search each module again from its single units (:func:`improve` without dissolving,
-    inside the module only; its edges to other modules stay in the cut), and split the module
-    into the result where that lowers the cost: the move that undoes a merge, which unit moves
-    cannot. Changes ``label`` in place (new modules take unused ids); returns how many modules
-    split."""
+def split_modules(graph: Graph, label: np.ndarray, scale: Scale,
+                  active: np.ndarray) -> int:  # fmt: skip  # pragma: no cover
+    """Search each module with an ``active`` unit again from its single units (:func:`improve`
+    without dissolving, inside the module only; its edges to other modules stay in the cut),
+    and split the module into the result where that lowers the cost: the move that undoes a
+    merge, which unit moves cannot. Changes ``label`` in place (new modules take unused ids);
+    returns how many modules split."""
     m = label.shape[0]
     order = np.argsort(label, kind="mergesort")
     size = np.zeros(m, dtype=np.int64)
+    hot = np.zeros(m, dtype=np.bool_)
     for u in range(m):
         size[label[u]] += 1
+        if active[u]:
+            hot[label[u]] = True
     free = np.empty(m, dtype=np.int64)
     n_free = 0
     for a in range(m - 1, -1, -1):
@@ -664,7 +761,7 @@ def split_modules(graph: Graph, label: np.ndarray, scale: Scale) -> int:  # prag
         a = label[order[q]]
         index = order[q : q + size[a]]
         q += size[a]
-        if index.shape[0] < 2:
+        if index.shape[0] < 2 or not hot[a]:
             continue
         sub = _induced(graph, index, pos)
         parts = np.arange(index.shape[0])
@@ -728,6 +825,102 @@ def binarize(graph: Graph, label: np.ndarray, scale: Scale) -> tuple[
             top[index[q]] = index[lab[q]]
     _, outer, _, outer_d = merges(coarse, scale, True)
     return inner[:n_inner], inner_d[:n_inner], top, outer, outer_d, module
+
+
+@njit(cache=True)
+def binarize_warm(graph: Graph, label: np.ndarray, scale: Scale, prev_module: np.ndarray,
+                  prev_start: np.ndarray, prev_pairs: np.ndarray) -> tuple[
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int
+]:  # fmt: skip  # pragma: no cover
+    """:func:`binarize`'s changes, reusing a previous hierarchy where a module is unchanged.
+
+    ``prev_module`` [m] is each unit's module in the previous hierarchy (-1: none), and
+    ``prev_pairs[prev_start[p]:prev_start[p + 1]]`` the merges inside its module p, in order,
+    as unit ids. A module of ``label`` with exactly the units of one previous module keeps that
+    module's merges, with their changes recomputed on this graph (w between the two merged
+    sets, by union-find, the smaller set's edges scanned: O(edges log size)); the others are
+    merged afresh as in :func:`binarize`. The modules are then merged under the root afresh.
+    Any sequence of binary merges inside a module is a valid tree, so the sum of the changes
+    is the exact entropy change of that tree (each change <= 0), only not the greedy's own
+    choice on this graph.
+
+    Returns the merges inside the modules as unit ids [K, 2], grouped by module (module j's
+    are rows start[j]:start[j + 1]), their changes [K], the changes of the merges over the
+    modules, the module of each unit [m] (numbered as :func:`aggregate` numbers them) and how
+    many modules (of 3 or more units) kept their merges."""
+    ip, ix, wx, uvol = graph[0], graph[1], graph[2], graph[3]
+    m = uvol.shape[0]
+    coarse, module = aggregate(graph, label)
+    k = coarse[3].shape[0]
+    order = np.argsort(module, kind="mergesort")
+    first = np.zeros(k + 1, dtype=np.int64)
+    for u in range(m):
+        first[module[u] + 1] += 1
+    for j in range(k):
+        first[j + 1] += first[j]
+    n_prev = prev_start.shape[0] - 1
+    prev_size = np.zeros(max(n_prev, 0), dtype=np.int64)
+    for u in range(m):
+        if prev_module[u] >= 0:
+            prev_size[prev_module[u]] += 1
+    pos = np.full(m, -1, dtype=np.int64)
+    parent = np.arange(m)
+    nxt = np.full(m, -1, dtype=np.int64)
+    tail = np.arange(m)
+    set_size = np.ones(m, dtype=np.int64)
+    set_vol = uvol.copy()
+    inner = np.empty((max(m - 1, 0), 2), dtype=np.int64)
+    inner_d = np.empty(max(m - 1, 0))
+    start = np.zeros(k + 1, dtype=np.int64)
+    n_inner = 0
+    kept = 0
+    for j in range(k):
+        index = order[first[j] : first[j + 1]]
+        size = index.shape[0]
+        start[j] = n_inner
+        if size < 3:
+            continue  # one or two children: no merge lowers H
+        log_p = np.log2(coarse[3][j])
+        p = prev_module[index[0]]
+        same = p >= 0 and prev_size[p] == size
+        if same:
+            for q in range(size):
+                if prev_module[index[q]] != p:
+                    same = False
+                    break
+        if same:
+            kept += 1
+            for t in range(prev_start[p], prev_start[p + 1]):
+                a = _find(parent, prev_pairs[t, 0])
+                b = _find(parent, prev_pairs[t, 1])
+                small, big = (a, b) if set_size[a] < set_size[b] else (b, a)
+                w = 0.0
+                x = small
+                while x >= 0:
+                    for e in range(ip[x], ip[x + 1]):
+                        if _find(parent, ix[e]) == big:
+                            w += wx[e]
+                    x = nxt[x]
+                nxt[tail[big]] = small
+                tail[big] = tail[small]
+                parent[small] = big
+                set_size[big] += set_size[small]
+                set_vol[big] += set_vol[small]
+                inner[n_inner, 0] = prev_pairs[t, 0]
+                inner[n_inner, 1] = prev_pairs[t, 1]
+                inner_d[n_inner] = 2.0 * scale[1] * w * (np.log2(set_vol[big]) - log_p)
+                n_inner += 1
+            continue
+        sub = _induced(graph, index, pos)
+        _, pairs, _, deltas = merges(sub, (log_p, scale[1], STOP * (1.0 + abs(log_p))), True)
+        for t in range(pairs.shape[0]):
+            inner[n_inner, 0] = index[pairs[t, 0]]
+            inner[n_inner, 1] = index[pairs[t, 1]]
+            inner_d[n_inner] = deltas[t]
+            n_inner += 1
+    start[k] = n_inner
+    _, _, _, outer_d = merges(coarse, scale, True)
+    return inner[:n_inner], start, inner_d[:n_inner], outer_d, module, kept
 
 
 @njit(cache=True)
@@ -870,13 +1063,12 @@ def renumber(label: np.ndarray) -> np.ndarray:  # pragma: no cover
 
 
 @njit(cache=True)
-def perturb_and_search(graph: Graph, best: np.ndarray, scale: Scale,
-                        draws: np.ndarray) -> None:  # fmt: skip  # pragma: no cover
+def perturb_and_search(graph: Graph, best: np.ndarray, scale: Scale, draws: np.ndarray,
+                       active: np.ndarray) -> None:  # fmt: skip  # pragma: no cover
     """Iterated local search, one row of ``draws`` (uniforms in [0, 1)) per perturbation: pick a
-    unit, take its module and the adjacent ones, move a few of their units, search that region
-    again and keep the result where its cost is lower. Only the region's modules change, so the
-    region's cost decides."""
-    active = np.flatnonzero(graph[3] > 0.0)
+    unit of ``active`` (units of volume > 0), take its module and the adjacent ones, move a few
+    of their units, search that region again and keep the result where its cost is lower. Only
+    the region's modules change, so the region's cost decides."""
     if active.shape[0] < 2:
         return
     for r in range(draws.shape[0]):

@@ -18,13 +18,14 @@ from typing import Any, TypeAlias
 import numpy as np
 import pandas as pd
 import scipy.sparse as sp
+from numba import njit
 from scipy.sparse.csgraph import connected_components
 from tqdm.auto import tqdm
 
 from collabmarl.entropy.communities import community_ari, community_nmi
 from collabmarl.entropy.exact import EXACT_MAX_AGENTS, optimal_tree_unchecked
 from collabmarl.entropy.graphs import GraphConfig, interaction_graph, proximity_graphs
-from collabmarl.entropy.greedy import greedy_levels, greedy_tree_unchecked
+from collabmarl.entropy.greedy import Levels, greedy_tree_unchecked, warm_levels
 from collabmarl.entropy.trajectory import Trajectory
 from collabmarl.entropy.tree import degree_entropy
 from collabmarl.errors import CollabError
@@ -36,6 +37,7 @@ __all__ = [
     "TIMELINE_COLUMNS",
     "MAX_GRAPH_CELLS",
     "REBUILD",
+    "DIRTY",
 ]
 
 #: Most weights (frames x agents x agents) of one episode's interaction graphs, which are held
@@ -45,6 +47,10 @@ MAX_GRAPH_CELLS = 50_000_000
 #: Default of ``rebuild``: the relative change of the graph since the last frame solved from
 #: single agents beyond which a frame is solved from single agents again (:func:`graph_change`).
 REBUILD = 1.0
+
+#: Default of ``dirty``: an agent is searched again on a warm frame once the L1 change of its
+#: edge weights since it was last searched exceeds this share of its degree.
+DIRTY = 0.05
 
 #: Columns of the table, in order.
 TIMELINE_COLUMNS = [
@@ -65,6 +71,7 @@ def entropy_timeline(
     radius: float | None = None,
     warm_start: bool = True,
     rebuild: float = REBUILD,
+    dirty: float = DIRTY,
 ) -> pd.DataFrame:
     r"""Per-frame structural entropy of a trajectory, as a tidy table.
 
@@ -85,8 +92,20 @@ def entropy_timeline(
     .. math:: \delta_t = \frac{\sum_{ij} |W_{t,ij} - W_{r,ij}|}{\sum_{ij} W_{r,ij}}
               > \mathrm{rebuild}
 
-    (:func:`graph_change`). Its H^inf is then the binary hierarchy over its communities
-    (``greedy_tree(height=None, start=communities, refine=False)``), at most its H^2.
+    (:func:`graph_change`). **Dirty agents** (``dirty`` > 0): a warm frame searches only the
+    agents whose edges moved since they were last searched,
+
+    .. math:: D_{t,i} = \sum_{s = l_i + 1}^{t} \sum_j |W_{s,ij} - W_{s-1,ij}|
+              > \mathrm{dirty} \cdot d_{t,i}
+
+    (:math:`l_i` the last frame that searched agent i, or the last one solved from single
+    agents; :math:`D_{t,i}` bounds the L1 change of row i since then), and the modules that
+    hold them (``greedy_tree``'s local moves start from them, a moved agent wakes its
+    neighbours); the other communities are kept, split into their connected parts. And each
+    community part whose agents did not change keeps last frame's binary subtree for H^inf, its
+    cost summed again on the new weights (``warm_levels(..., previous=...)``). A frame's H^inf
+    is the binary hierarchy over its communities (``greedy_tree(height=None,
+    start=communities, refine=False)``, or with those reused subtrees), at most its H^2.
     ``method`` says ``exact``, ``greedy`` (from single agents) or ``warm``. With
     ``warm_start=False`` every greedy frame is solved from single agents, H^inf by binary merges
     from single agents, as before warm starts existed.
@@ -112,6 +131,10 @@ def entropy_timeline(
     rebuild : float >= 0, default :data:`REBUILD`
         Solve a greedy frame from single agents when :math:`\delta_t` exceeds it; 0: every
         frame whose graph changed.
+    dirty : float >= 0, default :data:`DIRTY`
+        Share of an agent's degree its edges must move by before a warm frame searches it
+        again (above; ``docs/paper-notes.md`` §6). 0: every warm frame searches every agent and
+        builds H^inf afresh (the full warm search).
 
     Returns
     -------
@@ -135,7 +158,7 @@ def entropy_timeline(
     if not trajs or not all(isinstance(t, Trajectory) for t in trajs):
         raise CollabError("trajectory must be a Trajectory or a non-empty list of them")
     cfg = graph if graph is not None else GraphConfig()
-    _check_options(radius, warm_start, rebuild)
+    _check_options(radius, warm_start, rebuild, dirty)
     for tr in trajs:
         cells = tr.n_frames * tr.n_agents**2
         if radius is None and cells > MAX_GRAPH_CELLS:
@@ -150,7 +173,7 @@ def entropy_timeline(
         for tr in trajs:
             truth = _labels(labels if labels is not None else tr.labels, tr.n_agents)
             cache: dict[tuple[int, ...], tuple[float, float]] = {}
-            solver = _Greedy(warm_start, rebuild)
+            solver = _Greedy(warm_start, rebuild, dirty)
             for f, w in enumerate(_graphs(tr, cfg, radius)):
                 rows.append(_frame_row(w, truth, cache, tr, f, solver))
                 bar.update(1)
@@ -168,11 +191,60 @@ def graph_change(w: Graph, ref: Graph) -> float:
     0.5
     """
     total = float(ref.sum())
-    diff = abs(w - ref)
-    return float(diff.sum()) / total if total > 0 else float("inf")
+    if sp.issparse(w) and sp.issparse(ref):
+        diff = float(row_change(sp.csr_array(w), sp.csr_array(ref)).sum())
+    else:
+        diff = float(abs(w - ref).sum())
+    return diff / total if total > 0 else float("inf")
 
 
-def _check_options(radius: Any, warm_start: Any, rebuild: Any) -> None:
+def row_change(w: sp.csr_array, ref: sp.csr_array) -> np.ndarray:
+    r"""The L1 change of each row, :math:`\sum_j |W_{ij} - R_{ij}|` [n], of two sparse
+    matrices of the same shape, in one pass over their CSR arrays.
+
+    >>> a = sp.csr_array(np.array([[0, 1.0], [1.0, 0]]))
+    >>> row_change(a, sp.csr_array(2 * a)).tolist()
+    [1.0, 1.0]
+    """
+    a, b = _canonical(w), _canonical(ref)
+    return _row_l1(a.indptr, a.indices, a.data, b.indptr, b.indices, b.data)
+
+
+def _canonical(w: sp.csr_array) -> sp.csr_array:
+    if w.has_canonical_format:
+        return w
+    w = w.copy()
+    w.sum_duplicates()
+    return w
+
+
+@njit(cache=True)
+def _row_l1(
+    ip: np.ndarray, ix: np.ndarray, wx: np.ndarray, jp: np.ndarray, jx: np.ndarray, vx: np.ndarray
+) -> np.ndarray:  # pragma: no cover
+    """Row sums of |A - B| for two CSR matrices with sorted columns (a merge per row)."""
+    n = ip.shape[0] - 1
+    out = np.zeros(n)
+    for r in range(n):
+        p, q = ip[r], jp[r]
+        pe, qe = ip[r + 1], jp[r + 1]
+        total = 0.0
+        while p < pe or q < qe:
+            if q >= qe or (p < pe and ix[p] < jx[q]):
+                total += abs(wx[p])
+                p += 1
+            elif p >= pe or jx[q] < ix[p]:
+                total += abs(vx[q])
+                q += 1
+            else:
+                total += abs(wx[p] - vx[q])
+                p += 1
+                q += 1
+        out[r] = total
+    return out
+
+
+def _check_options(radius: Any, warm_start: Any, rebuild: Any, dirty: Any) -> None:
     if radius is not None and (
         isinstance(radius, bool)
         or not isinstance(radius, int | float | np.integer | np.floating)
@@ -191,6 +263,15 @@ def _check_options(radius: Any, warm_start: Any, rebuild: Any) -> None:
             f"rebuild={rebuild!r} must be a number >= 0 (the relative change of the graph that "
             f"forces a solve from single agents; default {REBUILD})"
         )
+    if (
+        isinstance(dirty, bool)
+        or not isinstance(dirty, int | float | np.integer | np.floating)
+        or not (dirty >= 0 and np.isfinite(dirty))
+    ):
+        raise CollabError(
+            f"dirty={dirty!r} must be a finite number >= 0 (the share of an agent's degree its "
+            f"edges must move by before a warm frame searches it again; default {DIRTY})"
+        )
 
 
 def _graphs(tr: Trajectory, cfg: GraphConfig, radius: float | None) -> Iterator[Graph]:
@@ -203,13 +284,17 @@ def _graphs(tr: Trajectory, cfg: GraphConfig, radius: float | None) -> Iterator[
 
 
 class _Greedy:
-    """The greedy frames of one episode: warm starts and the rebuild rule."""
+    """The greedy frames of one episode: warm starts, dirty agents and the rebuild rule."""
 
-    def __init__(self, warm_start: bool, rebuild: float) -> None:
+    def __init__(self, warm_start: bool, rebuild: float, dirty: float) -> None:
         self.warm_start = warm_start
         self.rebuild = rebuild
+        self.dirty = dirty
         self.previous: np.ndarray | None = None  # the last frame's communities
         self.reference: Graph | None = None  # the last graph solved from single agents
+        self.last: sp.csr_array | None = None  # the last graph this solver saw
+        self.levels: Levels | None = None  # the last greedy frame's result
+        self.drift: np.ndarray | None = None  # D_i, the change of row i since it was searched
 
     def solve(self, w: Graph) -> tuple[np.ndarray, float, float, str]:
         """The frame's communities, H^2, H^inf and method."""
@@ -223,13 +308,31 @@ class _Greedy:
             warm = False
         if not warm:
             self.reference = w
-        labels, h2, h_inf = greedy_levels(csr, self.previous if warm else None)
-        self.previous = labels
-        return labels, h2, h_inf, "warm" if warm else "greedy"
+            levels = warm_levels(csr)
+            self.drift = np.zeros((2, csr.shape[0]))
+        elif self.dirty == 0 or self.levels is None or self.last is None:
+            levels = warm_levels(csr, self.previous)
+            self.drift = np.zeros((2, csr.shape[0]))
+        else:
+            assert self.drift is not None and self.previous is not None
+            self.drift += row_change(csr, self.last)
+            deg = np.asarray(csr.sum(axis=1)).ravel()
+            active = self.drift[0] > self.dirty * deg
+            module = self.previous
+            moved = np.bincount(module, self.drift[1]) > self.dirty * np.bincount(module, deg)
+            split = moved[module]
+            levels = warm_levels(
+                csr, self.previous, active=active, split=split, previous=self.levels
+            )
+            self.drift[0, active] = 0.0
+            self.drift[1, split] = 0.0
+        self.previous, self.levels, self.last = levels.labels, levels, csr
+        return levels.labels, levels.h2, levels.h_inf, "warm" if warm else "greedy"
 
     def seen(self, labels: np.ndarray) -> None:
-        """An exact frame: its communities are the next warm start."""
+        """An exact frame: its communities are the next warm start, searched in full."""
         self.previous = labels
+        self.levels = None
 
 
 def _labels(labels: Any, n: int) -> np.ndarray | None:
