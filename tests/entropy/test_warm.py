@@ -19,9 +19,9 @@ from collabmarl.entropy import (
 )
 from collabmarl.entropy import partition_kernels as PK
 from collabmarl.entropy.graphs import proximity_graphs
-from collabmarl.entropy.greedy import greedy_levels, greedy_tree_unchecked
+from collabmarl.entropy.greedy import greedy_levels, greedy_tree_unchecked, warm_levels
 from collabmarl.entropy.partition import Units, entropy_change
-from collabmarl.entropy.timeline import graph_change
+from collabmarl.entropy.timeline import graph_change, row_change
 from collabmarl.errors import CollabError
 
 KINDS = ["dense", "sparse", "disconnected", "kernel", "integer", "inverse"]
@@ -192,9 +192,66 @@ def test_rebuild_rule_and_the_switch_off() -> None:
     assert graph_change(a, sp.csr_array(a.shape)) == float("inf")
 
 
+def test_dirty_zero_is_the_full_warm_search() -> None:
+    """dirty=0: every warm frame is greedy_levels from the previous frame's communities, the
+    timeline before dirty agents; the default searches less and stays within the tolerance
+    (test above), with H^inf at most H^2."""
+    tr = _walk(seed=3, n=150, frames=8)
+    cfg = GraphConfig(beta=0, gamma=0)
+    full = entropy_timeline(tr, graph=cfg, radius=1.0, dirty=0.0, progress=False)
+    assert full["method"].tolist() == ["greedy"] + ["warm"] * 7
+    previous = None
+    for f, w in enumerate(proximity_graphs(tr.positions, radius=1.0, beta=0, gamma=0)):
+        labels, h2, h_inf = greedy_levels(w, previous)
+        assert full["H2"].iloc[f] == h2 and full["Hinf"].iloc[f] == h_inf
+        assert full["communities"].iloc[f] == " ".join(map(str, labels))
+        previous = labels
+    lazy = entropy_timeline(tr, graph=cfg, radius=1.0, dirty=1e9, progress=False)
+    assert lazy["H2"].iloc[0] == full["H2"].iloc[0]
+    assert (lazy["Hinf"] <= lazy["H2"] + 1e-12).all()
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_warm_levels_regions_and_reused_subtrees(seed: int, make_graph) -> None:  # type: ignore[no-untyped-def]
+    """No active agent: the start's connected parts, unchanged. Reusing the hierarchy of the
+    same graph gives the same H^inf; on a changed graph the reused subtrees still give a tree,
+    so H^inf stays between the exact H^inf and H^2. Any region keeps H^2 at most the start's."""
+    rng = np.random.default_rng(700 + seed)
+    n = int(rng.integers(4, 12))
+    w = make_graph(rng, n, KINDS[seed % len(KINDS)])
+    if not w.any():
+        return
+    csr = sp.csr_array(w)
+    first = warm_levels(csr)
+    idle = warm_levels(csr, first.labels, active=np.zeros(n, dtype=bool), previous=first)
+    parts = PK.connected_parts(_units(w).arrays(), first.labels)
+    assert idle.labels.tolist() == PK.renumber(parts).tolist()
+    assert idle.h_inf == pytest.approx(first.h_inf, abs=1e-12)
+    moved = w * rng.uniform(0.5, 1.5, size=w.shape)
+    moved = np.triu(moved, 1) + np.triu(moved, 1).T
+    active = rng.random(n) < 0.5
+    again = warm_levels(sp.csr_array(moved), first.labels, active=active, previous=first)
+    h1 = tree_entropy(moved, tuple(range(n)))
+    assert again.h2 <= h1 + entropy_change(_units(moved), first.labels) + 1e-12
+    assert again.h_inf <= again.h2 + 1e-12
+    assert again.h_inf >= optimal_tree(moved, None).entropy - 1e-9
+
+
+def test_row_change_is_the_dense_l1_per_row() -> None:
+    rng = np.random.default_rng(5)
+    x = rng.random((2, 60, 2)) * 4
+    a, b = (proximity_graph(x[t], radius=1.0, beta=0, gamma=0) for t in range(2))
+    np.testing.assert_allclose(
+        row_change(b, a), np.abs(b.toarray() - a.toarray()).sum(axis=1), rtol=1e-12, atol=1e-15
+    )
+    assert graph_change(b.toarray(), a.toarray()) == pytest.approx(graph_change(b, a))
+
+
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
+        ({"dirty": -1.0}, r"dirty=-1.0 must be a finite number >= 0 .*default 0.05"),
+        ({"dirty": float("inf")}, r"dirty=inf must be a finite number >= 0"),
         ({"radius": 0.0}, r"radius=0.0 must be a finite number > 0, or None \(dense\)"),
         ({"radius": "1"}, r"radius='1' must be a finite number"),
         ({"warm_start": 1}, r"warm_start=1 must be True or False"),
