@@ -48,6 +48,10 @@ MAX_GRAPH_CELLS = 50_000_000
 #: single agents beyond which a frame is solved from single agents again (:func:`graph_change`).
 REBUILD = 1.0
 
+#: Perturbations of a greedy frame's local search (``greedy_tree``'s default); a warm frame
+#: with dirty agents runs this share of them: ceil(RESTARTS * dirty agents / agents).
+RESTARTS = 50
+
 #: Default of ``dirty``: an agent is searched again on a warm frame once the L1 change of its
 #: edge weights since it was last searched exceeds this share of its degree.
 DIRTY = 0.05
@@ -101,7 +105,8 @@ def entropy_timeline(
     (:math:`l_i` the last frame that searched agent i, or the last one solved from single
     agents; :math:`D_{t,i}` bounds the L1 change of row i since then), and the modules that
     hold them (``greedy_tree``'s local moves start from them, a moved agent wakes its
-    neighbours); the other communities are kept, split into their connected parts. And each
+    neighbours), with ceil(50 x the dirty share) perturbations drawn among the dirty agents;
+    the other communities are kept, split into their connected parts. And each
     community part whose agents did not change keeps last frame's binary subtree for H^inf, its
     cost summed again on the new weights (``warm_levels(..., previous=...)``). A frame's H^inf
     is the binary hierarchy over its communities (``greedy_tree(height=None,
@@ -321,9 +326,12 @@ class _Greedy:
             module = self.previous
             moved = np.bincount(module, self.drift[1]) > self.dirty * np.bincount(module, deg)
             split = moved[module]
+            # the perturbations spread over the searched region: as many per agent as in full
+            restarts = int(np.ceil(RESTARTS * active.mean()))
             levels = warm_levels(
-                csr, self.previous, active=active, split=split, previous=self.levels
-            )
+                csr, self.previous, restarts=restarts, active=active, split=split,
+                previous=self.levels,
+            )  # fmt: skip
             self.drift[0, active] = 0.0
             self.drift[1, split] = 0.0
         self.previous, self.levels, self.last = levels.labels, levels, csr
