@@ -56,7 +56,7 @@ from collabmarl.entropy import (  # noqa: E402
 from collabmarl.entropy import kernels as K  # noqa: E402
 from collabmarl.entropy.graphs import proximity_graphs  # noqa: E402
 from collabmarl.entropy.greedy import greedy_tree_unchecked  # noqa: E402
-from collabmarl.entropy.timeline import REBUILD, graph_change  # noqa: E402
+from collabmarl.entropy.timeline import DIRTY, REBUILD, graph_change  # noqa: E402
 
 PARTS = ("exact", "greedy", "timeline")
 TOLERANCE = 0.005
@@ -299,11 +299,14 @@ def part_timeline(rng: np.random.Generator, args: argparse.Namespace) -> None:
     cfg = GraphConfig(beta=0, gamma=0)  # weights exp(-|x_i - x_j|^2), pairs within radius 1
     print(
         f"Timeline: {n:,} agents, {frames:,} frames, persistent random walk ({args.step} per "
-        f"frame and axis), sparse graphs within radius 1, rebuild = {args.rebuild}"
+        f"frame and axis), sparse graphs within radius 1, rebuild = {args.rebuild}, "
+        f"dirty = {args.dirty}"
     )
     entropy_timeline(Trajectory(tr.positions[:2, :300], dt=0.1), graph=cfg, radius=1.0)
     table, wall, cpu = _clock(
-        lambda: entropy_timeline(tr, graph=cfg, radius=1.0, rebuild=args.rebuild, progress=False)
+        lambda: entropy_timeline(
+            tr, graph=cfg, radius=1.0, rebuild=args.rebuild, dirty=args.dirty, progress=False
+        )
     )
     print(
         f"  entropy_timeline, warm starts (graphs, H^1, H^2, H^inf, communities): {wall:.1f} s "
@@ -353,6 +356,7 @@ def main() -> None:
     parser.add_argument("--baseline", default="90ce78b", help="git revision of today's solver")
     parser.add_argument("--step", type=float, default=0.01, help="swarm motion per frame")
     parser.add_argument("--rebuild", type=float, default=REBUILD, help="timeline rebuild rule")
+    parser.add_argument("--dirty", type=float, default=DIRTY, help="timeline dirty-agent rule")
     parser.add_argument("--agents", type=int, help="timeline: swarm size instead of 10,000")
     parser.add_argument("--frames", type=int, help="timeline: frames instead of 1,000")
     args = parser.parse_args()
