@@ -78,6 +78,40 @@ def test_proximity_graph_matches_dense_when_radius_covers_all() -> None:
     assert (knn.toarray() == knn.toarray().T).all() and knn.nnz >= 30 * 3
 
 
+@pytest.mark.parametrize("d", [2, 3])
+def test_grid_radius_pairs_match_the_kd_tree(d: int) -> None:
+    """The cell list finds exactly query_pairs' pairs, points at distance == radius included
+    (lattices of spacing radius), and the graph's weights stay those of the KD-tree pairs."""
+    from scipy.spatial import cKDTree
+
+    from collabmarl.entropy import graphs
+
+    rng = np.random.default_rng(d)
+    for trial in range(60):
+        n = int(rng.integers(2, 300))
+        r = float(rng.choice([0.05, 0.3, 1.0, 2.5, 7.0]))
+        if trial % 3 == 0:
+            x = rng.random((n, d)) * rng.choice([1.0, 5.0, 20.0])
+        elif trial % 3 == 1:
+            x = rng.integers(0, 6, size=(n, d)).astype(float) * r
+        else:
+            x = np.round(rng.random((n, d)) * 8, 1) - 3.0
+            r = float(rng.choice([0.1, 0.3, 0.5, 1.0]))
+        want = cKDTree(x).query_pairs(r, output_type="ndarray").astype(np.int64)
+        got = graphs._radius_pairs(x, r)
+        assert (got[:, 0] < got[:, 1]).all()
+        key = np.array([n, 1])
+        np.testing.assert_array_equal(np.sort(got @ key), np.sort(want @ key))
+        g = proximity_graph(x, radius=r, beta=0, gamma=0, tau=0.0)
+        i, j = want[:, 0], want[:, 1]
+        w = np.exp(-np.sum((x[i] - x[j]) ** 2, axis=1))
+        ref = np.zeros((n, n))
+        ref[i, j] = ref[j, i] = w
+        np.testing.assert_array_equal(g.toarray(), ref)
+    far = np.array([[0.0] * d, [0.5] + [0.0] * (d - 1), [1e6] * d])  # sparse grid: the tree
+    np.testing.assert_array_equal(graphs._radius_pairs(far, 1.0), [[0, 1]])
+
+
 @pytest.mark.parametrize(
     "kwargs,match",
     [

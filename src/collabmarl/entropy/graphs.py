@@ -168,17 +168,15 @@ def proximity_graph(
     if radius is None and k is None:
         raise CollabError("proximity_graph needs radius=... or k=... to choose candidate pairs")
     n = pos.shape[0]
-    # Radius alone: the unbalanced tree builds in half the time and finds the same pairs.
-    fast = k is None
-    tree = cKDTree(pos, balanced_tree=not fast, compact_nodes=not fast)
     pairs = [np.empty((0, 2), dtype=np.int64)]
     if radius is not None:
         if not np.isfinite(radius) or radius <= 0:
             raise CollabError(f"radius={radius} must be finite and > 0")
-        pairs.append(tree.query_pairs(radius, output_type="ndarray").astype(np.int64, copy=False))
+        pairs.append(_radius_pairs(pos, float(radius)))
     if k is not None:
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
             raise CollabError(f"k={k!r} must be an int >= 1")
+        tree = cKDTree(pos)
         kk = min(k + 1, n)
         _, idx = tree.query(pos, k=kk)
         idx = np.asarray(idx).reshape(n, kk)
@@ -187,7 +185,7 @@ def proximity_graph(
         keep = src != dst
         pairs.append(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1))
     if k is None:
-        i, j = pairs[1][:, 0], pairs[1][:, 1]  # query_pairs gives each pair once, i < j
+        i, j = pairs[1][:, 0], pairs[1][:, 1]  # each pair once, i < j
     else:
         key = np.unique(np.concatenate(pairs) @ np.array([n, 1], dtype=np.int64))
         i, j = key // n, key % n
@@ -301,6 +299,131 @@ def _kernel(
     if da2 is not None:
         denom += cfg.gamma * np.sqrt(da2)
     return 1.0 / denom
+
+
+def _radius_pairs(pos: np.ndarray, radius: float) -> np.ndarray:
+    """The pairs (i, j), i < j, at distance <= radius, as [pairs, 2] int64 (those of
+    ``cKDTree.query_pairs``, in another order): a uniform grid of cells a little wider than the
+    radius, each agent checked against the agents of its 3^d neighbouring cells, the squared
+    distance summed over the axes in order as :func:`_pair_sq_kernel` does. Where the grid would
+    have many more cells than agents (a few far outliers) the unbalanced KD-tree finds them."""
+    n = pos.shape[0]
+    if n < 2:
+        return np.empty((0, 2), dtype=np.int64)
+    side = radius * (1.0 + 1e-6)  # wider than radius: a pair within it spans at most one cell
+    lo = pos.min(axis=0)
+    span = np.floor((pos.max(axis=0) - lo) / side) + 1.0
+    if float(np.prod(span)) > 4.0 * n + 64:
+        tree = cKDTree(pos, balanced_tree=False, compact_nodes=False)
+        return tree.query_pairs(radius, output_type="ndarray").astype(np.int64, copy=False)
+    return _grid_pairs(pos, lo, side, span.astype(np.int64), radius * radius)
+
+
+@njit(cache=True)
+def _grid_pairs(
+    pos: np.ndarray, lo: np.ndarray, side: float, dims: np.ndarray, r2: float
+) -> np.ndarray:  # pragma: no cover
+    """Cell list: agents counting-sorted by cell (positions copied in that order), then each
+    cell against itself and the neighbouring cells with a larger linear index (half of the
+    3^d - 1 around it, so each pair is checked once)."""
+    n, d = pos.shape
+    ncell = 1
+    for k in range(d):
+        ncell *= dims[k]
+    cell = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        c = 0
+        for k in range(d):
+            q = int((pos[a, k] - lo[k]) / side)
+            q = min(max(q, 0), dims[k] - 1)
+            c = c * dims[k] + q
+        cell[a] = c
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for a in range(n):
+        start[cell[a] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        order[fill[cell[a]]] = a
+        fill[cell[a]] += 1
+    sp3 = np.zeros((n, 3))
+    for p in range(n):
+        for k in range(d):
+            sp3[p, k] = pos[order[p], k]
+    # the half neighbourhood: offsets whose first nonzero axis step is +1
+    m = 3**d
+    offs = np.zeros((m, 3), dtype=np.int64)
+    nh = 0
+    for t in range(m):
+        u = t
+        o = np.zeros(3, dtype=np.int64)
+        for k in range(d - 1, -1, -1):
+            o[k] = u % 3 - 1
+            u //= 3
+        first = 0
+        for k in range(d):
+            if o[k] != 0:
+                first = o[k]
+                break
+        if first > 0:
+            offs[nh] = o
+            nh += 1
+    d3 = np.ones(3, dtype=np.int64)
+    for k in range(d):
+        d3[k] = dims[k]
+    cap = max(16, 8 * n)
+    out = np.empty((cap, 2), dtype=np.int64)
+    count = 0
+    for c in range(ncell):
+        s0, s1 = start[c], start[c + 1]
+        if s0 == s1:
+            continue
+        rest = c
+        cz = rest % d3[2]
+        rest //= d3[2]
+        cy = rest % d3[1]
+        cx = rest // d3[1]
+        if d == 2:  # the linear index is cx * dims[1] + cy: shift the axes
+            cz, cy, cx = cy, cx, 0
+        for t in range(-1, nh):
+            if t < 0:
+                nb = c
+            else:
+                if d == 2:
+                    qx, qy, qz = 0, cy + offs[t, 0], cz + offs[t, 1]
+                else:
+                    qx, qy, qz = cx + offs[t, 0], cy + offs[t, 1], cz + offs[t, 2]
+                if qx < 0 or qy < 0 or qz < 0 or qy >= d3[0 if d == 2 else 1]:
+                    continue
+                if qz >= (d3[1] if d == 2 else d3[2]) or (d == 3 and qx >= d3[0]):
+                    continue
+                nb = (qy * d3[1] + qz) if d == 2 else ((qx * d3[1] + qy) * d3[2] + qz)
+            t0, t1 = start[nb], start[nb + 1]
+            for p in range(s0, s1):
+                x0, x1, x2 = sp3[p, 0], sp3[p, 1], sp3[p, 2]
+                for q in range(p + 1 if t < 0 else t0, t1):
+                    e0 = x0 - sp3[q, 0]
+                    total = e0 * e0
+                    e1 = x1 - sp3[q, 1]
+                    total += e1 * e1
+                    if d == 3:
+                        e2 = x2 - sp3[q, 2]
+                        total += e2 * e2
+                    if total <= r2:
+                        if count == cap:
+                            cap *= 2
+                            bigger = np.empty((cap, 2), dtype=np.int64)
+                            bigger[:count] = out[:count]
+                            out = bigger
+                        i, j = order[p], order[q]
+                        if i > j:
+                            i, j = j, i
+                        out[count, 0] = i
+                        out[count, 1] = j
+                        count += 1
+    return out[:count]
 
 
 def _symmetric_csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> sp.csr_array:
