@@ -362,9 +362,13 @@ def _frame_row(
 ) -> dict[str, Any]:
     deg = np.asarray(w.sum(axis=1)).ravel()
     active = deg > 0
-    _, comp = connected_components(sp.csr_array(w), directed=False)
-    biggest = int(np.bincount(comp[active]).max()) if active.any() else 0
-    exact = biggest <= EXACT_MAX_AGENTS[2] and int(active.sum()) <= EXACT_MAX_AGENTS[None]
+    # components only where the count allows an exact frame (10k agents never do: it saved a
+    # transpose and a labelling per frame)
+    exact = int(active.sum()) <= EXACT_MAX_AGENTS[None]
+    if exact:
+        _, comp = connected_components(sp.csr_array(w), directed=False)
+        biggest = int(np.bincount(comp[active]).max()) if active.any() else 0
+        exact = biggest <= EXACT_MAX_AGENTS[2]
     if exact:
         two = optimal_tree_unchecked(w, 2)
         comm, h2, method = two.communities(), two.entropy, "exact"
