@@ -65,6 +65,25 @@ def _module_stats(graph: Graph, label: np.ndarray, scale: Scale) -> Stats:  # pr
 
 
 @njit(cache=True)
+def group_order(label: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
+    """The units grouped by module, a stable counting sort of ``label`` (ids in 0..k-1):
+    ``order`` [m] as ``np.argsort(label, kind="stable")`` gives it, and ``start`` [k + 1] with
+    module a's units at ``order[start[a]:start[a + 1]]``; O(m + k) instead of O(m log m)."""
+    m = label.shape[0]
+    start = np.zeros(k + 1, dtype=np.int64)
+    for u in range(m):
+        start[label[u] + 1] += 1
+    for a in range(k):
+        start[a + 1] += start[a]
+    fill = start[:-1].copy()
+    order = np.empty(m, dtype=np.int64)
+    for u in range(m):
+        order[fill[label[u]]] = u
+        fill[label[u]] += 1
+    return order, start
+
+
+@njit(cache=True)
 def partition_cost(graph: Graph, label: np.ndarray, scale: Scale) -> float:  # pragma: no cover
     return _module_stats(graph, label, scale)[4].sum()
 
@@ -279,12 +298,7 @@ def _dissolve(graph: Graph, label: np.ndarray, stats: Stats,
     uvol = graph[3]
     vol, cut, s, size, cost = stats
     m = uvol.shape[0]
-    order = np.argsort(label, kind="mergesort")
-    start = np.zeros(m + 1, dtype=np.int64)
-    for u in range(m):
-        start[label[u] + 1] += 1
-    for a in range(m):
-        start[a + 1] += start[a]
+    order, start = group_order(label, m)
     acc = np.zeros(m)
     seen = np.zeros(m, dtype=np.bool_)
     touched = np.empty(m, dtype=np.int64)
@@ -741,11 +755,10 @@ def split_modules(graph: Graph, label: np.ndarray, scale: Scale,
     merge, which unit moves cannot. Changes ``label`` in place (new modules take unused ids);
     returns how many modules split."""
     m = label.shape[0]
-    order = np.argsort(label, kind="mergesort")
-    size = np.zeros(m, dtype=np.int64)
+    order, first = group_order(label, m)
+    size = np.diff(first)
     hot = np.zeros(m, dtype=np.bool_)
     for u in range(m):
-        size[label[u]] += 1
         if active[u]:
             hot[label[u]] = True
     free = np.empty(m, dtype=np.int64)
@@ -797,12 +810,7 @@ def binarize(graph: Graph, label: np.ndarray, scale: Scale) -> tuple[
     m = uvol.shape[0]
     coarse, module = aggregate(graph, label)
     k = coarse[3].shape[0]
-    order = np.argsort(module, kind="mergesort")
-    start = np.zeros(k + 1, dtype=np.int64)
-    for u in range(m):
-        start[module[u] + 1] += 1
-    for j in range(k):
-        start[j + 1] += start[j]
+    order, start = group_order(module, k)
     pos = np.full(m, -1, dtype=np.int64)
     inner = np.empty((max(m - 1, 0), 2), dtype=np.int64)
     inner_d = np.empty(max(m - 1, 0))
@@ -852,12 +860,7 @@ def binarize_warm(graph: Graph, label: np.ndarray, scale: Scale, prev_module: np
     m = uvol.shape[0]
     coarse, module = aggregate(graph, label)
     k = coarse[3].shape[0]
-    order = np.argsort(module, kind="mergesort")
-    first = np.zeros(k + 1, dtype=np.int64)
-    for u in range(m):
-        first[module[u] + 1] += 1
-    for j in range(k):
-        first[j + 1] += first[j]
+    order, first = group_order(module, k)
     n_prev = prev_start.shape[0] - 1
     prev_size = np.zeros(max(n_prev, 0), dtype=np.int64)
     for u in range(m):
@@ -937,7 +940,7 @@ def aggregate(graph: Graph, label: np.ndarray) -> tuple[Graph, np.ndarray]:  # p
     unit = np.empty(m, dtype=np.int64)
     for u in range(m):
         unit[u] = renum[label[u]]
-    order = np.argsort(unit, kind="mergesort")
+    order = group_order(unit, k)[0]
     cvol = np.zeros(k)
     ccut = np.zeros(k)
     cs = np.zeros(k)
