@@ -457,8 +457,9 @@ def _pair_sq_kernel(x: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray: 
 def _csr_kernel(
     i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
-    """Counting sort of both directions of each pair by row, then each row by column (short
-    rows by insertion)."""
+    """Both directions of each pair counting-sorted by column, then stably by row (a radix
+    sort in O(pairs + n)), so each row's columns come out sorted. Each pair adds one entry to
+    rows i and j and one to columns i and j, so the column counts are the row counts."""
     indptr = np.zeros(n + 1, dtype=np.int64)
     for t in range(i.shape[0]):
         indptr[i[t] + 1] += 1
@@ -466,29 +467,22 @@ def _csr_kernel(
     for r in range(n):
         indptr[r + 1] += indptr[r]
     fill = indptr[:-1].copy()
-    indices = np.empty(2 * i.shape[0], dtype=np.int64)
-    data = np.empty(2 * i.shape[0])
+    row = np.empty(2 * i.shape[0], dtype=np.int64)  # by column: the row of each entry
+    val = np.empty(2 * i.shape[0])
     for t in range(i.shape[0]):
         for a, b in ((i[t], j[t]), (j[t], i[t])):
-            indices[fill[a]] = b
-            data[fill[a]] = w[t]
-            fill[a] += 1
-    for r in range(n):
-        lo, hi = indptr[r], indptr[r + 1]
-        if hi - lo > 32:
-            order = np.argsort(indices[lo:hi], kind="mergesort")
-            indices[lo:hi] = indices[lo:hi][order]
-            data[lo:hi] = data[lo:hi][order]
-            continue
-        for p in range(lo + 1, hi):  # insertion sort: short rows
-            c, x = indices[p], data[p]
-            q = p - 1
-            while q >= lo and indices[q] > c:
-                indices[q + 1] = indices[q]
-                data[q + 1] = data[q]
-                q -= 1
-            indices[q + 1] = c
-            data[q + 1] = x
+            row[fill[b]] = a
+            val[fill[b]] = w[t]
+            fill[b] += 1
+    fill = indptr[:-1].copy()
+    indices = np.empty(2 * i.shape[0], dtype=np.int64)
+    data = np.empty(2 * i.shape[0])
+    for c in range(n):
+        for p in range(indptr[c], indptr[c + 1]):
+            r = row[p]
+            indices[fill[r]] = c
+            data[fill[r]] = val[p]
+            fill[r] += 1
     return indptr, indices, data
 
 

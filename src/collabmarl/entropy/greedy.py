@@ -269,8 +269,8 @@ def warm_levels(
     label = greedy_partition(
         agents, refine=True, restarts=restarts, seed=seed, start=start, active=active, split=split
     )
-    h2 = _two_level(agents, deg, label)
     parts = PK.connected_parts(agents.arrays(), label)
+    h2, h_parts = _two_levels(agents, deg, label, parts)
     if previous is None:
         prev = (np.full(deg.size, -1, dtype=np.int64), np.zeros(1, dtype=np.int64))
         prev_pairs = np.empty((0, 2), dtype=np.int64)
@@ -279,13 +279,23 @@ def warm_levels(
     pairs, first, inner_d, outer_d, module, _ = PK.binarize_warm(
         agents.arrays(), parts, agents.scale, *prev, prev_pairs
     )
-    h_inf = _two_level(agents, deg, parts) + float(inner_d.sum()) + float(outer_d.sum())
+    h_inf = h_parts + float(inner_d.sum()) + float(outer_d.sum())
     return Levels(PK.renumber(label), h2, max(h_inf, 0.0), module, first, pairs)
 
 
 def _two_level(agents: Units, deg: np.ndarray, label: np.ndarray) -> float:
     """H^2 of the partition ``label`` of the agents: H^1 plus the change of grouping them."""
     return max(degree_entropy(deg) + entropy_change(agents, label), 0.0)
+
+
+def _two_levels(agents: Units, deg: np.ndarray, *labels: np.ndarray) -> list[float]:
+    """:func:`_two_level` of each partition (the same numbers), with H^1 and the cost of the
+    single agents in :func:`~collabmarl.entropy.partition.entropy_change` computed once."""
+    graph, scale = agents.arrays(), agents.scale
+    h1 = degree_entropy(deg)
+    single = PK.partition_cost(graph, np.arange(deg.size, dtype=np.int64), scale)
+    label = [np.ascontiguousarray(lab, dtype=np.int64) for lab in labels]
+    return [max(h1 + float(PK.partition_cost(graph, lab, scale) - single), 0.0) for lab in label]
 
 
 def _check_search(refine: Any, restarts: Any, seed: Any) -> None:

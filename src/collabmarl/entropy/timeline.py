@@ -179,8 +179,9 @@ def entropy_timeline(
             truth = _labels(labels if labels is not None else tr.labels, tr.n_agents)
             cache: dict[tuple[int, ...], tuple[float, float]] = {}
             solver = _Greedy(warm_start, rebuild, dirty)
+            names = [str(i) for i in range(tr.n_agents)]  # community ids as text, made once
             for f, w in enumerate(_graphs(tr, cfg, radius)):
-                rows.append(_frame_row(w, truth, cache, tr, f, solver))
+                rows.append(_frame_row(w, truth, cache, tr, f, solver, names))
                 bar.update(1)
     return pd.DataFrame(rows, columns=TIMELINE_COLUMNS)
 
@@ -301,9 +302,10 @@ class _Greedy:
         self.levels: Levels | None = None  # the last greedy frame's result
         self.drift: np.ndarray | None = None  # D_i, the change of row i since it was searched
 
-    def solve(self, w: Graph) -> tuple[np.ndarray, float, float, str]:
-        """The frame's communities, H^2, H^inf and method."""
-        csr = sp.csr_array(w)
+    def solve(self, w: Graph, deg: np.ndarray) -> tuple[np.ndarray, float, float, str]:
+        """The frame's communities, H^2, H^inf and method (``deg`` the row sums of ``w``)."""
+        # a CSR frame as it is: a copy would drop its canonical-format flag, checked again
+        csr = w if isinstance(w, sp.csr_array) else sp.csr_array(w)
         if not self.warm_start:
             two = greedy_tree_unchecked(csr, 2)
             h_inf = greedy_tree_unchecked(csr, None).entropy
@@ -321,7 +323,6 @@ class _Greedy:
         else:
             assert self.drift is not None and self.previous is not None
             self.drift += row_change(csr, self.last)
-            deg = np.asarray(csr.sum(axis=1)).ravel()
             active = self.drift[0] > self.dirty * deg
             module = self.previous
             moved = np.bincount(module, self.drift[1]) > self.dirty * np.bincount(module, deg)
@@ -359,6 +360,7 @@ def _frame_row(
     tr: Trajectory,
     frame: int,
     solver: _Greedy,
+    names: list[str],
 ) -> dict[str, Any]:
     deg = np.asarray(w.sum(axis=1)).ravel()
     active = deg > 0
@@ -375,7 +377,7 @@ def _frame_row(
         h_inf = optimal_tree_unchecked(w, None).entropy
         solver.seen(comm)
     else:
-        comm, h2, h_inf, method = solver.solve(w)
+        comm, h2, h_inf, method = solver.solve(w, deg)
     key = tuple(comm.tolist())
     nmi = ari = float("nan")
     if truth is not None:
@@ -395,7 +397,7 @@ def _frame_row(
         "Hinf": h_inf,
         "method": method,
         "n_communities": int(comm.max()) + 1,
-        "communities": " ".join(map(str, key)),
+        "communities": " ".join(map(names.__getitem__, key)),
         "nmi": nmi,
         "ari": ari,
     }
