@@ -262,13 +262,15 @@ def improve_local(graph: Graph, label: np.ndarray, scale: Scale,
                   active: np.ndarray) -> None:  # fmt: skip  # pragma: no cover
     """:func:`improve` without dissolving, its unit moves from the ``active`` units only
     (:func:`_unit_moves_local`), then moves at coarser levels over all modules; after a coarse
-    move the units of the modules it merged, and their neighbours, are searched again.
-    ``active`` is used up."""
+    move the units of the modules it merged, and their neighbours, are searched again (and,
+    as in :func:`improve`, if they move none the search ends). ``active`` is used up."""
     ip, ix = graph[0], graph[1]
     m = label.shape[0]
+    searched = False
     while True:
         stats = _module_stats(graph, label, scale)
-        _unit_moves_local(graph, label, stats, scale, active)
+        if _unit_moves_local(graph, label, stats, scale, active) == 0 and searched:
+            return
         changed = False
         while True:
             coarse, unit = aggregate(graph, label)
@@ -288,6 +290,7 @@ def improve_local(graph: Graph, label: np.ndarray, scale: Scale,
             changed = True
         if not changed:
             return
+        searched = True
 
 
 @njit(cache=True)
@@ -987,12 +990,16 @@ def aggregate(graph: Graph, label: np.ndarray) -> tuple[Graph, np.ndarray]:  # p
 def improve(graph: Graph, label: np.ndarray, scale: Scale,
             dissolve: bool = True) -> None:  # fmt: skip  # pragma: no cover
     """Unit moves and (with ``dissolve``) dissolves, then moves at coarser levels, until no
-    level changes."""
+    level changes. Once the coarse levels moved nothing, unit moves that move nothing either
+    end the search: the coarse levels of that same partition were just searched."""
+    searched = False
     while True:
         stats = _module_stats(graph, label, scale)
-        _unit_moves(graph, label, stats, scale)
+        moved = _unit_moves(graph, label, stats, scale)
         while dissolve and _dissolve(graph, label, stats, scale):
-            _unit_moves(graph, label, stats, scale)
+            moved += 1 + _unit_moves(graph, label, stats, scale)
+        if searched and moved == 0:
+            return
         changed = False
         while True:
             coarse, unit = aggregate(graph, label)
@@ -1004,6 +1011,7 @@ def improve(graph: Graph, label: np.ndarray, scale: Scale,
             changed = True
         if not changed:
             return
+        searched = True
 
 
 @njit(cache=True)

@@ -198,7 +198,7 @@ def graph_change(w: Graph, ref: Graph) -> float:
     """
     total = float(ref.sum())
     if sp.issparse(w) and sp.issparse(ref):
-        diff = float(row_change(sp.csr_array(w), sp.csr_array(ref)).sum())
+        diff = float(row_change(_as_csr(w), _as_csr(ref)).sum())
     else:
         diff = float(abs(w - ref).sum())
     return diff / total if total > 0 else float("inf")
@@ -214,6 +214,12 @@ def row_change(w: sp.csr_array, ref: sp.csr_array) -> np.ndarray:
     """
     a, b = _canonical(w), _canonical(ref)
     return _row_l1(a.indptr, a.indices, a.data, b.indptr, b.indices, b.data)
+
+
+def _as_csr(w: Any) -> sp.csr_array:
+    """``w`` as a CSR array, itself where it is one (a copy would drop its canonical-format
+    flag, which row_change would check again)."""
+    return w if isinstance(w, sp.csr_array) else sp.csr_array(w)
 
 
 def _canonical(w: sp.csr_array) -> sp.csr_array:
@@ -304,8 +310,7 @@ class _Greedy:
 
     def solve(self, w: Graph, deg: np.ndarray) -> tuple[np.ndarray, float, float, str]:
         """The frame's communities, H^2, H^inf and method (``deg`` the row sums of ``w``)."""
-        # a CSR frame as it is: a copy would drop its canonical-format flag, checked again
-        csr = w if isinstance(w, sp.csr_array) else sp.csr_array(w)
+        csr = _as_csr(w)
         if not self.warm_start:
             two = greedy_tree_unchecked(csr, 2)
             h_inf = greedy_tree_unchecked(csr, None).entropy
