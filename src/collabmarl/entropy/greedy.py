@@ -269,33 +269,35 @@ def warm_levels(
     label = greedy_partition(
         agents, refine=True, restarts=restarts, seed=seed, start=start, active=active, split=split
     )
+    h1 = degree_entropy(deg)
+    single = PK.partition_cost(agents.arrays(), np.arange(deg.size, dtype=np.int64), agents.scale)
+    h2 = _two_level(agents, deg, label, (h1, single))
     parts = PK.connected_parts(agents.arrays(), label)
-    h2, h_parts = _two_levels(agents, deg, label, parts)
     if previous is None:
         prev = (np.full(deg.size, -1, dtype=np.int64), np.zeros(1, dtype=np.int64))
         prev_pairs = np.empty((0, 2), dtype=np.int64)
     else:
         prev, prev_pairs = (previous.module, previous.start), previous.pairs
-    pairs, first, inner_d, outer_d, module, _ = PK.binarize_warm(
+    pairs, first, inner_d, outer_d, module, _, cost = PK.binarize_warm(
         agents.arrays(), parts, agents.scale, *prev, prev_pairs
     )
+    h_parts = max(h1 + float(cost - single), 0.0)  # _two_level of parts, up to rounding
     h_inf = h_parts + float(inner_d.sum()) + float(outer_d.sum())
     return Levels(PK.renumber(label), h2, max(h_inf, 0.0), module, first, pairs)
 
 
-def _two_level(agents: Units, deg: np.ndarray, label: np.ndarray) -> float:
-    """H^2 of the partition ``label`` of the agents: H^1 plus the change of grouping them."""
-    return max(degree_entropy(deg) + entropy_change(agents, label), 0.0)
-
-
-def _two_levels(agents: Units, deg: np.ndarray, *labels: np.ndarray) -> list[float]:
-    """:func:`_two_level` of each partition (the same numbers), with H^1 and the cost of the
-    single agents in :func:`~collabmarl.entropy.partition.entropy_change` computed once."""
-    graph, scale = agents.arrays(), agents.scale
-    h1 = degree_entropy(deg)
-    single = PK.partition_cost(graph, np.arange(deg.size, dtype=np.int64), scale)
-    label = [np.ascontiguousarray(lab, dtype=np.int64) for lab in labels]
-    return [max(h1 + float(PK.partition_cost(graph, lab, scale) - single), 0.0) for lab in label]
+def _two_level(
+    agents: Units, deg: np.ndarray, label: np.ndarray, base: tuple[float, float] | None = None
+) -> float:
+    """H^2 of the partition ``label`` of the agents: H^1 plus the change of grouping them.
+    ``base``: H^1 and the cost of the single agents, where the caller has them already (the
+    same number)."""
+    if base is None:
+        return max(degree_entropy(deg) + entropy_change(agents, label), 0.0)
+    grouped = PK.partition_cost(
+        agents.arrays(), np.ascontiguousarray(label, np.int64), agents.scale
+    )
+    return max(base[0] + float(grouped - base[1]), 0.0)
 
 
 def _check_search(refine: Any, restarts: Any, seed: Any) -> None:

@@ -841,7 +841,7 @@ def binarize(graph: Graph, label: np.ndarray, scale: Scale) -> tuple[
 @njit(cache=True)
 def binarize_warm(graph: Graph, label: np.ndarray, scale: Scale, prev_module: np.ndarray,
                   prev_start: np.ndarray, prev_pairs: np.ndarray) -> tuple[
-    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int
+    np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, float
 ]:  # fmt: skip  # pragma: no cover
     """:func:`binarize`'s changes, reusing a previous hierarchy where a module is unchanged.
 
@@ -857,8 +857,10 @@ def binarize_warm(graph: Graph, label: np.ndarray, scale: Scale, prev_module: np
 
     Returns the merges inside the modules as unit ids [K, 2], grouped by module (module j's
     are rows start[j]:start[j + 1]), their changes [K], the changes of the merges over the
-    modules, the module of each unit [m] (numbered as :func:`aggregate` numbers them) and how
-    many modules (of 3 or more units) kept their merges."""
+    modules, the module of each unit [m] (numbered as :func:`aggregate` numbers them), how
+    many modules (of 3 or more units) kept their merges, and the cost of the partition
+    ``label``, sum_X phi(X) from the modules' vol, g and s (:func:`partition_cost`
+    up to rounding, without another pass over the edges)."""
     ip, ix, wx, uvol = graph[0], graph[1], graph[2], graph[3]
     m = uvol.shape[0]
     coarse, module = aggregate(graph, label)
@@ -926,7 +928,10 @@ def binarize_warm(graph: Graph, label: np.ndarray, scale: Scale, prev_module: np
             n_inner += 1
     start[k] = n_inner
     _, _, _, outer_d = merges(coarse, scale, True)
-    return inner[:n_inner], start, inner_d[:n_inner], outer_d, module, kept
+    cost = 0.0
+    for j in range(k):
+        cost += _phi(coarse[3][j], coarse[4][j], coarse[5][j], scale)
+    return inner[:n_inner], start, inner_d[:n_inner], outer_d, module, kept, cost
 
 
 @njit(cache=True)
