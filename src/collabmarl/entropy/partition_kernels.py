@@ -147,10 +147,14 @@ def _join(graph: Graph, stats: Stats, scale: Scale, u: int, b: int,
 @njit(cache=True)
 def _unit_moves(graph: Graph, label: np.ndarray, stats: Stats,
                 scale: Scale) -> int:  # fmt: skip  # pragma: no cover
-    """Sweep the units in order, each to its best module, until a sweep moves none."""
+    """Sweep the units in order, each to its best module, until a sweep moves none. The cost
+    of each unit alone, phi({u}), is computed once, not at every visit."""
     uvol, ucut, us = graph[3], graph[4], graph[5]
     size = stats[3]
     m = uvol.shape[0]
+    alone_cost = np.empty(m)
+    for u in range(m):
+        alone_cost[u] = _phi(uvol[u], ucut[u], us[u], scale)
     acc = np.zeros(m)
     seen = np.zeros(m, dtype=np.bool_)
     touched = np.empty(m, dtype=np.int64)
@@ -172,7 +176,7 @@ def _unit_moves(graph: Graph, label: np.ndarray, stats: Stats,
             rem = _leave(graph, stats, scale, u, a, acc[a])
             best, to = 0.0, a
             if size[a] > 1:
-                alone = rem + _phi(uvol[u], ucut[u], us[u], scale)
+                alone = rem + alone_cost[u]
                 if alone < best:
                     best, to = alone, -1
             for t in range(nt):
@@ -1020,21 +1024,40 @@ def improve(graph: Graph, label: np.ndarray, scale: Scale,
 
 
 @njit(cache=True)
-def _region(
-    graph: Graph, label: np.ndarray, u: int
-) -> tuple[Graph, np.ndarray]:  # pragma: no cover
-    """The units of u's module and of the modules adjacent to it, as a graph of their own, and
-    their indices in ``graph``."""
+def _region(graph: Graph, label: np.ndarray, u: int, order: np.ndarray, first: np.ndarray,
+            mark: np.ndarray) -> np.ndarray:  # fmt: skip  # pragma: no cover
+    """The units of u's module and of the modules adjacent to it, in increasing order, found
+    from the modules' units (``order``, ``first`` from :func:`group_order` of ``label``) in
+    O(region); ``mark`` is a scratch [m] of False, left as found."""
     ip, ix = graph[0], graph[1]
-    m = label.shape[0]
-    mark = np.zeros(m, dtype=np.bool_)
-    mark[label[u]] = True
-    for v in range(m):
-        if label[v] == label[u]:
-            for p in range(ip[v], ip[v + 1]):
-                mark[label[ix[p]]] = True
-    index = np.flatnonzero(mark[label])
-    return restrict(graph, index), index
+    a = label[u]
+    n_edges = 0
+    for q in range(first[a], first[a + 1]):
+        n_edges += ip[order[q] + 1] - ip[order[q]]
+    mods = np.empty(n_edges + 1, dtype=np.int64)
+    mods[0] = a
+    mark[a] = True
+    n_mods = 1
+    for q in range(first[a], first[a + 1]):
+        v = order[q]
+        for p in range(ip[v], ip[v + 1]):
+            b = label[ix[p]]
+            if not mark[b]:
+                mark[b] = True
+                mods[n_mods] = b
+                n_mods += 1
+    size = 0
+    for t in range(n_mods):
+        size += first[mods[t] + 1] - first[mods[t]]
+        mark[mods[t]] = False
+    index = np.empty(size, dtype=np.int64)
+    size = 0
+    for t in range(n_mods):
+        for q in range(first[mods[t]], first[mods[t] + 1]):
+            index[size] = order[q]
+            size += 1
+    index.sort()
+    return index
 
 
 @njit(cache=True)
@@ -1087,9 +1110,14 @@ def perturb_and_search(graph: Graph, best: np.ndarray, scale: Scale, draws: np.n
     the region's modules change, so the region's cost decides."""
     if active.shape[0] < 2:
         return
+    m = best.shape[0]
+    order, first = group_order(best, m)
+    pos = np.full(m, -1, dtype=np.int64)
+    mark = np.zeros(m, dtype=np.bool_)
     for r in range(draws.shape[0]):
         row = draws[r]
-        sub, index = _region(graph, best, active[int(row[0] * active.shape[0])])
+        index = _region(graph, best, active[int(row[0] * active.shape[0])], order, first, mark)
+        sub = _induced(graph, index, pos)
         before = renumber(best[index])
         trial = before.copy()
         sip, six = sub[0], sub[1]
@@ -1109,3 +1137,4 @@ def perturb_and_search(graph: Graph, best: np.ndarray, scale: Scale, draws: np.n
             for q in range(k):
                 best[index[q]] = shift + trial[q]
             best[:] = renumber(best)
+            order, first = group_order(best, m)
