@@ -276,8 +276,8 @@ def improve_local(graph: Graph, label: np.ndarray, scale: Scale,
         if _unit_moves_local(graph, label, stats, scale, active) == 0 and searched:
             return
         changed = False
+        coarse, unit = aggregate(graph, label)
         while True:
-            coarse, unit = aggregate(graph, label)
             k = coarse[3].shape[0]
             clabel = np.arange(k)
             if _unit_moves(coarse, clabel, _module_stats(coarse, clabel, scale), scale) == 0:
@@ -292,6 +292,7 @@ def improve_local(graph: Graph, label: np.ndarray, scale: Scale,
                     for p in range(ip[u], ip[u + 1]):
                         active[ix[p]] = True
             changed = True
+            coarse, unit = _coarsen(coarse, clabel, unit)
         if not changed:
             return
         searched = True
@@ -996,6 +997,17 @@ def aggregate(graph: Graph, label: np.ndarray) -> tuple[Graph, np.ndarray]:  # p
 
 
 @njit(cache=True)
+def _coarsen(coarse: Graph, clabel: np.ndarray,
+             unit: np.ndarray) -> tuple[Graph, np.ndarray]:  # fmt: skip  # pragma: no cover
+    """The level above ``coarse`` after its units moved to the modules ``clabel``, and each
+    agent's unit there (``unit`` its unit in ``coarse``): :func:`aggregate` of the coarse graph,
+    which is :func:`aggregate` of the agents under the new labels (modules numbered by first
+    agent the same way; sums up to rounding) from far fewer edges."""
+    upper, up = aggregate(coarse, clabel)
+    return upper, up[unit]
+
+
+@njit(cache=True)
 def improve(graph: Graph, label: np.ndarray, scale: Scale,
             dissolve: bool = True) -> None:  # fmt: skip  # pragma: no cover
     """Unit moves and (with ``dissolve``) dissolves, then moves at coarser levels, until no
@@ -1010,14 +1022,15 @@ def improve(graph: Graph, label: np.ndarray, scale: Scale,
         if searched and moved == 0:
             return
         changed = False
+        coarse, unit = aggregate(graph, label)
         while True:
-            coarse, unit = aggregate(graph, label)
             clabel = np.arange(coarse[3].shape[0])
             if _unit_moves(coarse, clabel, _module_stats(coarse, clabel, scale), scale) == 0:
                 break
             for u in range(label.shape[0]):
                 label[u] = clabel[unit[u]]
             changed = True
+            coarse, unit = _coarsen(coarse, clabel, unit)
         if not changed:
             return
         searched = True
