@@ -223,7 +223,8 @@ def _unit_moves_local(graph: Graph, label: np.ndarray, stats: Stats, scale: Scal
     queue = np.flatnonzero(active)
     total = 0
     while queue.shape[0]:
-        for u in queue:
+        for q in queue:
+            u = int(q)
             if not active[u]:
                 continue
             active[u] = False
