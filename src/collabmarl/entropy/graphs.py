@@ -7,16 +7,19 @@ velocities and accelerations are central finite differences with the given ``dt`
 
 from __future__ import annotations
 
+from collections import deque
+from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 from scipy.spatial import cKDTree
 
 from collabmarl.errors import CollabError
 
-__all__ = ["GraphConfig", "interaction_graph", "proximity_graph"]
+__all__ = ["GraphConfig", "interaction_graph", "proximity_graph", "proximity_graphs"]
 
 Kernel = Literal["gaussian", "inverse"]
 
@@ -115,14 +118,7 @@ def interaction_graph(
     ((1, 3, 3), 0.3679, 0.0)
     """
     cfg = GraphConfig(**config)
-    pos = _check_frames(positions, "positions")
-    need_v_for_a = cfg.needs_acceleration and accelerations is None
-    vel = _derived(
-        velocities, pos, "velocities", "positions", dt, cfg.needs_velocity or need_v_for_a
-    )
-    acc = None
-    if cfg.needs_acceleration:
-        acc = _derived(accelerations, pos, "accelerations", "velocities", dt, True, source=vel)
+    pos, vel, acc = _dynamics(cfg, positions, velocities, accelerations, dt)
     dv2 = _sq_dist(vel) if cfg.needs_velocity else None
     w = _kernel(cfg, _pair_sq(pos), dv2, _sq_dist(acc))
     n = pos.shape[1]
@@ -172,15 +168,15 @@ def proximity_graph(
     if radius is None and k is None:
         raise CollabError("proximity_graph needs radius=... or k=... to choose candidate pairs")
     n = pos.shape[0]
-    tree = cKDTree(pos)
     pairs = [np.empty((0, 2), dtype=np.int64)]
     if radius is not None:
         if not np.isfinite(radius) or radius <= 0:
             raise CollabError(f"radius={radius} must be finite and > 0")
-        pairs.append(tree.query_pairs(radius, output_type="ndarray").astype(np.int64))
+        pairs.append(_radius_pairs(pos, float(radius)))
     if k is not None:
         if isinstance(k, bool) or not isinstance(k, int) or k < 1:
             raise CollabError(f"k={k!r} must be an int >= 1")
+        tree = cKDTree(pos)
         kk = min(k + 1, n)
         _, idx = tree.query(pos, k=kk)
         idx = np.asarray(idx).reshape(n, kk)
@@ -188,8 +184,11 @@ def proximity_graph(
         dst = idx.ravel()
         keep = src != dst
         pairs.append(np.sort(np.stack([src[keep], dst[keep]], axis=1), axis=1))
-    pair = np.unique(np.concatenate(pairs), axis=0)
-    i, j = pair[:, 0], pair[:, 1]
+    if k is None:
+        i, j = pairs[1][:, 0], pairs[1][:, 1]  # each pair once, i < j
+    else:
+        key = np.unique(np.concatenate(pairs) @ np.array([n, 1], dtype=np.int64))
+        i, j = key // n, key % n
     parts: list[np.ndarray | None] = []
     for name, arr, needed in (
         ("velocities", velocities, cfg.needs_velocity),
@@ -208,19 +207,87 @@ def proximity_graph(
         if a.shape != pos.shape:
             raise CollabError(f"{name} has shape {a.shape} but positions has {pos.shape}")
         _finite(a, name)
-        parts.append(np.sum((a[i] - a[j]) ** 2, axis=1))
-    weights = _kernel(cfg, np.sum((pos[i] - pos[j]) ** 2, axis=1), parts[0], parts[1])
+        parts.append(_pair_sq_kernel(a, i, j))
+    weights = _kernel(cfg, _pair_sq_kernel(pos, i, j), parts[0], parts[1])
     keep = weights > cfg.tau
     i, j, weights = i[keep], j[keep], weights[keep]
-    w = sp.coo_array((np.r_[weights, weights], (np.r_[i, j], np.r_[j, i])), shape=(n, n))
-    return sp.csr_array(w)
+    return _symmetric_csr(i, j, weights, n)
+
+
+def proximity_graphs(
+    positions: Any,
+    velocities: Any = None,
+    accelerations: Any = None,
+    *,
+    dt: float | None = None,
+    radius: float | None = None,
+    k: int | None = None,
+    **config: Any,
+) -> Iterator[sp.csr_array]:
+    r"""The sparse twin of :func:`interaction_graph`: one sparse matrix per frame, lazily.
+
+    Frame t holds the kernel weights (eq. 3.5/3.6) of the pairs :func:`proximity_graph` finds
+    (within ``radius`` and/or among each agent's ``k`` nearest), kept where W > tau; with
+    ``window > 1`` it aggregates frames t-window+1..t as :func:`interaction_graph` does
+    (``mean`` over the frames available, or ``sum``). Missing velocities and accelerations are
+    the same central finite differences with ``dt``. Where every pair of agents is a candidate
+    (a radius beyond the swarm's diameter) the weights equal :func:`interaction_graph`'s.
+
+    .. math:: W^{(t)}_{ij} = \frac{1}{|F_t|} \sum_{s \in F_t} W_{ij}(s)\,
+              [\, \|x_i(s) - x_j(s)\| \le r \,], \qquad F_t = \{t - \mathrm{window} + 1,
+              \dots, t\} \cap \{0, \dots\}
+
+    Parameters
+    ----------
+    positions, velocities, accelerations, dt
+        As :func:`interaction_graph` takes them ([T, n, d]).
+    radius, k
+        As :func:`proximity_graph` takes them.
+    **config
+        Fields of :class:`GraphConfig`.
+
+    Yields
+    ------
+    scipy.sparse.csr_array [n, n]
+        Symmetric, zero diagonal, no stored zeros.
+
+    Examples
+    --------
+    >>> x = np.array([[[0.0, 0.0], [0.5, 0.0], [3.0, 0.0]]] * 2)
+    >>> [g.nnz for g in proximity_graphs(x, radius=1.0, beta=0, gamma=0)]
+    [2, 2]
+    """
+    cfg = GraphConfig(**config)
+    pos, vel, acc = _dynamics(cfg, positions, velocities, accelerations, dt)
+    kernel = {f: getattr(cfg, f) for f in ("kernel", "alpha", "beta", "gamma", "eps", "tau")}
+    recent: deque[sp.csr_array] = deque(maxlen=cfg.window)
+    for t in range(pos.shape[0]):
+        recent.append(
+            proximity_graph(
+                pos[t],
+                None if vel is None else vel[t],
+                None if acc is None else acc[t],
+                radius=radius,
+                k=k,
+                **kernel,
+            )
+        )
+        if cfg.window == 1:
+            yield recent[0]
+            continue
+        total = recent[0]
+        for g in list(recent)[1:]:
+            total = total + g
+        if cfg.reduce == "mean":
+            total = total / len(recent)
+        yield sp.csr_array(total)
 
 
 def _kernel(
     cfg: GraphConfig, dx2: np.ndarray, dv2: np.ndarray | None, da2: np.ndarray | None
 ) -> np.ndarray:
     if cfg.kernel == "gaussian":
-        expo = dx2.copy()
+        expo = dx2.copy() if dv2 is not None or da2 is not None else dx2
         if dv2 is not None:
             expo += cfg.beta * dv2
         if da2 is not None:
@@ -232,6 +299,207 @@ def _kernel(
     if da2 is not None:
         denom += cfg.gamma * np.sqrt(da2)
     return 1.0 / denom
+
+
+def _radius_pairs(pos: np.ndarray, radius: float) -> np.ndarray:
+    """The pairs (i, j), i < j, at distance <= radius, as [pairs, 2] int64 (those of
+    ``cKDTree.query_pairs``, in another order): a uniform grid of cells a little wider than the
+    radius, each agent checked against the agents of its 3^d neighbouring cells, the squared
+    distance summed over the axes in order as :func:`_pair_sq_kernel` does. Where the grid would
+    have many more cells than agents (a few far outliers) the unbalanced KD-tree finds them."""
+    n = pos.shape[0]
+    if n < 2:
+        return np.empty((0, 2), dtype=np.int64)
+    side = radius * (1.0 + 1e-6)  # wider than radius: a pair within it spans at most one cell
+    lo = pos.min(axis=0)
+    span = np.floor((pos.max(axis=0) - lo) / side) + 1.0
+    if float(np.prod(span)) > 4.0 * n + 64:
+        tree = cKDTree(pos, balanced_tree=False, compact_nodes=False)
+        return tree.query_pairs(radius, output_type="ndarray").astype(np.int64, copy=False)
+    return _grid_pairs(pos, lo, side, span.astype(np.int64), radius * radius)
+
+
+@njit(cache=True)
+def _grid_pairs(
+    pos: np.ndarray, lo: np.ndarray, side: float, dims: np.ndarray, r2: float
+) -> np.ndarray:  # pragma: no cover
+    """Cell list: agents counting-sorted by cell (positions copied in that order), then each
+    cell against itself and the neighbouring cells with a larger linear index (half of the
+    3^d - 1 around it, so each pair is checked once)."""
+    n, d = pos.shape
+    ncell = 1
+    for k in range(d):
+        ncell *= dims[k]
+    cell = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        c = 0
+        for k in range(d):
+            q = int((pos[a, k] - lo[k]) / side)
+            q = min(max(q, 0), dims[k] - 1)
+            c = c * dims[k] + q
+        cell[a] = c
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for a in range(n):
+        start[cell[a] + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        order[fill[cell[a]]] = a
+        fill[cell[a]] += 1
+    sp3 = np.zeros((n, 3))
+    for p in range(n):
+        for k in range(d):
+            sp3[p, k] = pos[order[p], k]
+    # the half neighbourhood: offsets whose first nonzero axis step is +1
+    m = 3**d
+    offs = np.zeros((m, 3), dtype=np.int64)
+    nh = 0
+    for t in range(m):
+        u = t
+        o = np.zeros(3, dtype=np.int64)
+        for k in range(d - 1, -1, -1):
+            o[k] = u % 3 - 1
+            u //= 3
+        first = 0
+        for k in range(d):
+            if o[k] != 0:
+                first = o[k]
+                break
+        if first > 0:
+            offs[nh] = o
+            nh += 1
+    d3 = np.ones(3, dtype=np.int64)
+    for k in range(d):
+        d3[k] = dims[k]
+    cap = max(16, 8 * n)
+    out = np.empty((cap, 2), dtype=np.int64)
+    count = 0
+    for c in range(ncell):
+        s0, s1 = start[c], start[c + 1]
+        if s0 == s1:
+            continue
+        rest = c
+        cz = rest % d3[2]
+        rest //= d3[2]
+        cy = rest % d3[1]
+        cx = rest // d3[1]
+        if d == 2:  # the linear index is cx * dims[1] + cy: shift the axes
+            cz, cy, cx = cy, cx, 0
+        for t in range(-1, nh):
+            if t < 0:
+                nb = c
+            else:
+                if d == 2:
+                    qx, qy, qz = 0, cy + offs[t, 0], cz + offs[t, 1]
+                else:
+                    qx, qy, qz = cx + offs[t, 0], cy + offs[t, 1], cz + offs[t, 2]
+                if qx < 0 or qy < 0 or qz < 0 or qy >= d3[0 if d == 2 else 1]:
+                    continue
+                if qz >= (d3[1] if d == 2 else d3[2]) or (d == 3 and qx >= d3[0]):
+                    continue
+                nb = (qy * d3[1] + qz) if d == 2 else ((qx * d3[1] + qy) * d3[2] + qz)
+            t0, t1 = start[nb], start[nb + 1]
+            for p in range(s0, s1):
+                x0, x1, x2 = sp3[p, 0], sp3[p, 1], sp3[p, 2]
+                for q in range(p + 1 if t < 0 else t0, t1):
+                    e0 = x0 - sp3[q, 0]
+                    total = e0 * e0
+                    e1 = x1 - sp3[q, 1]
+                    total += e1 * e1
+                    if d == 3:
+                        e2 = x2 - sp3[q, 2]
+                        total += e2 * e2
+                    if total <= r2:
+                        if count == cap:
+                            cap *= 2
+                            bigger = np.empty((cap, 2), dtype=np.int64)
+                            bigger[:count] = out[:count]
+                            out = bigger
+                        i, j = order[p], order[q]
+                        if i > j:
+                            i, j = j, i
+                        out[count, 0] = i
+                        out[count, 1] = j
+                        count += 1
+    return out[:count]
+
+
+def _symmetric_csr(i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int) -> sp.csr_array:
+    """The symmetric CSR matrix with w at (i, j) and (j, i), each pair given once, i != j, in
+    canonical form (sorted columns, no duplicates)."""
+    indptr, indices, data = _csr_kernel(
+        np.ascontiguousarray(i, dtype=np.int64), np.ascontiguousarray(j, dtype=np.int64),
+        np.ascontiguousarray(w, dtype=np.float64), n,
+    )  # fmt: skip
+    out = sp.csr_array((data, indices, indptr), shape=(n, n))
+    out.has_canonical_format = True
+    return out
+
+
+@njit(cache=True)
+def _pair_sq_kernel(x: np.ndarray, i: np.ndarray, j: np.ndarray) -> np.ndarray:  # pragma: no cover
+    """Squared distance of each pair (i[t], j[t]), summed over the axes in order (as
+    ``np.sum((x[i] - x[j]) ** 2, axis=1)``), without the [pairs, d] temporaries."""
+    out = np.empty(i.shape[0])
+    for t in range(i.shape[0]):
+        a, b = i[t], j[t]
+        total = 0.0
+        for k in range(x.shape[1]):
+            diff = x[a, k] - x[b, k]
+            total += diff * diff
+        out[t] = total
+    return out
+
+
+@njit(cache=True)
+def _csr_kernel(
+    i: np.ndarray, j: np.ndarray, w: np.ndarray, n: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """Both directions of each pair counting-sorted by column, then stably by row (a radix
+    sort in O(pairs + n)), so each row's columns come out sorted. Each pair adds one entry to
+    rows i and j and one to columns i and j, so the column counts are the row counts."""
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    for t in range(i.shape[0]):
+        indptr[i[t] + 1] += 1
+        indptr[j[t] + 1] += 1
+    for r in range(n):
+        indptr[r + 1] += indptr[r]
+    fill = indptr[:-1].copy()
+    row = np.empty(2 * i.shape[0], dtype=np.int64)  # by column: the row of each entry
+    val = np.empty(2 * i.shape[0])
+    for t in range(i.shape[0]):
+        for a, b in ((i[t], j[t]), (j[t], i[t])):
+            row[fill[b]] = a
+            val[fill[b]] = w[t]
+            fill[b] += 1
+    fill = indptr[:-1].copy()
+    indices = np.empty(2 * i.shape[0], dtype=np.int64)
+    data = np.empty(2 * i.shape[0])
+    for c in range(n):
+        for p in range(indptr[c], indptr[c + 1]):
+            r = row[p]
+            indices[fill[r]] = c
+            data[fill[r]] = val[p]
+            fill[r] += 1
+    return indptr, indices, data
+
+
+def _dynamics(
+    cfg: GraphConfig, positions: Any, velocities: Any, accelerations: Any, dt: float | None
+) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """Positions [T, n, d] and the velocities and accelerations the kernel needs (given, or
+    finite differences), checked."""
+    pos = _check_frames(positions, "positions")
+    need_v_for_a = cfg.needs_acceleration and accelerations is None
+    vel = _derived(
+        velocities, pos, "velocities", "positions", dt, cfg.needs_velocity or need_v_for_a
+    )
+    acc = None
+    if cfg.needs_acceleration:
+        acc = _derived(accelerations, pos, "accelerations", "velocities", dt, True, source=vel)
+    return pos, vel, acc
 
 
 def _sq_dist(x: np.ndarray | None) -> np.ndarray | None:
