@@ -33,14 +33,16 @@ def test_collab_entropy_on_simple_spread(tmp_path: Path) -> None:
 
 def test_collab_entropy_on_adversarial_pursuit_goes_greedy(tmp_path: Path) -> None:
     """75 agents on a 45 x 45 grid; alpha 0.01 (cells, not VMAS metres) links most of them, so
-    more than 20 agents are in the graph and every frame takes the greedy solver."""
+    more than 20 agents are in the graph and every frame takes the greedy solver (warm-started
+    after the first)."""
     out = tmp_path / "pursuit"
     argv = ["--random", "--task", "magent/adversarial_pursuit", "--steps", "3", "--alpha", "0.01"]
     assert main([*argv, "--out", str(out), "--no-progress"]) == 0
     assert {p.name for p in out.iterdir()} >= OUTPUTS
     table = pd.read_csv(out / "timeline.csv")
     assert len(table) == 4 and table["n_agents"].eq(75).all()
-    assert table["method"].eq("greedy").all()
+    assert table["method"].iloc[0] == "greedy"  # from single agents, then warm starts
+    assert table["method"].iloc[1:].eq("warm").all()
     tr = load_trajectory(out / "trajectory.npz")
     assert tr.dt == 1.0 and tr.velocities is not None
     np.testing.assert_array_equal(tr.velocities[1:], np.diff(tr.positions, axis=0))

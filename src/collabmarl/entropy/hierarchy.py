@@ -1,7 +1,8 @@
 """Greedy encoding trees of height at most k, for any k >= 3: a hierarchy of greedy partitions,
 cut down to height k by an exact dynamic programme over the ways to contract it.
 
-The hierarchy has three parts, each a greedy partition of :mod:`collabmarl.entropy.partition`:
+The hierarchy is built in four steps; the first three are greedy partitions of
+:mod:`collabmarl.entropy.partition`:
 
 1. the communities, the greedy H^2 partition of the agents (as ``greedy_tree(height=2)``, from
    given communities with a warm start);
