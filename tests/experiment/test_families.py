@@ -144,7 +144,9 @@ def test_task_classes_pickle_and_compare():
 
 @pytest.mark.heavy
 def test_layout_none_equals_plain_benchmarl_on_pettingzoo(tmp_path):
-    """Same seed and config: the first iteration's rewards and losses are identical."""
+    """Same seed and config: the first iteration's rewards are identical, and its losses too, up to
+    float32 rounding: after another training run in the same process (the order make test-heavy
+    runs them in), the two runs' losses differ around the 7th digit."""
     overrides = ["algorithm=mappo", *SPREAD, "experiment=smoke", "seed=7"]
     spec = compose_config(overrides)
     plain_config = load_experiment_config_from_hydra(spec.cfg.experiment)
@@ -171,7 +173,10 @@ def test_layout_none_equals_plain_benchmarl_on_pettingzoo(tmp_path):
                 "train_agent_loss_critic", "eval_reward_episode_reward_mean"]:  # fmt: skip
         assert key in a
     for key in a:
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+        if "reward" in key:  # what the env gave: exactly the same
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+        else:  # losses: the same up to float rounding, which differs once a process has trained
+            np.testing.assert_allclose(a[key], b[key], rtol=1e-5, atol=1e-6, err_msg=key)
 
 
 def _scalars(run):
