@@ -15,7 +15,9 @@ says so, CPU time of this process (``time.process_time``), which a busy machine 
   (each pair an edge with probability 0.4, uniform weights) and ``swarm`` (agents uniform in a
   square, edges within distance 1, Gaussian weights, mean degree up to 10): the share of graphs
   where the greedy's entropy is within 1e-9 of the exact optimum ("hits") and the mean gap in
-  bits; and the greedy's speed at n = 1000.
+  bits; and the greedy's speed at n = 1000, beside the greedy of ``--greedy-baseline``
+  (default ``24df3ee``, before issue 14; its sources are read with ``git archive`` and timed
+  in a subprocess on the same graph).
 - ``timeline``: ``entropy_timeline`` on a swarm of 10,000 agents for 1,000 frames (``--quick``:
   2,000 agents, 100 frames), sparse graphs within radius 1 (mean degree about 10), with warm
   starts, against today's from-scratch greedy H^2 of every frame: both frame by frame.
@@ -148,6 +150,36 @@ def _baseline_kernels(rev: str) -> ModuleType | None:
     return module
 
 
+def _baseline_greedy(rev: str, w: sp.csr_array) -> tuple[float, float] | None:
+    """Best of 5 of ``greedy_tree(w)`` at ``rev`` and its H^2, in a subprocess that imports the
+    sources of ``rev`` (``git archive``), after a warm-up call."""
+    root = Path(__file__).resolve().parents[1]
+    folder = Path(tempfile.mkdtemp(prefix="greedy-baseline-"))
+    try:
+        archive = subprocess.run(
+            ["git", "archive", rev, "src"], cwd=root, capture_output=True, check=True
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", str(folder)], input=archive, check=True)
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"  (no greedy baseline: git archive {rev} failed: {exc})")
+        return None
+    sp.save_npz(folder / "w.npz", sp.csr_matrix(w))
+    script = (
+        "import sys, time; import scipy.sparse as sp\n"
+        "from collabmarl.entropy import greedy_tree\n"
+        "w = sp.csr_array(sp.load_npz(sys.argv[1])); g = greedy_tree(w); best = float('inf')\n"
+        "for _ in range(5):\n"
+        "    t = time.perf_counter(); greedy_tree(w); best = min(best, time.perf_counter() - t)\n"
+        "print(best, g.entropy)\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(folder / "src")}
+    out = subprocess.run(
+        [sys.executable, "-c", script, str(folder / "w.npz")],
+        env=env, capture_output=True, text=True, check=True,
+    ).stdout.split()  # fmt: skip
+    return float(out[0]), float(out[1])
+
+
 def _baseline_exact(kernels: ModuleType, w: np.ndarray, height: int | None) -> float:
     """The baseline's exact H^inf or H^2 of a connected graph (its solver's own steps)."""
     vol = float(w.sum())
@@ -244,6 +276,13 @@ def part_greedy(rng: np.random.Generator, args: argparse.Namespace) -> None:
         g = fn()
         print(f"  {label:<38} {fastest[label]:.3f} s ({fastest[label] / base:.2f}x)  "
               f"H = {g.entropy:.4f} bits, {g.communities().max() + 1} root children")  # fmt: skip
+    old = _baseline_greedy(args.greedy_baseline, w)
+    if old is not None:
+        seconds, entropy = old
+        refined = fastest["H^2 refined (default)"]
+        print(f"  {'H^2 at ' + args.greedy_baseline + ' (before issue 14)':<38} {seconds:.3f} s "
+              f"({seconds / base:.2f}x)  H = {entropy:.4f} bits; refined / before: "
+              f"{refined / seconds:.2f}x the time")  # fmt: skip
 
     print("\nTimeline: 500 frames, 5 agents (graphs, H^1, H^2, H^inf, communities, NMI/ARI)")
     pos = np.cumsum(rng.normal(size=(500, 5, 2)) * 0.05, axis=0)
@@ -354,6 +393,9 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="smaller sizes, fewer graphs")
     parser.add_argument("--full10", action="store_true", help="time n=10 exhaustively in full")
     parser.add_argument("--baseline", default="90ce78b", help="git revision of today's solver")
+    parser.add_argument(
+        "--greedy-baseline", default="24df3ee", help="git revision of the greedy before issue 14"
+    )
     parser.add_argument("--step", type=float, default=0.01, help="swarm motion per frame")
     parser.add_argument("--rebuild", type=float, default=REBUILD, help="timeline rebuild rule")
     parser.add_argument("--dirty", type=float, default=DIRTY, help="timeline dirty-agent rule")
