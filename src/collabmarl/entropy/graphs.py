@@ -17,6 +17,7 @@ import scipy.sparse as sp
 from numba import njit
 from scipy.spatial import cKDTree
 
+from collabmarl.entropy.partition_kernels import group_order
 from collabmarl.errors import CollabError
 
 __all__ = ["GraphConfig", "interaction_graph", "proximity_graph", "proximity_graphs"]
@@ -338,16 +339,7 @@ def _grid_pairs(
             q = min(max(q, 0), dims[k] - 1)
             c = c * dims[k] + q
         cell[a] = c
-    start = np.zeros(ncell + 1, dtype=np.int64)
-    for a in range(n):
-        start[cell[a] + 1] += 1
-    for c in range(ncell):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
-    for a in range(n):
-        order[fill[cell[a]]] = a
-        fill[cell[a]] += 1
+    order, start = group_order(cell, ncell)
     sp3 = np.zeros((n, 3))
     for p in range(n):
         for k in range(d):

@@ -145,6 +145,19 @@ def _join(graph: Graph, stats: Stats, scale: Scale, u: int, b: int,
 
 
 @njit(cache=True)
+def _empty_modules(size: np.ndarray) -> tuple[np.ndarray, int]:  # pragma: no cover
+    """The ids of the empty modules as a stack, ``empty[:count]``, the lowest id on top."""
+    m = size.shape[0]
+    empty = np.empty(m, dtype=np.int64)
+    count = 0
+    for a in range(m - 1, -1, -1):
+        if size[a] == 0:
+            empty[count] = a
+            count += 1
+    return empty, count
+
+
+@njit(cache=True)
 def _unit_moves(graph: Graph, label: np.ndarray, stats: Stats,
                 scale: Scale) -> int:  # fmt: skip  # pragma: no cover
     """Sweep the units in order, each to its best module, until a sweep moves none. The cost
@@ -158,12 +171,7 @@ def _unit_moves(graph: Graph, label: np.ndarray, stats: Stats,
     acc = np.zeros(m)
     seen = np.zeros(m, dtype=np.bool_)
     touched = np.empty(m, dtype=np.int64)
-    empty = np.empty(m, dtype=np.int64)
-    n_empty = 0
-    for a in range(m - 1, -1, -1):
-        if size[a] == 0:
-            empty[n_empty] = a
-            n_empty += 1
+    empty, n_empty = _empty_modules(size)
     total = 0
     moved = 1
     while moved:
@@ -214,12 +222,7 @@ def _unit_moves_local(graph: Graph, label: np.ndarray, stats: Stats, scale: Scal
     acc = np.zeros(m)
     seen = np.zeros(m, dtype=np.bool_)
     touched = np.empty(m, dtype=np.int64)
-    empty = np.empty(m, dtype=np.int64)
-    n_empty = 0
-    for a in range(m - 1, -1, -1):
-        if size[a] == 0:
-            empty[n_empty] = a
-            n_empty += 1
+    empty, n_empty = _empty_modules(size)
     queue = np.flatnonzero(active)
     total = 0
     while queue.shape[0]:
