@@ -70,10 +70,10 @@ def command_help(args: str) -> str:
 
 
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-
     def expand(match: re.Match[str]) -> str:
         kind, value = match.group(1), match.group(2).strip()
-        return readme_section(value, readme) if kind == "readme" else command_help(value)
+        if kind == "help":
+            return command_help(value)
+        return readme_section(value, (ROOT / "README.md").read_text(encoding="utf-8"))
 
     return DIRECTIVE.sub(expand, markdown)

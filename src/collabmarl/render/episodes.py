@@ -303,8 +303,8 @@ def _render_top_view(env: Any, source: PolicySource, config: RenderConfig, steps
         xy = pos_all[: lengths[e], e, :, :2]
         bounds = (xy[..., 0].min(), xy[..., 0].max(), xy[..., 1].min(), xy[..., 1].max())
         for t in range(int(lengths[e])):
-            hist = [h for h in pos[max(0, t - 2) : t + 1]]
-            vels = [v for v in vel[max(0, t - 2) : t + 1]]
+            hist = list(pos[max(0, t - 2) : t + 1])
+            vels = list(vel[max(0, t - 2) : t + 1])
             community = (
                 _communities(hist, vels, e, reader.dt, config.graph) if config.communities
                 else None
