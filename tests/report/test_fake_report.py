@@ -19,6 +19,7 @@ from collabmarl.errors import CollabError
 from collabmarl.report import figures
 from collabmarl.report.loading import load_results
 from collabmarl.report.pipeline import _jsonable, compute, make_report
+from collabmarl.stats.bootstrap import headline_gain
 from collabmarl.stats.metrics import key_seed
 from collabmarl.stats.normalise import minmax_bounds
 
@@ -141,6 +142,23 @@ def test_report_writes_every_table_figure_and_page(report):
     }  # fmt: skip
     assert len(data["sample_efficiency"]["COMBINED"]["mappo"]["frames"]) == 5
     assert list(data)[-2:] == ["runs", "problems"]  # no label_history without a history
+
+
+def test_headline_gain_compares_the_c_variants_with_the_baselines_only(report, fake_root):
+    raw = _raw(fake_root)
+    found = report.metrics["headline_gain"]
+    assert found["treated"] == ["c-mappo"] and found["baselines"] == ["mappo", "qmix"]
+    returns = {t: {a: [np.mean(raw[(t, a, s)][-1]["return"]) for s in SEEDS]
+                   for a in ("c-mappo", "mappo", "qmix")} for t in TASKS}  # fmt: skip
+    gain = headline_gain(returns, ["c-mappo"], ["mappo", "qmix"], relative=True, reps=REPS, seed=3)
+    assert found["relative_return"]["overall"] == pytest.approx(gain.overall.as_dict())
+    for task in TASKS:
+        cell = found["relative_return"]["per_task"][task]
+        assert cell["strongest_baseline"] == gain.strongest_baseline[task]
+        assert cell["point"] == pytest.approx(gain.per_task[task].point)
+    assert "(C* - B*) / |B*|" in report.summary and "normalised score, C* - B*" in report.summary
+    page = (report.out / "index.html").read_text()
+    assert "Best C-variant against the strongest baseline" in page
 
 
 def test_figures_drawn_twice_are_the_same_bytes(report, tmp_path):

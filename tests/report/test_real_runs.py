@@ -123,7 +123,7 @@ def test_html_renders_in_headless_chromium(real_report, tmp_path):
         capture_output=True, text=True, timeout=120, env=env,
     )  # fmt: skip
     assert dom.returncode == 0, dom.stderr[-2000:]
-    assert dom.stdout.count("<table>") == 3  # runs per cell, Table 1, Table 2
+    assert dom.stdout.count("<table>") == 4  # runs per cell, Table 1, Table 2, headline gain
     assert dom.stdout.count("data:image/png;base64,") == len(FIGURES)
     assert "S2 IQM" in dom.stdout and "Problems (0)" in dom.stdout
     errors = [line for line in dom.stderr.splitlines() if "CONSOLE" in line or "Uncaught" in line]

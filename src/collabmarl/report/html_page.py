@@ -50,6 +50,7 @@ def render(report: Report) -> str:
         "<h2>Runs and seeds per cell</h2>",
         _cells_table(report),
         *(tables.to_html(t) for t in tables.report_tables(report).values()),
+        *_headline(report),
         "<h2>Figures</h2>",
         *(_figure(report.out, name, caption) for name, caption in FIGURES),
         *_label_history(report),
@@ -85,6 +86,45 @@ def _protocol(report: Report) -> list[str]:
         f"seed {settings['seed']}, {settings['confidence']:.0%} percentile CIs. "
         f"{COMBINED} uses, per algorithm, the seeds present on every task.</li></ul>",
     ]
+
+
+def _headline(report: Report) -> list[str]:
+    """The paper's headline claim as we compute it: per task, the best C-variant against the
+    strongest baseline, then the mean over tasks. Nothing when no task has both."""
+    found = report.metrics.get("headline_gain")
+    if found is None:
+        return []
+    rel, diff = found["relative_return"], found["normalised_difference"]
+    rows = [
+        "<h2>Best C-variant against the strongest baseline</h2><table><caption>Per task, "
+        "C* is the mean final return (over seeds) of the best of "
+        f"{_esc(', '.join(found['treated']))} and B* that of the strongest of "
+        f'{_esc(", ".join(found["baselines"]))}. The paper\'s "+8.4%" has no formula; this '
+        "is our reading of it (<code>docs/paper-notes.md</code> §13): (C* - B*) / |B*| of the "
+        "raw return, and C* - B* of the normalised score, each averaged over the tasks. CIs "
+        "resample the seeds of every cell and choose the best again in each draw.</caption>",
+        "<thead><tr><th>Task</th><th>C*</th><th>B*</th><th>(C* - B*) / |B*|</th>"
+        "<th>normalised C* - B*</th></tr></thead><tbody>",
+    ]
+    for task, r in rel["per_task"].items():
+        d = diff["per_task"][task]
+        rows.append(
+            f"<tr><td>{_esc(task)}</td><td>{_esc(r['best_treated'])}</td>"
+            f"<td>{_esc(r['strongest_baseline'])}</td><td>{_interval(r, percent=True)}</td>"
+            f"<td>{_interval(d, percent=False)}</td></tr>"
+        )
+    rows.append(
+        f"<tr class='group'><td>mean over tasks</td><td></td><td></td>"
+        f"<td>{_interval(rel['overall'], percent=True)}</td>"
+        f"<td>{_interval(diff['overall'], percent=False)}</td></tr></tbody></table>"
+    )
+    return ["".join(rows)]
+
+
+def _interval(est: dict[str, Any], *, percent: bool) -> str:
+    """``point [low, high]`` of a gain's estimate (:func:`~collabmarl.report.tables.signed`)."""
+    low, high = (tables.signed(est[k], percent=percent) for k in ("ci_low", "ci_high"))
+    return f"{tables.signed(est['point'], percent=percent)} <span class='ci'>[{low}, {high}]</span>"
 
 
 def _cells_table(report: Report) -> str:

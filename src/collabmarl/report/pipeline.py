@@ -35,6 +35,7 @@ from collabmarl.report.loading import (
 )
 from collabmarl.report.model import Report
 from collabmarl.runs import check_writable
+from collabmarl.stats.bootstrap import headline_gain
 from collabmarl.stats.metrics import (
     Estimate,
     aggregate_metrics,
@@ -47,6 +48,8 @@ from collabmarl.stats.normalise import MODES, Normalisation, minmax_bounds, read
 
 __all__ = ["compute", "label_history", "make_report", "summary"]
 
+HEADLINE_VARIANT = "c"
+"""The variant the paper calls COLLAB (the label alone): the treated side of the headline gain."""
 SUMMARY_PROBLEMS = 10
 """How many lines of problems :func:`summary` prints; ``index.html`` lists them all."""
 
@@ -155,6 +158,7 @@ def compute(
         "metrics": table,
         "probability_of_improvement": improvement,
         "performance_profiles": profiles,
+        "headline_gain": _headline(runs, tasks, algorithms, settings),
         "sample_efficiency": curve,
         "runs": _jsonable(runs.to_dict(orient="records")),
     }
@@ -442,6 +446,38 @@ def _add_improvement(
             table[where][variant][f"probability_of_improvement_vs_{baseline}"] = dict(poi)
 
 
+def _headline(
+    runs: pd.DataFrame, tasks: list[str], algorithms: list[str], settings: dict[str, Any]
+) -> dict[str, Any] | None:
+    """The best C-variant against the strongest baseline per task, then averaged
+    (:func:`~collabmarl.stats.bootstrap.headline_gain`), in raw mean return relative to the
+    baseline's, and in normalised score; None unless some task has both kinds of algorithm."""
+    treated = [a for a in algorithms if split_algorithm(a)[1] == HEADLINE_VARIANT]
+    baselines = [a for a in algorithms if not split_algorithm(a)[1]]
+    if not treated or not baselines:
+        return None
+    present = [set(runs[runs["task"] == t]["algorithm"]) for t in tasks]
+    if not any(set(treated) & p and set(baselines) & p for p in present):
+        return None
+    out: dict[str, Any] = {"treated": treated, "baselines": baselines}
+    for name, column, relative in (("relative_return", "return", True),
+                                   ("normalised_difference", "score", False)):  # fmt: skip
+        values = {
+            t: {a: c[column].to_numpy() for a, c in runs[runs["task"] == t].groupby("algorithm")}
+            for t in tasks
+        }
+        gain = headline_gain(values, treated, baselines, relative=relative, **settings)
+        out[name] = {
+            "overall": gain.overall.as_dict(),
+            "per_task": {
+                t: {**est.as_dict(), "best_treated": gain.best_treated[t],
+                    "strongest_baseline": gain.strongest_baseline[t]}
+                for t, est in gain.per_task.items()
+            },
+        }  # fmt: skip
+    return out
+
+
 def _curves(
     curves: pd.DataFrame,
     runs: pd.DataFrame,
@@ -591,6 +627,7 @@ def summary(report: Report) -> str:
             )
     for key, est in m["probability_of_improvement"].get(COMBINED, {}).items():
         lines.append(f"  P({key}) = {est['point']:.3f} [{est['ci_low']:.3f}, {est['ci_high']:.3f}]")
+    lines += _summary_headline(m.get("headline_gain"))
     if "label_history" in m:
         n = len(m["label_history"]["runs"])
         lines.append(f"label history: {n} run(s) with a dynamic layout, "
@@ -599,6 +636,23 @@ def summary(report: Report) -> str:
     lines.append(f"wrote {report.out / 'index.html'}, {report.out / 'metrics.json'}, "
                  f"{len(report.files)} files in all")  # fmt: skip
     return "\n".join(lines)
+
+
+def _summary_headline(headline: dict[str, Any] | None) -> list[str]:
+    """The headline gain's two lines, or none."""
+    if headline is None:
+        return []
+    n = len(headline["relative_return"]["per_task"])
+    lines = [f"best {HEADLINE_VARIANT}-variant against strongest baseline, mean over {n} task(s) "
+             "(docs/paper-notes.md §13):"]  # fmt: skip
+    for name, what, percent in (
+        ("relative_return", "mean return, (C* - B*) / |B*|", True),
+        ("normalised_difference", "normalised score, C* - B*", False),
+    ):
+        est = headline[name]["overall"]
+        low, high = (tables.signed(est[k], percent=percent) for k in ("ci_low", "ci_high"))
+        lines.append(f"  {what} = {tables.signed(est['point'], percent=percent)} [{low}, {high}]")
+    return lines
 
 
 def _summary_problems(report: Report) -> list[str]:

@@ -73,6 +73,18 @@ def fmt(value: float) -> str:
     return f"{value:.1f}" if abs(value) >= 100 else f"{value:.2f}"
 
 
+def signed(value: float | None, *, percent: bool) -> str:
+    """A gain: a signed percentage of a fraction, or a signed number; ``–`` where it is
+    undefined (NaN in the report, null in metrics.json).
+
+    >>> signed(0.084, percent=True), signed(-0.0412, percent=False), signed(None, percent=True)
+    ('+8.4%', '-0.041', '–')
+    """
+    if value is None or not math.isfinite(value):
+        return "–"
+    return f"{100 * value:+.1f}%" if percent else f"{value:+.3f}"
+
+
 def estimate_cell(est: Estimate | None) -> Cell:
     if est is None:
         return Cell("–")

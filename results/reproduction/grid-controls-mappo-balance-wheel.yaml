@@ -2,11 +2,11 @@
 # contiguous:2: aggregate only (a), label and aggregate (ca), the label one-hot (c1h), the
 # one-hot agent ID (id), and a meaningless label of the same sizes (cshuf: roundrobin:2 pairs
 # agents 0&2 and 1&3, where the default pairs 0&1 and 2&3). The none and c cells come from the
-# main grid. 2 tasks x 2 algorithms x 5 variants x 3 seeds = 60 runs.
-name: reproduction-controls-balance-wheel
+# main grid. 2 tasks x 5 variants x 3 seeds = 30 runs.
+name: reproduction-controls-mappo-balance-wheel
 experiment: cpu
 tasks: [vmas/balance, vmas/wheel]
-algorithms: [mappo, qmix]
+algorithms: [mappo]
 variants:
   - a
   - ca

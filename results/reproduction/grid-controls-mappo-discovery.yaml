@@ -2,11 +2,11 @@
 # ([0,0,1,1,2]): aggregate only (a), label and aggregate (ca), the label one-hot (c1h), the
 # one-hot agent ID (id), and a meaningless label of the same sizes (cshuf: roundrobin:3,
 # [0,1,2,0,1]: coalitions of 2, 2 and 1 with other members). The none and c cells come from the
-# main grid. 1 task x 2 algorithms x 5 variants x 3 seeds = 30 runs.
-name: reproduction-controls-discovery
+# main grid. 1 task x 5 variants x 3 seeds = 15 runs.
+name: reproduction-controls-mappo-discovery
 experiment: cpu
 tasks: [vmas/discovery]
-algorithms: [mappo, qmix]
+algorithms: [mappo]
 variants:
   - a
   - ca
