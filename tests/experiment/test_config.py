@@ -52,12 +52,24 @@ def test_every_paper_task_has_a_reasoned_default(task):
     assert reason.strip() and not reason.lower().startswith(("todo", "tbd"))
 
 
-@pytest.mark.parametrize("preset", ["paper", "cpu", "smoke"])
+@pytest.mark.parametrize("preset", ["paper", "cpu", "cpu-offpolicy", "smoke"])
 def test_presets_compose(preset):
     cfg = base(f"experiment={preset}").cfg
     assert cfg.experiment.loggers == ["csv"]
     if preset == "paper":
         assert cfg.experiment.max_n_frames == 3_000_000
+
+
+def test_cpu_offpolicy_is_cpu_with_the_tuned_optimiser_settings():
+    """The frozen preset composes to exactly the stage-3 candidate it was chosen from."""
+    frozen = base("algorithm=maddpg", "experiment=cpu-offpolicy").cfg.experiment
+    tuned = base("algorithm=maddpg", "experiment=cpu", "experiment.lr=0.001",
+                 "experiment.off_policy_n_optimizer_steps=500").cfg.experiment  # fmt: skip
+    assert OmegaConf.to_container(frozen) == OmegaConf.to_container(tuned)
+    assert (
+        frozen.off_policy_n_optimizer_steps
+        != base("experiment=cpu").cfg.experiment.off_policy_n_optimizer_steps
+    )
 
 
 def test_hydra_overrides_reach_benchmarl_groups():
