@@ -87,7 +87,7 @@ def main(root: Path) -> None:
     for r in table.itertuples():
         print(f"| {r.task} | {r.algorithm} | {r.seed} | {r.final_return:.2f} | "
               f"{r.H2:.3f} | {r.H2_random:.3f} | {r.nmi:.3f} | {r.nmi_random:.3f} |")  # fmt: skip
-    print(f"\nFrames per run: {sorted(set(table['frames']))} (episodes x steps).\n")
+    print(f"\nFrames per run, over all its episodes: {sorted(set(table['frames']))}.\n")
 
     print("## Per cell (mean over seeds)\n")
     print("| task | algorithm | final return | mean H^2 | trained - random H^2 | mean NMI | "

@@ -17,7 +17,7 @@ import numpy as np
 import scipy.stats
 
 from collabmarl.errors import CollabError
-from collabmarl.stats.metrics import Estimate, _check_settings, key_seed
+from collabmarl.stats.metrics import Estimate, check_settings, key_seed
 
 __all__ = ["CORRELATIONS", "Gain", "correlation", "headline_gain", "percentile_interval"]
 
@@ -104,7 +104,7 @@ def headline_gain(
     >>> g.overall.point, g.best_treated["t"], g.strongest_baseline["t"]
     (1.0, 'c-x', 'x')
     """
-    _check_settings(reps, confidence)
+    check_settings(reps, confidence)
     overlap = set(treated) & set(baselines)
     if overlap:
         raise CollabError(f"{sorted(overlap)} are both treated and baseline; give each one role.")
@@ -170,7 +170,7 @@ def correlation(
     >>> correlation([1, 2, 3, 4], [2, 4, 6, 8.5], reps=200, seed=0).point > 0.99
     True
     """
-    _check_settings(reps, confidence)
+    check_settings(reps, confidence)
     if method not in CORRELATIONS:
         raise CollabError(f"correlation method={method!r} is unknown; use one of {CORRELATIONS}.")
     xs, ys = np.asarray(x, dtype=float), np.asarray(y, dtype=float)

@@ -31,6 +31,7 @@ __all__ = [
     "METRICS",
     "Estimate",
     "aggregate_metrics",
+    "check_settings",
     "interval_estimates",
     "key_seed",
     "performance_profiles",
@@ -115,7 +116,7 @@ def interval_estimates(
     Returns:
         ``key -> (point (k,), interval (2, k))``, rows of ``interval`` being lower and upper.
     """
-    _check_settings(reps, confidence)
+    check_settings(reps, confidence)
     out = {}
     for key, scores in score_dict.items():
         arrays = [scores] if isinstance(scores, np.ndarray) else list(scores)
@@ -197,7 +198,7 @@ def performance_profiles(
 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Run-score distributions, ``key -> (fraction of runs with score > tau, low, high)``, each
     of shape ``taus.shape`` (``rly.create_performance_profile`` per key, seeded)."""
-    _check_settings(reps, confidence)
+    check_settings(reps, confidence)
     out = {}
     for key, scores in score_dict.items():
         _check_scores(key, scores)
@@ -237,7 +238,8 @@ def sample_efficiency(
     return {k: (point, interval[0], interval[1]) for k, (point, interval) in raw.items()}
 
 
-def _check_settings(reps: int, confidence: float) -> None:
+def check_settings(reps: int, confidence: float) -> None:
+    """Raise :class:`~collabmarl.errors.CollabError` on a bad bootstrap setting."""
     if isinstance(reps, bool) or not isinstance(reps, int) or reps < 1:
         raise CollabError(f"reps={reps!r} must be a positive integer number of bootstrap draws.")
     if not 0 < confidence < 1:
