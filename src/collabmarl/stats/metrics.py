@@ -197,19 +197,35 @@ def performance_profiles(
     tick: Tick | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """Run-score distributions, ``key -> (fraction of runs with score > tau, low, high)``, each
-    of shape ``taus.shape`` (``rly.create_performance_profile`` per key, seeded)."""
+    of shape ``taus.shape`` (``rly.create_performance_profile`` per key, seeded).
+
+    rliable's own profile function evaluates ``mean(scores > tau)`` once per tau through
+    ``np.vectorize``; :func:`_score_distribution` does all taus in one comparison. The counts
+    are integers either way, so the fractions are the same floats (the tests compare them
+    with rliable's default)."""
     check_settings(reps, confidence)
     out = {}
     for key, scores in score_dict.items():
         _check_scores(key, scores)
         with seeded_global_numpy(key_seed(seed, key)):
             profile, cis = rly.create_performance_profile(
-                {key: scores}, taus, reps=reps, confidence_interval_size=confidence
-            )
+                {key: scores}, taus, custom_profile_func=_score_distribution, reps=reps,
+                confidence_interval_size=confidence,
+            )  # fmt: skip
         out[key] = (np.asarray(profile[key]), np.asarray(cis[key][0]), np.asarray(cis[key][1]))
         if tick is not None:
             tick()
     return out
+
+
+def _score_distribution(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """The fraction of ``scores`` above each tau: ``rliable.library.score_distributions``.
+
+    >>> _score_distribution(np.array([[0.1, 0.5], [0.9, 0.3]]), np.array([0.0, 0.4, 1.0]))
+    array([1. , 0.5, 0. ])
+    """
+    above = np.asarray(scores)[..., None] > np.asarray(taus)
+    return above.reshape(-1, above.shape[-1]).mean(axis=0)
 
 
 def sample_efficiency(
