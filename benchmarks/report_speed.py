@@ -1,11 +1,13 @@
-"""Performance profiles: collabmarl's one-comparison profile function against rliable's default.
+"""Two of collab report's bootstraps, collabmarl's functions against rliable's own.
 
 ``collab report`` draws a performance profile per task and over all tasks, each a stratified
 bootstrap (2,000 draws by default) of the fraction of runs above each of 101 thresholds.
 rliable's default profile function calls ``np.mean(scores > tau)`` once per threshold through
 ``np.vectorize``; ``collabmarl.stats.metrics.performance_profiles`` passes a function that
-compares all thresholds at once. This times both on the same scores and the same seeded
-bootstrap, side by side, and checks that they give the same numbers.
+compares all thresholds at once. The probability of improvement of each variant on its
+baseline is a bootstrap too; rliable calls ``scipy.stats.mannwhitneyu`` once per task and
+draw, collabmarl counts the pairs directly. This times both sides on the same scores and the
+same seeded bootstrap, one after the other, and checks that they give the same numbers.
 
 Usage: .venv/bin/python benchmarks/report_speed.py [--runs 3] [--tasks 4] [--reps 2000]
 """
@@ -14,11 +16,20 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from rliable import library as rly
+from rliable import metrics as rmetrics
 
-from collabmarl.stats.metrics import key_seed, performance_profiles, seeded_global_numpy
+from collabmarl.stats.metrics import (
+    interval_estimates,
+    key_seed,
+    performance_profiles,
+    probability_of_improvement,
+    seeded_global_numpy,
+)
 
 
 def main() -> None:
@@ -39,21 +50,43 @@ def main() -> None:
             profile, cis = rly.create_performance_profile({"x": scores}, taus, reps=args.reps)
         return profile["x"], cis["x"][0], cis["x"][1]
 
+    print(f"{args.runs} runs x {args.tasks} tasks, {args.reps} bootstrap draws, CPU seconds "
+          f"(best of {args.repeat}):")  # fmt: skip
+    _compare(f"performance profile, {len(taus)} taus", rliable_default, ours, args.repeat)
+
+    other = np.random.default_rng(1).uniform(0, 1, (args.runs, args.tasks))
+
+    def ours_poi() -> tuple[float, ...]:
+        est = probability_of_improvement({"k": (scores, other)}, reps=args.reps, seed=0)["k"]
+        return est.point, est.low, est.high
+
+    def rliable_poi() -> tuple[float, ...]:
+        ((point, ci),) = interval_estimates(
+            {"k": [scores, other]},
+            lambda x, y: np.array([rmetrics.probability_of_improvement(x, y)]),
+            reps=args.reps, seed=0,
+        ).values()  # fmt: skip
+        return point[0], ci[0, 0], ci[1, 0]
+
+    _compare("probability of improvement", rliable_poi, ours_poi, args.repeat)
+
+
+def _compare(what: str, theirs: Callable[[], Any], ours: Callable[[], Any], repeat: int) -> None:
+    """Time rliable's way and ours (best CPU time of ``repeat``) and check the results agree."""
     timings = {}
-    for name, func in (("rliable default", rliable_default), ("collabmarl", ours)):
+    for name, func in (("rliable", theirs), ("collabmarl", ours)):
         best = float("inf")
-        for _ in range(args.repeat):
+        for _ in range(repeat):
             start = time.process_time()
             result = func()
             best = min(best, time.process_time() - start)
         timings[name] = (best, result)
-    (slow, a), (fast, b) = timings["rliable default"], timings["collabmarl"]
+    (slow, a), (fast, b) = timings["rliable"], timings["collabmarl"]
     same = all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
-    print(f"one profile, {args.runs} runs x {args.tasks} tasks, {len(taus)} taus, {args.reps} "
-          f"bootstrap draws, CPU seconds (best of {args.repeat}):")  # fmt: skip
-    print(f"  rliable default: {slow:.2f} s")
-    print(f"  collabmarl:      {fast:.2f} s  ({fast / slow:.2f}x the time)")
-    print(f"  same fractions and CIs: {same}")
+    print(f"{what}:")
+    print(f"  rliable:    {slow:.2f} s")
+    print(f"  collabmarl: {fast:.2f} s  ({fast / slow:.2f}x the time)")
+    print(f"  same point and CI: {same}")
 
 
 if __name__ == "__main__":

@@ -70,6 +70,21 @@ def test_probability_of_improvement_equals_rliable(scores):
     assert 0.5 < est.point <= 1  # y is drawn from a higher range
 
 
+def test_probability_of_improvement_equals_rliable_with_ties_and_identical_columns():
+    rng = np.random.default_rng(5)
+    x = rng.integers(0, 4, (6, 3)).astype(float)  # few values: many ties within and across
+    y = rng.integers(0, 4, (4, 3)).astype(float)
+    y_same = x.copy()
+    for a, b in ((x, y), (y, x), (x, y_same)):
+        ours = probability_of_improvement({"k": (a, b)}, reps=REPS, seed=0)["k"]
+        np.random.seed(key_seed(0, "k"))
+        point, ci = rly.get_interval_estimates(
+            {"k": [a, b]}, lambda p, q: np.array([rmetrics.probability_of_improvement(p, q)]),
+            reps=REPS,
+        )  # fmt: skip
+        assert (ours.point, ours.low, ours.high) == (point["k"][0], *ci["k"][:, 0])
+
+
 def test_performance_profiles_equal_rliable(scores):
     taus = np.linspace(0, 1.1, 23)
     ours = performance_profiles(scores, taus, reps=REPS, seed=2)

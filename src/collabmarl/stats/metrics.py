@@ -172,10 +172,11 @@ def probability_of_improvement(
     tick: Tick | None = None,
 ) -> dict[str, Estimate]:
     """P(X > Y) averaged over tasks, for ``key -> (scores_x, scores_y)``, each
-    ``(num_runs, num_tasks)`` (rliable's ``probability_of_improvement``, Mann-Whitney U)."""
+    ``(num_runs, num_tasks)`` (rliable's ``probability_of_improvement``, Mann-Whitney U, as
+    :func:`_probability_of_improvement` computes it)."""
     raw = interval_estimates(
         {k: [x, y] for k, (x, y) in pairs.items()},
-        lambda x, y: np.array([metrics.probability_of_improvement(x, y)]),
+        lambda x, y: np.array([_probability_of_improvement(x, y)]),
         reps=reps,
         seed=seed,
         confidence=confidence,
@@ -185,6 +186,23 @@ def probability_of_improvement(
         k: Estimate(float(point[0]), float(interval[0, 0]), float(interval[1, 0]))
         for k, (point, interval) in raw.items()
     }
+
+
+def _probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
+    r"""``rliable.metrics.probability_of_improvement`` without a scipy call per task.
+
+    Per task, the Mann-Whitney statistic of X over Y is
+    :math:`U = \#\{(i, j): x_i > y_j\} + \tfrac12 \#\{(i, j): x_i = y_j\}`, and
+    :math:`P(X > Y) = U / (n_x n_y)`; rliable takes scipy's ``mannwhitneyu`` statistic, which
+    is the same number (a multiple of 1/2, so exact in floats), and 0.5 for identical
+    columns, which :math:`U` gives too. The result is the mean over tasks.
+
+    >>> _probability_of_improvement(np.array([[1.0], [3.0]]), np.array([[2.0], [3.0]]))
+    0.375
+    """
+    greater = (x[:, None, :] > y[None, :, :]).sum(axis=(0, 1))
+    equal = (x[:, None, :] == y[None, :, :]).sum(axis=(0, 1))
+    return float(np.mean((greater + 0.5 * equal) / (x.shape[0] * y.shape[0])))
 
 
 def performance_profiles(
