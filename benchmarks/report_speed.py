@@ -1,4 +1,4 @@
-"""Two of collab report's bootstraps, collabmarl's functions against rliable's own.
+"""Three of collab report's bootstraps, collabmarl's functions against rliable's own.
 
 ``collab report`` draws a performance profile per task and over all tasks, each a stratified
 bootstrap (2,000 draws by default) of the fraction of runs above each of 101 thresholds.
@@ -6,8 +6,10 @@ rliable's default profile function calls ``np.mean(scores > tau)`` once per thre
 ``np.vectorize``; ``collabmarl.stats.metrics.performance_profiles`` passes a function that
 compares all thresholds at once. The probability of improvement of each variant on its
 baseline is a bootstrap too; rliable calls ``scipy.stats.mannwhitneyu`` once per task and
-draw, collabmarl counts the pairs directly. This times both sides on the same scores and the
-same seeded bootstrap, one after the other, and checks that they give the same numbers.
+draw, collabmarl counts the pairs directly. The IQM (S2, and every point of Figure 4) is
+``scipy.stats.trim_mean`` in rliable and the same partition without scipy's wrapper here.
+This times both sides on the same scores and the same seeded bootstrap, one after the other,
+and checks that they give the same numbers.
 
 Usage: .venv/bin/python benchmarks/report_speed.py [--runs 3] [--tasks 4] [--reps 2000]
 """
@@ -24,6 +26,7 @@ from rliable import library as rly
 from rliable import metrics as rmetrics
 
 from collabmarl.stats.metrics import (
+    METRICS,
     interval_estimates,
     key_seed,
     performance_profiles,
@@ -69,6 +72,17 @@ def main() -> None:
         return point[0], ci[0, 0], ci[1, 0]
 
     _compare("probability of improvement", rliable_poi, ours_poi, args.repeat)
+
+    def iqm_with(func: Callable[[np.ndarray], Any]) -> Callable[[], tuple[float, ...]]:
+        def run() -> tuple[float, ...]:
+            ((point, ci),) = interval_estimates(
+                {"k": scores}, lambda x: np.array([func(x)]), reps=args.reps, seed=0
+            ).values()
+            return point[0], ci[0, 0], ci[1, 0]
+
+        return run
+
+    _compare("IQM (S2)", iqm_with(rmetrics.aggregate_iqm), iqm_with(METRICS["iqm"]), args.repeat)
 
 
 def _compare(what: str, theirs: Callable[[], Any], ours: Callable[[], Any], repeat: int) -> None:

@@ -2,8 +2,12 @@
 
 The statistics are rliable's own (Agarwal et al., "Deep RL at the Edge of the Statistical
 Precipice", NeurIPS 2021, arXiv:2108.13264): S1 median, S2 IQM, S3 mean and S4 optimality gap
-of normalised scores, the probability of improvement, and performance profiles. Nothing here
-recomputes them; this module only validates inputs, seeds the bootstrap and labels the output.
+of normalised scores, the probability of improvement, and performance profiles. This module
+validates inputs, seeds the bootstrap and labels the output. Where rliable's statistic is slow
+inside a bootstrap of 2,000 draws (a scipy call per draw, or ``np.vectorize``), it computes
+the same number another way: the IQM (:func:`_iqm`), the probability of improvement
+(:func:`_probability_of_improvement`) and the profiles (:func:`_score_distribution`). The
+tests compare each with rliable's, bit for bit, and ``benchmarks/report_speed.py`` times them.
 
 **Seeding.** rliable 1.2 accepts a ``random_state`` but draws its bootstrap indices from NumPy's
 global generator (``np.random.choice`` in ``StratifiedBootstrap.update_indices``), so the
@@ -19,9 +23,9 @@ import zlib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import scipy.stats
 from rliable import library as rly
 from rliable import metrics
 
@@ -40,9 +44,30 @@ __all__ = [
     "seeded_global_numpy",
 ]
 
+
+def _iqm(scores: np.ndarray, axis: int | None = None) -> Any:
+    """The interquartile (25%-trimmed) mean: ``scipy.stats.trim_mean(scores, 0.25, axis)``,
+    which ``rliable.metrics.aggregate_iqm`` is, without scipy's per-call argument handling.
+
+    The same ``np.partition`` leaves the kept values in the same order, so their mean is the
+    same float.
+
+    >>> float(_iqm(np.array([[4.0, 1.0], [3.0, 100.0]])))
+    3.5
+    """
+    a = np.asarray(scores, dtype=float)
+    if axis is None:
+        a, axis = a.ravel(), 0
+    low = int(0.25 * a.shape[axis])
+    high = a.shape[axis] - low
+    kept = [slice(None)] * a.ndim
+    kept[axis] = slice(low, high)
+    return np.mean(np.partition(a, (low, high - 1), axis)[tuple(kept)], axis=axis)
+
+
 METRICS: dict[str, Callable[[np.ndarray], float]] = {
     "median": metrics.aggregate_median,
-    "iqm": metrics.aggregate_iqm,
+    "iqm": _iqm,
     "mean": metrics.aggregate_mean,
     "optimality_gap": metrics.aggregate_optimality_gap,
 }
@@ -258,13 +283,12 @@ def sample_efficiency(
     ``key -> (iqm, low, high)``, each ``(num_points,)``.
 
     Each point's IQM is ``rliable.metrics.aggregate_iqm`` of that point's ``(runs, tasks)``
-    slice; one vectorised call of the same ``scipy.stats.trim_mean`` computes all points at
-    once (the tests check equality with the per-point loop).
+    slice; one vectorised :func:`_iqm` computes all points at once (the tests check equality
+    with the per-point loop).
     """
 
     def func(scores: np.ndarray) -> np.ndarray:
-        flat = scores.reshape(-1, scores.shape[-1])
-        return np.asarray(scipy.stats.trim_mean(flat, proportiontocut=0.25, axis=0))
+        return np.asarray(_iqm(scores.reshape(-1, scores.shape[-1]), axis=0))
 
     raw = interval_estimates(
         score_dict, func, reps=reps, seed=seed, confidence=confidence, tick=tick
