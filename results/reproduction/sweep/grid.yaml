@@ -1,23 +1,27 @@
 tasks:
 - vmas/balance
-- vmas/discovery
 - vmas/wheel
-- vmas/passage
 algorithms:
-- qmix
 - mappo
-- ippo
 variants:
-- coalition: none
+- coalition: a
+- coalition: ca
 - coalition: c
+  encoding: onehot
+  name: c1h-{algorithm}
+- coalition: id
+- coalition: c
+  layout: roundrobin:2
+  name: cshuf-{algorithm}
 seeds:
 - 0
 - 1
 - 2
 experiment: cpu
+algorithm_experiments: {}
 overrides: []
 task_overrides: {}
 checkpoint_interval: 30000
 num_cpus: 1
 num_gpus: 0
-name: reproduction-stage1
+name: reproduction-controls-mappo-balance-wheel
