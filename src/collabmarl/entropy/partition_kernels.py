@@ -773,12 +773,7 @@ def split_modules(graph: Graph, label: np.ndarray, scale: Scale,
     for u in range(m):
         if active[u]:
             hot[label[u]] = True
-    free = np.empty(m, dtype=np.int64)
-    n_free = 0
-    for a in range(m - 1, -1, -1):
-        if size[a] == 0:
-            free[n_free] = a
-            n_free += 1
+    free, n_free = _empty_modules(size)
     pos = np.full(m, -1, dtype=np.int64)
     split = 0
     q = 0
