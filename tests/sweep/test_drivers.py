@@ -144,7 +144,9 @@ def test_two_real_drivers_the_second_is_refused_and_a_killed_ones_lock_is_taken_
         "algorithms": ["mappo"],
         "variants": ["none", "c"],
         "experiment": "smoke",
-        "overrides": ["experiment.max_n_iters=3", "experiment.evaluation=false"],
+        # 10 iterations: once the second run has its first checkpoint, 9 more are left to kill
+        # its driver in. With 3, a 0.1 s poll could miss the second before it finished.
+        "overrides": ["experiment.max_n_iters=10", "experiment.evaluation=false"],
         "checkpoint_interval": 200,
     }
     grid_file = tmp_path / "grid.yaml"
@@ -155,7 +157,17 @@ def test_two_real_drivers_the_second_is_refused_and_a_killed_ones_lock_is_taken_
     first_run, second_run = expand(GridSpec.from_dict(grid))
     files = [RunFiles.of(sweep, r.run_id) for r in (first_run, second_run)]
 
-    first = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    first_err = tmp_path / "first-driver.err"
+
+    def what_happened() -> str:
+        """The first driver's exit status and stderr and the runs' logs, for a failure."""
+        logs = [f"{f.log}:\n{f.log.read_text()[-2000:]}" for f in files if f.log.is_file()]
+        return "\n".join(
+            [f"first driver: exit {first.poll()}, stderr:", first_err.read_text()[-2000:], *logs]
+        )
+
+    with open(first_err, "w") as err_file:
+        first = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=err_file)
     try:
         wait_for(lambda: files[0].read_attempts(), 120, "the first driver's first run")
         assert read_driver(sweep).pid == first.pid
@@ -166,10 +178,16 @@ def test_two_real_drivers_the_second_is_refused_and_a_killed_ones_lock_is_taken_
         assert str(sweep / DRIVER_LOCK) in err
 
         # Kill the first driver part way through its second run: the first run is done.
-        def second_run_part_way() -> bool:
-            return not files[1].result.is_file() and files[1].checkpoint_frames() >= 200
+        def second_run_part_way() -> str | None:
+            if files[1].result.is_file():
+                return "ended"
+            return "part way" if files[1].checkpoint_frames() >= 200 else None
 
-        wait_for(second_run_part_way, 120, "the second run's first checkpoint")
+        try:
+            reached = wait_for(second_run_part_way, 120, "the second run's first checkpoint")
+        except TimeoutError as timeout:
+            raise AssertionError(f"{timeout}\n{what_happened()}") from None
+        assert reached == "part way", f"the second run ended unkilled:\n{what_happened()}"
     finally:
         first.send_signal(signal.SIGKILL)
         first.wait()
@@ -199,4 +217,4 @@ def test_two_real_drivers_the_second_is_refused_and_a_killed_ones_lock_is_taken_
     for f in files:
         (folder,) = find_runs(f.folder)
         steps, _ = read_scalar(folder, "counters_total_frames")
-        assert steps.tolist() == [0, 1, 2]  # each iteration once
+        assert steps.tolist() == list(range(10))  # each iteration once
