@@ -1,0 +1,105 @@
+"""What the coalition label costs per training iteration, phase by phase (the paper's Figure 6).
+
+The paper says labeled variants have higher iteration times, "primarily due to increased
+training time". This trains each variant (``coalition=none``, the label ``c``, label and
+aggregate ``ca``) for a few iterations under the ``cpu`` preset (1 torch thread), with
+evaluation off, and reads BenchMARL's own per-iteration timers (``timers/collection_time``,
+``timers/training_time``) from the run's csv. The first iteration of each run is left out
+(warm-up). The variants take turns within a round, in an order that rotates from round to
+round, so that load from other processes and the position in a round hit every variant alike.
+Ratios are paired within a round, then the median over rounds is given.
+
+Usage: .venv/bin/python benchmarks/iteration_time.py [--algorithms mappo qmix] [--rounds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+from pathlib import Path
+
+import torch
+
+from collabmarl.experiment.build import build_experiment, compose_config
+from collabmarl.runs import find_runs, read_scalar
+
+VARIANTS = ["none", "c", "ca"]
+PHASES = ["collection", "training"]
+
+
+def time_one(algorithm: str, task: str, variant: str, iters: int, folder: Path) -> dict[str, float]:
+    """Mean seconds per iteration of each phase, over iterations 2..iters of one fresh run."""
+    folder.mkdir(parents=True)
+    spec = compose_config(
+        [
+            f"algorithm={algorithm}",
+            f"task=vmas/{task}",
+            "experiment=cpu",
+            f"coalition={variant}",
+            f"experiment.max_n_iters={iters}",
+            "experiment.max_n_frames=null",
+            "experiment.evaluation=false",
+            "experiment.checkpoint_interval=0",
+            "experiment.checkpoint_at_end=false",
+            f"experiment.save_folder={folder}",
+        ]
+    )
+    build_experiment(spec).run()
+    (run,) = find_runs(folder)
+    return {p: float(read_scalar(run, f"timers_{p}_time")[1][1:].mean()) for p in PHASES}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algorithms", nargs="+", default=["mappo", "qmix"])
+    parser.add_argument("--tasks", nargs="+", default=["balance"])
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument(
+        "--iters", type=int, default=3, help="iterations a run; the first is warm-up"
+    )
+    args = parser.parse_args()
+    if args.iters < 2:
+        parser.error(f"--iters {args.iters}: needs at least 2, the first is left out as warm-up")
+    torch.set_num_threads(1)
+    print(f"torch threads: 1, {args.rounds} rounds, {args.iters - 1} timed iterations a run")
+    header = "| task | algorithm | variant | collection s | training s | vs none: collection"
+    print(f"{header} | vs none: training | vs none: both |")
+    print("| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |")
+    with tempfile.TemporaryDirectory() as tmp:
+        for task in args.tasks:
+            for algorithm in args.algorithms:
+                times: dict[str, list[dict[str, float]]] = {v: [] for v in VARIANTS}
+                for r in range(args.rounds):
+                    order = VARIANTS[r % len(VARIANTS) :] + VARIANTS[: r % len(VARIANTS)]
+                    for variant in order:
+                        folder = Path(tmp) / f"{task}-{algorithm}-{variant}-{r}"
+                        times[variant].append(
+                            time_one(algorithm, task, variant, args.iters, folder)
+                        )
+                base = times["none"]
+                for variant in VARIANTS:
+                    own = times[variant]
+                    med = {p: statistics.median(t[p] for t in own) for p in PHASES}
+                    paired = {
+                        p: statistics.median(t[p] / b[p] for t, b in zip(own, base, strict=True))
+                        - 1
+                        for p in PHASES
+                    }
+                    both = (
+                        statistics.median(
+                            sum(t.values()) / sum(b.values())
+                            for t, b in zip(own, base, strict=True)
+                        )
+                        - 1
+                    )
+                    print(
+                        f"| {task} | {algorithm} | {variant} | {med['collection']:.2f} | "
+                        f"{med['training']:.2f} | {paired['collection']:+.1%} | "
+                        f"{paired['training']:+.1%} | {both:+.1%} |",
+                        flush=True,
+                    )
+
+
+if __name__ == "__main__":
+    main()
