@@ -1,7 +1,8 @@
 tasks:
-- vmas/discovery
+- vmas/balance
+- vmas/wheel
 algorithms:
-- mappo
+- qmix
 variants:
 - coalition: a
 - coalition: ca
@@ -10,7 +11,7 @@ variants:
   name: c1h-{algorithm}
 - coalition: id
 - coalition: c
-  layout: roundrobin:3
+  layout: roundrobin:2
   name: cshuf-{algorithm}
 seeds:
 - 0
@@ -23,4 +24,4 @@ task_overrides: {}
 checkpoint_interval: 30000
 num_cpus: 1
 num_gpus: 0
-name: reproduction-controls-mappo-discovery
+name: reproduction-controls-qmix-balance-wheel
