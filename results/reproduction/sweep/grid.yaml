@@ -1,6 +1,5 @@
 tasks:
-- vmas/balance
-- vmas/wheel
+- vmas/discovery
 algorithms:
 - qmix
 variants:
@@ -11,7 +10,7 @@ variants:
   name: c1h-{algorithm}
 - coalition: id
 - coalition: c
-  layout: roundrobin:2
+  layout: roundrobin:3
   name: cshuf-{algorithm}
 seeds:
 - 0
@@ -24,4 +23,4 @@ task_overrides: {}
 checkpoint_interval: 30000
 num_cpus: 1
 num_gpus: 0
-name: reproduction-controls-qmix-balance-wheel
+name: reproduction-controls-qmix-discovery
