@@ -15,7 +15,7 @@ from tensordict import TensorDict
 
 from collabmarl.cli import main
 from collabmarl.errors import CollabError
-from collabmarl.report.evaluate import evaluate_run
+from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.rollout import rollout_returns
 from collabmarl.runs import EVAL_FILE
 

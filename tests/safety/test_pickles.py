@@ -13,8 +13,8 @@ import torch
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import build_experiment, compose_config, train
+from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.sources import latest_checkpoint, policy_rollout, run_source
-from collabmarl.report.evaluate import evaluate_run
 from collabmarl.report.loading import load_results
 from collabmarl.runs import RUN_CONFIG
 

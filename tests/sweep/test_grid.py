@@ -36,8 +36,16 @@ def test_expansion_is_the_full_product_in_a_fixed_order():
 def test_run_ids_are_stable_and_follow_results_not_execution():
     ids = [r.run_id for r in expand(small())]
     assert ids == [r.run_id for r in expand(small())]
-    # checkpoints, CPUs and GPUs do not change what a run computes: same ids
-    same = expand(small(checkpoint_interval=400, num_cpus=2, num_gpus=0.5))
+    # checkpoints, evaluation, CPUs and GPUs do not change what a run computes: same ids
+    same = expand(
+        small(
+            checkpoint_interval=400,
+            num_cpus=2,
+            num_gpus=0.5,
+            evaluate_episodes=100,
+            keep_checkpoints="none",
+        )  # fmt: skip
+    )
     assert [r.run_id for r in same] == ids
     assert same[0].threads == 2 and "experiment.train_device=cuda" in same[0].execution
     # an override that changes results changes every id, and keeps the readable part
@@ -132,6 +140,10 @@ def test_yaml_round_trip_keeps_ids(tmp_path):
         ({"algorithm_experiments": ["cpu"]}, r"algorithm_experiments=\['cpu'\] must be a map"),
         ({"num_cpus": 0}, r"num_cpus=0, num_gpus=0.0: num_cpus must be > 0"),
         ({"seeds": [0, 0]}, r"grid gives run '.*' more than once"),
+        ({"evaluate_episodes": 0}, r"evaluate_episodes=0 must be a positive number of episodes"),
+        ({"evaluate_episodes": True}, r"evaluate_episodes=True must be a positive number"),
+        ({"keep_checkpoints": "last"}, r"keep_checkpoints='last' must be one of all, final, none"),
+        ({"keep_checkpoints": "none"}, r"keep_checkpoints=none would delete the final policy"),
     ],
 )
 def test_bad_grids_name_the_value(changes, match):

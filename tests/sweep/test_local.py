@@ -9,9 +9,10 @@ from pathlib import Path
 
 import pytest
 
+from collabmarl.errors import CollabError
 from collabmarl.experiment.build import train
-from collabmarl.runs import find_runs, read_scalar
-from collabmarl.sweep import executors
+from collabmarl.runs import EVAL_FILE, checkpoints, find_runs, read_scalar
+from collabmarl.sweep import executors, worker
 from collabmarl.sweep.executors import LocalExecutor
 from collabmarl.sweep.grid import GridSpec, expand
 from collabmarl.sweep.runner import run_sweep
@@ -135,6 +136,52 @@ def test_failed_run_is_recorded_and_the_others_finish(tmp_path):
     assert kept.runs[wheel.run_id].attempts == 1
     retried = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
     assert retried.runs[wheel.run_id].attempts == 2
+
+
+def test_a_grid_evaluates_each_run_and_keeps_its_final_checkpoint_after_the_evaluation(
+    tmp_path, monkeypatch
+):
+    g = grid(
+        variants=["c"], overrides=["experiment.max_n_iters=3"],
+        evaluate_episodes=2, keep_checkpoints="final",
+    )  # fmt: skip
+    (run,) = expand(g)
+    files = RunFiles.of(tmp_path, run.run_id)
+
+    def broken(folder, episodes):
+        raise CollabError("the evaluation env would not build")
+
+    # An evaluation that fails deletes nothing: the run is failed, with every checkpoint.
+    monkeypatch.setattr(worker, "evaluate_run", broken)
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert status.runs[run.run_id].state == "failed"
+    assert "the evaluation env would not build" in status.runs[run.run_id].error
+    (folder,) = find_runs(tmp_path)
+    kept = [p.name for p in checkpoints(folder)]
+    assert kept[0] == "checkpoint_600.pt" and len(kept) > 1  # BenchMARL keeps the newest 3 saves
+    assert not (folder / EVAL_FILE).exists()
+
+    # The next sitting resumes at the end, trains nothing, evaluates, then prunes.
+    monkeypatch.undo()
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert status.runs[run.run_id].state == "done"
+    assert [p.name for p in checkpoints(folder)] == ["checkpoint_600.pt"]
+    evaluation = read_json(folder / EVAL_FILE)
+    assert evaluation["checkpoint"] == "checkpoints/checkpoint_600.pt"
+    assert len(evaluation["returns"]) == 2
+    result = read_json(files.result)
+    assert result["eval_return"] == evaluation["mean_return"] and result["eval_s"] > 0
+    assert [a["resumed_from"] for a in files.read_attempts()] == [None, 600]
+    assert read_scalar(folder, "counters_iter")[0].tolist() == [0, 1, 2]
+
+
+def test_keep_checkpoints_none_leaves_the_evaluation_and_no_checkpoint(tmp_path):
+    g = grid(variants=["none"], evaluate_episodes=2, keep_checkpoints="none")
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert status.counts()["done"] == 1
+    (folder,) = find_runs(tmp_path)
+    assert checkpoints(folder) == []
+    assert len(read_json(folder / EVAL_FILE)["returns"]) == 2
 
 
 def test_ctrl_c_leaves_unfinished_runs_pending_and_the_next_sitting_finishes(tmp_path, monkeypatch):

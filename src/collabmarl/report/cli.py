@@ -85,7 +85,7 @@ def evaluate_main(argv: list[str]) -> int:
     if any(a in ("-h", "--help") for a in argv):
         evaluate_parser().print_help()
         return 0
-    from collabmarl.report.evaluate import evaluate_run
+    from collabmarl.experiment.evaluate import evaluate_run
     from collabmarl.runs import EVAL_FILE
 
     try:

@@ -42,6 +42,8 @@ _NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}")
 _TASK = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}(/[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99})+")
 MAX_RESOURCES = 1024
 """Most CPUs or GPUs one run may ask for."""
+KEEP_CHECKPOINTS = ("all", "final", "none")
+"""The values of a grid's ``keep_checkpoints``."""
 MAX_GRID_BYTES = 1_000_000
 """Largest grid file read; a grid is a short YAML file."""
 MAX_DEPTH = 32
@@ -213,6 +215,14 @@ class GridSpec:
     """Extra overrides per task, e.g. ``{"vmas/passage": ["task.max_steps=100"]}``."""
     checkpoint_interval: int | None = None
     """Frames between checkpoints (a multiple of the frames per batch); None keeps the preset's."""
+    evaluate_episodes: int | None = None
+    """Once a run is trained, evaluate its final policy on this many deterministic episodes
+    into ``collab_eval.json``, as ``collab evaluate --episodes N`` does; None leaves it to you."""
+    keep_checkpoints: str = "all"
+    """What a finished run keeps of its checkpoints: ``all`` (what BenchMARL kept), ``final``
+    (the newest) or ``none`` (after the evaluation, so it needs ``evaluate_episodes``). A
+    checkpoint of an off-policy algorithm holds its replay buffer (about 550 MB for QMIX on
+    discovery under the cpu preset), so a large off-policy sweep needs ``final`` or ``none``."""
     num_cpus: float = 1.0
     """CPUs each run asks Ray for; torch threads follow it."""
     num_gpus: float = 0.0
@@ -291,6 +301,25 @@ class GridSpec:
             )
         if interval is not None and interval < 0:
             raise CollabError(f"grid checkpoint_interval={interval} must be >= 0 frames.")
+        episodes = self.evaluate_episodes
+        if episodes is not None and (
+            isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1
+        ):
+            raise CollabError(
+                f"grid evaluate_episodes={brief(episodes)} must be a positive number of "
+                "episodes, e.g. 100, or null to evaluate yourself."
+            )
+        if self.keep_checkpoints not in KEEP_CHECKPOINTS:
+            raise CollabError(
+                f"grid keep_checkpoints={brief(self.keep_checkpoints)} must be one of "
+                f"{', '.join(KEEP_CHECKPOINTS)}."
+            )
+        if self.keep_checkpoints == "none" and episodes is None:
+            raise CollabError(
+                "grid keep_checkpoints=none would delete the final policy unevaluated; set "
+                "evaluate_episodes (e.g. 100) or keep the final checkpoint (keep_checkpoints: "
+                "final)."
+            )
         for key in ("num_cpus", "num_gpus"):
             value = getattr(self, key)
             if isinstance(value, bool) or not isinstance(value, int | float):

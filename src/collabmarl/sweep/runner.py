@@ -113,7 +113,10 @@ def _sitting(
 
     ticker = threading.Thread(target=refresh, name="sweep-status", daemon=True)
     ticker.start()
-    job = Job(sweep_dir=str(sweep_dir), session=session)
+    job = Job(
+        sweep_dir=str(sweep_dir), session=session,
+        evaluate_episodes=grid.evaluate_episodes, keep_checkpoints=grid.keep_checkpoints,
+    )  # fmt: skip
     try:
         for run, result in executor.run(todo, job):
             with lock:

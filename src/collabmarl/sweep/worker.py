@@ -28,6 +28,7 @@ from benchmarl.experiment.callback import Callback
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import build_experiment, compose_config
+from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
 from collabmarl.runs import atomic_write_json, checkpoints, find_runs
@@ -47,6 +48,11 @@ class Job:
     """Id of this sitting, so that a run's attempts can be told apart from earlier sittings'."""
     lock_timeout_s: float = 120.0
     """How long an attempt waits for a previous attempt of the same run to let go of it."""
+    evaluate_episodes: int | None = None
+    """The grid's ``evaluate_episodes``: evaluate each run once it is trained (None: don't)."""
+    keep_checkpoints: str = "all"
+    """The grid's ``keep_checkpoints``: ``all``, ``final`` or ``none``, applied once a run is
+    trained (and evaluated)."""
 
 
 def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
@@ -54,7 +60,8 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
 
     Returns the ``result.json`` record: ``state`` is ``done`` or ``failed`` (with ``error``,
     the traceback), plus timings, frames and the BenchMARL run folder (relative to the sweep
-    folder).
+    folder), and with the grid's ``evaluate_episodes`` the evaluation's mean return and seconds
+    (``eval_return``, ``eval_s``). The grid's ``keep_checkpoints`` is applied after that.
 
     Raises:
         Preempted: after a SIGTERM, once the iteration in progress is checkpointed; the record
@@ -66,7 +73,9 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
     record: dict[str, Any] = {"start": start, "run_folder": None}
     with _exclusive(files.lock, job.lock_timeout_s), _output_to(files.log):
         try:
-            record.update(_train(run, job, files, start))
+            trained, folder = _train(run, job, files, start)
+            record.update(trained)
+            record.update(_evaluate_and_prune(folder, job))
             record["state"] = "done"
             record["error"] = None
         except Preempted as stop:
@@ -119,7 +128,9 @@ def _newest_that_loads(run: Path) -> tuple[Path, dict[str, int]] | None:
     return None
 
 
-def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> dict[str, Any]:
+def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> tuple[dict[str, Any], Path]:
+    """Train ``run`` to its end: its record (folder, frames, iterations) and its BenchMARL run
+    folder."""
     overrides = run.train_overrides(files.folder)
     resume = resume_point(files.folder)
     if resume is not None:
@@ -144,13 +155,34 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> dict[str, A
     with preemptible(experiment):
         experiment.run()
     progress.write()
-    return {
+    trained = {
         "run_folder": files.record_path(experiment.folder_name),
         "frames": int(experiment.total_frames),
         "max_frames": int(max_frames),
         "start_iter": int(start_iter),
         "iters": int(experiment.n_iters_performed),
     }
+    return trained, Path(experiment.folder_name)
+
+
+def _evaluate_and_prune(folder: Path, job: Job) -> dict[str, Any]:
+    """The grid's ``evaluate_episodes`` and ``keep_checkpoints`` on a trained run: evaluate
+    its newest checkpoint, then delete the checkpoints it is not to keep, so that nothing is
+    deleted before the evaluation is written. Returns the evaluation's mean return and seconds
+    for the run's record (nothing when the grid does not evaluate)."""
+    recorded = {}
+    if job.evaluate_episodes is not None:
+        begin = time.perf_counter()
+        evaluation, _ = evaluate_run(folder, episodes=job.evaluate_episodes)
+        recorded = {
+            "eval_return": evaluation["mean_return"],
+            "eval_s": round(time.perf_counter() - begin, 3),
+        }
+    if job.keep_checkpoints != "all":
+        found = checkpoints(folder)
+        for path in found[1:] if job.keep_checkpoints == "final" else found:
+            path.unlink()
+    return recorded
 
 
 class _Progress(Callback):  # type: ignore[misc]

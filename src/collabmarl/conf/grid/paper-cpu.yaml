@@ -9,4 +9,8 @@ variants: [none, c]
 seeds: [0]
 # Every 5 of the 30 batches: a crash loses at most 5 batches (under a minute to ~3 minutes here).
 checkpoint_interval: 30000
+# Each run's score: 100 deterministic episodes of its final policy, once it is trained.
+evaluate_episodes: 100
+# A finished run keeps its final checkpoint only: an off-policy one holds its replay buffer.
+keep_checkpoints: final
 resources: {num_cpus: 1, num_gpus: 0}

@@ -10,4 +10,8 @@ variants: [none, c]
 seeds: [0, 1, 2]
 # Every 20 of the 500 batches (4%): a crash loses at most 5 to 18 minutes of a run here.
 checkpoint_interval: 120000
+# Each run's score: 100 deterministic episodes of its final policy, once it is trained.
+evaluate_episodes: 100
+# A finished run keeps its final checkpoint only: an off-policy one holds its replay buffer.
+keep_checkpoints: final
 resources: {num_cpus: 1, num_gpus: 0}
