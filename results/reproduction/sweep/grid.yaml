@@ -1,17 +1,13 @@
 tasks:
+- vmas/balance
 - vmas/discovery
+- vmas/wheel
+- vmas/passage
 algorithms:
-- qmix
+- vdn
 variants:
-- coalition: a
-- coalition: ca
+- coalition: none
 - coalition: c
-  encoding: onehot
-  name: c1h-{algorithm}
-- coalition: id
-- coalition: c
-  layout: roundrobin:3
-  name: cshuf-{algorithm}
 seeds:
 - 0
 - 1
@@ -23,4 +19,4 @@ task_overrides: {}
 checkpoint_interval: 30000
 num_cpus: 1
 num_gpus: 0
-name: reproduction-controls-qmix-discovery
+name: reproduction-stage4-vdn
