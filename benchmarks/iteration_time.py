@@ -15,6 +15,7 @@ Usage: .venv/bin/python benchmarks/iteration_time.py [--algorithms mappo qmix] [
 from __future__ import annotations
 
 import argparse
+import logging
 import statistics
 import tempfile
 from pathlib import Path
@@ -50,6 +51,18 @@ def time_one(algorithm: str, task: str, variant: str, iters: int, folder: Path) 
     return {p: float(read_scalar(run, f"timers_{p}_time")[1][1:].mean()) for p in PHASES}
 
 
+def paired_change(
+    own: list[dict[str, float]], base: list[dict[str, float]], phase: str | None
+) -> float:
+    """Median over rounds of own / base - 1, for one phase's seconds or (``None``) their sum;
+    paired within a round, so that a load spike hits both sides of the ratio."""
+
+    def seconds(t: dict[str, float]) -> float:
+        return sum(t.values()) if phase is None else t[phase]
+
+    return statistics.median(seconds(t) / seconds(b) for t, b in zip(own, base, strict=True)) - 1
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algorithms", nargs="+", default=["mappo", "qmix"])
@@ -62,6 +75,8 @@ def main() -> None:
     if args.iters < 2:
         parser.error(f"--iters {args.iters}: needs at least 2, the first is left out as warm-up")
     torch.set_num_threads(1)
+    # torchrl's INFO lines (one per replay buffer) would land in the table on stdout.
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
     print(f"torch threads: 1, {args.rounds} rounds, {args.iters - 1} timed iterations a run")
     header = "| task | algorithm | variant | collection s | training s | vs none: collection"
     print(f"{header} | vs none: training | vs none: both |")
@@ -77,22 +92,11 @@ def main() -> None:
                         times[variant].append(
                             time_one(algorithm, task, variant, args.iters, folder)
                         )
-                base = times["none"]
                 for variant in VARIANTS:
                     own = times[variant]
                     med = {p: statistics.median(t[p] for t in own) for p in PHASES}
-                    paired = {
-                        p: statistics.median(t[p] / b[p] for t, b in zip(own, base, strict=True))
-                        - 1
-                        for p in PHASES
-                    }
-                    both = (
-                        statistics.median(
-                            sum(t.values()) / sum(b.values())
-                            for t, b in zip(own, base, strict=True)
-                        )
-                        - 1
-                    )
+                    paired = {p: paired_change(own, times["none"], p) for p in PHASES}
+                    both = paired_change(own, times["none"], None)
                     print(
                         f"| {task} | {algorithm} | {variant} | {med['collection']:.2f} | "
                         f"{med['training']:.2f} | {paired['collection']:+.1%} | "
