@@ -238,3 +238,13 @@ def test_task_default_layouts_are_never_none_or_individual():
     assert per_group  # the mappings are looked into
     kinds = {layout.split(":")[0] for layout in layouts + per_group if isinstance(layout, str)}
     assert kinds and not kinds & {"none", "individual", "auto"}
+
+
+def test_paper_cpu_trains_the_off_policy_actor_critics_under_their_preset():
+    grid = load_grid("paper-cpu")
+    presets = {algorithm: grid.preset(algorithm) for algorithm in grid.algorithms}
+    assert {a: p for a, p in presets.items() if p != "cpu"} == dict.fromkeys(
+        ("maddpg", "iddpg", "masac"), "cpu-offpolicy"
+    )
+    offpolicy = [run for run in expand(grid) if run.algorithm == "masac"]
+    assert all("experiment=cpu-offpolicy" in run.overrides for run in offpolicy)

@@ -1,8 +1,12 @@
 # The paper's grid on the cpu preset (180k frames a run), one seed: 4 tasks x 7 algorithms x
-# {baseline, COLLAB} x 1 seed = 56 runs, two at a time on 2 cores: an estimated 3.5 to 4.5 hours
-# on an idle 2-core machine, two thirds of it on passage (see the README).
+# {baseline, COLLAB} x 1 seed = 56 runs, two at a time on 2 cores. Two at a time, the runs of
+# results/reproduction/ took 2-5 minutes (MAPPO, VDN) to 6-15 (IPPO, QMIX) on balance, discovery
+# and wheel, 7-13 on passage, and the off-policy actor-critics 7-15 on balance.
 name: paper-cpu
 experiment: cpu
+# Under cpu, MADDPG and MASAC do not learn balance in 180k frames; cpu-offpolicy, tuned with the
+# label off (results/reproduction/offpolicy-tuning/README.md), is the preset they learn under.
+algorithm_experiments: {maddpg: cpu-offpolicy, iddpg: cpu-offpolicy, masac: cpu-offpolicy}
 tasks: [vmas/balance, vmas/discovery, vmas/passage, vmas/wheel]
 algorithms: [ippo, mappo, maddpg, iddpg, vdn, qmix, masac]
 variants: [none, c]
