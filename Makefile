@@ -24,8 +24,8 @@ browser:
 	command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium)
 
 lint: install
-	$(BIN)/ruff check src tests benchmarks examples docs
-	$(BIN)/ruff format --check src tests benchmarks examples docs
+	$(BIN)/ruff check src tests benchmarks examples docs results
+	$(BIN)/ruff format --check src tests benchmarks examples docs results
 	$(BIN)/mypy
 
 # `make test` is the suite without the tests marked heavy (other environment families'

@@ -28,12 +28,12 @@ DIGITS = {"balance": 1, "discovery": 2, "passage": 0, "wheel": 2}
 """Decimals of a final return per task: enough to tell the seeds apart, and no more."""
 
 
-def _ci(est: dict[str, float], fmt: str = ".2f", scale: float = 1.0, unit: str = "") -> str:
+def fmt_ci(est: dict[str, float], fmt: str = ".2f", scale: float = 1.0, unit: str = "") -> str:
     point, low, high = (f"{scale * est[k]:{fmt}}{unit}" for k in ("point", "ci_low", "ci_high"))
     return f"{point} [{low}, {high}]"
 
 
-def _returns(runs: list[dict], task: str, algorithm: str) -> str:
+def seed_returns(runs: list[dict], task: str, algorithm: str) -> str:
     mine = sorted(
         (r["seed"], r["return"]) for r in runs if (r["task"], r["algorithm"]) == (task, algorithm)
     )
@@ -54,8 +54,8 @@ def main(metrics_path: Path) -> None:
             pair = improvement.get(task, {}).get(f"c-{base} > {base}")
             if pair is None:
                 continue
-            print(f"| {task} | {base} | {_returns(runs, task, base)} | "
-                  f"{_returns(runs, task, f'c-{base}')} | {_ci(pair)} |")  # fmt: skip
+            print(f"| {task} | {base} | {seed_returns(runs, task, base)} | "
+                  f"{seed_returns(runs, task, f'c-{base}')} | {fmt_ci(pair)} |")  # fmt: skip
 
     print("\nOver all tasks, the IQM of normalised scores and P(C-X > X) [95% CI]:\n")
     print("| algorithm | baseline IQM | C-variant IQM | P(C-X > X) |")
@@ -63,8 +63,8 @@ def main(metrics_path: Path) -> None:
     combined = metrics["metrics"]["COMBINED"]
     for base in bases:
         pair = improvement["COMBINED"][f"c-{base} > {base}"]
-        print(f"| {base} | {_ci(combined[base]['iqm'], '.3f')} | "
-              f"{_ci(combined[f'c-{base}']['iqm'], '.3f')} | {_ci(pair)} |")  # fmt: skip
+        print(f"| {base} | {fmt_ci(combined[base]['iqm'], '.3f')} | "
+              f"{fmt_ci(combined[f'c-{base}']['iqm'], '.3f')} | {fmt_ci(pair)} |")  # fmt: skip
 
     gain = metrics["headline_gain"]
     relative, normalised = gain["relative_return"], gain["normalised_difference"]
@@ -75,10 +75,10 @@ def main(metrics_path: Path) -> None:
     for task in TASKS:
         rel, norm = relative["per_task"][task], normalised["per_task"][task]
         print(f"| {task} | {rel['best_treated']} | {rel['strongest_baseline']} | "
-              f"{_ci(rel, '+.1f', 100, '%')} | "
-              f"{_ci(norm, '+.3f')} |")  # fmt: skip
-    print(f"| **mean over tasks** | | | **{_ci(relative['overall'], '+.1f', 100, '%')}** | "
-          f"**{_ci(normalised['overall'], '+.3f')}** |")  # fmt: skip
+              f"{fmt_ci(rel, '+.1f', 100, '%')} | "
+              f"{fmt_ci(norm, '+.3f')} |")  # fmt: skip
+    print(f"| **mean over tasks** | | | **{fmt_ci(relative['overall'], '+.1f', 100, '%')}** | "
+          f"**{fmt_ci(normalised['overall'], '+.3f')}** |")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@
 Prints, per task and algorithm: the mean collection return of the first iteration, the mean
 of the last 3 iterations, and the final policy's mean return over the 100 deterministic episodes
 of ``collab evaluate`` (``collab_eval.json``); beside them, uniform random actions on 600
-episodes of the same task settings (BenchMARL's task config, as the runs trained). Usage: ``.venv/bin/python results/reproduction/learnability/summarise.py SWEEP...``
+episodes of the same task settings (BenchMARL's task config, as the runs trained). Usage::
+
+    .venv/bin/python results/reproduction/learnability/summarise.py SWEEP...
 """
 
 from __future__ import annotations
@@ -22,7 +24,10 @@ RETURN = "collection_reward_episode_reward_mean"
 def main(folders: list[str]) -> None:
     results = load_results(folders)
     table = results.runs.sort_values(["task", "base"])
-    print("| task | algorithm | random policy | first iteration | last 3 iterations | final policy, 100 episodes |")
+    print(
+        "| task | algorithm | random policy | first iteration | last 3 iterations "
+        "| final policy, 100 episodes |"
+    )
     print("| --- | --- | ---: | ---: | ---: | ---: |")
     randoms: dict[str, float] = {}
     for _, row in table.iterrows():
