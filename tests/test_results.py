@@ -1,0 +1,41 @@
+"""The reproduction's generated tables: each committed Markdown file is what its script prints
+over the committed report, and the README quotes the tables of the ones it shows verbatim, so
+that a stage which adds runs cannot leave a hand-copied number behind."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+FOLDER = Path(__file__).resolve().parents[1] / "results" / "reproduction"
+METRICS = FOLDER / "report" / "metrics.json"
+GENERATED = {"side_by_side.py": "table1_side_by_side.md", "figure4_ranks.py": "figure4_ranks.md",
+             "main_grid.py": "main_grid.md", "controls.py": "controls.md",
+             "compute.py": "compute.md"}  # fmt: skip
+QUOTED = ("main_grid.md", "controls.md")
+"""The generated files whose tables the README holds (the others it points to)."""
+
+
+def _tables(text: str) -> list[str]:
+    """The Markdown tables of ``text``: runs of lines that start with ``|``."""
+    blocks = [block.strip() for block in text.split("\n\n")]
+    return [block for block in blocks if block.startswith("|")]
+
+
+@pytest.mark.parametrize(("script", "output"), GENERATED.items())
+def test_committed_table_is_what_its_script_prints(script, output):
+    printed = subprocess.run([sys.executable, str(FOLDER / script), str(METRICS)],
+                             capture_output=True, text=True, check=True).stdout  # fmt: skip
+    assert printed == (FOLDER / output).read_text()
+
+
+@pytest.mark.parametrize("output", QUOTED)
+def test_readme_quotes_the_generated_tables_verbatim(output):
+    readme = (FOLDER / "README.md").read_text()
+    tables = _tables((FOLDER / output).read_text())
+    assert tables, f"{output} has no table"
+    for table in tables:
+        assert table in readme, f"README.md does not quote this table of {output}:\n{table}"
