@@ -61,10 +61,15 @@ def main(metrics_path: Path) -> None:
     print("| algorithm | baseline IQM | C-variant IQM | P(C-X > X) |")
     print("| --- | --- | --- | --- |")
     combined = metrics["metrics"]["COMBINED"]
-    for base in bases:
+    overall = [b for b in bases if f"c-{b} > {b}" in improvement["COMBINED"]]
+    for base in overall:
         pair = improvement["COMBINED"][f"c-{base} > {base}"]
         print(f"| {base} | {fmt_ci(combined[base]['iqm'], '.3f')} | "
               f"{fmt_ci(combined[f'c-{base}']['iqm'], '.3f')} | {fmt_ci(pair)} |")  # fmt: skip
+
+    if len(overall) < len(bases):
+        partial = ", ".join(b for b in bases if b not in overall)
+        print(f"\n{partial}: not on every task yet, so in no overall score.")
 
     gain = metrics["headline_gain"]
     relative, normalised = gain["relative_return"], gain["normalised_difference"]
