@@ -29,11 +29,13 @@ DIGITS = {"balance": 1, "discovery": 2, "passage": 0, "wheel": 2}
 
 
 def fmt_ci(est: dict[str, float], fmt: str = ".2f", scale: float = 1.0, unit: str = "") -> str:
+    """``point [low, high]`` of an estimate, each times ``scale``, in ``fmt``, then ``unit``."""
     point, low, high = (f"{scale * est[k]:{fmt}}{unit}" for k in ("point", "ci_low", "ci_high"))
     return f"{point} [{low}, {high}]"
 
 
 def seed_returns(runs: list[dict], task: str, algorithm: str) -> str:
+    """The final returns of an algorithm's runs on a task, in seed order, comma-separated."""
     mine = sorted(
         (r["seed"], r["return"]) for r in runs if (r["task"], r["algorithm"]) == (task, algorithm)
     )
