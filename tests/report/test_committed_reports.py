@@ -1,0 +1,49 @@
+"""``collab report`` over a committed sweep redraws its committed report byte for byte: every
+file of ``report/`` (metrics, tables, figures, the HTML page) and ``summary.txt``, the printed
+summary, but for its last line, which names the output folder. The sweep is named as the
+results' READMEs name it, relative to the repository, since the report records run paths as
+given."""
+
+from __future__ import annotations
+
+import filecmp
+from pathlib import Path
+
+import pytest
+
+from collabmarl.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _same_tree(ours: Path, committed: Path) -> list[str]:
+    """Paths under ``committed`` whose copy under ``ours`` is missing or differs, and back."""
+    ours_files = {p.relative_to(ours) for p in ours.rglob("*") if p.is_file()}
+    committed_files = {p.relative_to(committed) for p in committed.rglob("*") if p.is_file()}
+    differ = [str(p) for p in sorted(ours_files ^ committed_files)]
+    for path in sorted(ours_files & committed_files):
+        if not filecmp.cmp(ours / path, committed / path, shallow=False):
+            differ.append(str(path))
+    return differ
+
+
+def _redraw(name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+    monkeypatch.chdir(ROOT)
+    folder = Path("results") / name
+    out = tmp_path / "report"
+    assert main(["report", str(folder / "sweep"), "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    committed = (folder / "summary.txt").read_text().splitlines()
+    assert printed[-1].startswith("wrote ") and committed[-1].startswith("wrote ")
+    assert printed[:-1] == committed[:-1]
+    assert _same_tree(out, folder / "report") == []
+
+
+def test_the_drones_report_redraws_byte_for_byte(tmp_path, capsys, monkeypatch):
+    _redraw("cpu-drones", tmp_path, capsys, monkeypatch)
+
+
+@pytest.mark.heavy
+@pytest.mark.parametrize("name", ["cpu-balance-wheel", "cpu-discovery-passage", "reproduction"])
+def test_committed_report_redraws_byte_for_byte(name, tmp_path, capsys, monkeypatch):
+    _redraw(name, tmp_path, capsys, monkeypatch)
