@@ -27,7 +27,9 @@ def _same_tree(ours: Path, committed: Path) -> list[str]:
     return differ
 
 
-def _redraw(name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch) -> None:
+def _redraw(
+    name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.chdir(ROOT)
     folder = Path("results") / name
     out = tmp_path / "report"
