@@ -46,6 +46,8 @@ def test_the_drones_report_redraws_byte_for_byte(tmp_path, capsys, monkeypatch):
 
 
 @pytest.mark.heavy
-@pytest.mark.parametrize("name", ["cpu-balance-wheel", "cpu-discovery-passage", "reproduction"])
+@pytest.mark.parametrize(
+    "name", ["cpu-balance-wheel", "cpu-discovery-passage", "dynamic", "reproduction"]
+)
 def test_committed_report_redraws_byte_for_byte(name, tmp_path, capsys, monkeypatch):
     _redraw(name, tmp_path, capsys, monkeypatch)
