@@ -158,45 +158,6 @@ def _empty_modules(size: np.ndarray) -> tuple[np.ndarray, int]:  # pragma: no co
 
 
 @njit(cache=True)
-def _best_move(graph: Graph, label: np.ndarray, stats: Stats, scale: Scale, u: int,
-               alone_cost: float, acc: np.ndarray, seen: np.ndarray,
-               touched: np.ndarray, empty: np.ndarray,
-               n_empty: int) -> tuple[bool, int]:  # fmt: skip  # pragma: no cover
-    """Move unit u to the module that lowers the cost most: a neighbouring module, or a new one
-    from the ``empty[:n_empty]`` stack (``alone_cost`` is phi({u})), if that lowers it by more
-    than the tolerance. Leaves ``acc`` and ``seen`` cleared; returns whether u moved and the
-    new stack height."""
-    size = stats[3]
-    a = label[u]
-    nt = _links(graph, label, u, acc, seen, touched)
-    rem = _leave(graph, stats, scale, u, a, acc[a])
-    best, to = 0.0, a
-    if size[a] > 1:
-        alone = rem + alone_cost
-        if alone < best:
-            best, to = alone, -1
-    for t in range(nt):
-        b = touched[t]
-        if b != a:
-            delta = rem + _join(graph, stats, scale, u, b, acc[b])
-            if delta < best:
-                best, to = delta, b
-    took = to != a and best < -scale[2]
-    if took:
-        if to == -1:
-            n_empty -= 1
-            to = empty[n_empty]
-        _move(graph, label, stats, scale, u, to, acc[a], acc[to])
-        if size[a] == 0:
-            empty[n_empty] = a
-            n_empty += 1
-    for t in range(nt):
-        acc[touched[t]] = 0.0
-        seen[touched[t]] = False
-    return took, n_empty
-
-
-@njit(cache=True)
 def _unit_moves(graph: Graph, label: np.ndarray, stats: Stats,
                 scale: Scale) -> int:  # fmt: skip  # pragma: no cover
     """Sweep the units in order, each to its best module, until a sweep moves none. The cost
@@ -218,11 +179,32 @@ def _unit_moves(graph: Graph, label: np.ndarray, stats: Stats,
         for u in range(m):
             if uvol[u] <= 0.0:
                 continue
-            took, n_empty = _best_move(
-                graph, label, stats, scale, u, alone_cost[u], acc, seen, touched, empty, n_empty
-            )
-            if took:
+            a = label[u]
+            nt = _links(graph, label, u, acc, seen, touched)
+            rem = _leave(graph, stats, scale, u, a, acc[a])
+            best, to = 0.0, a
+            if size[a] > 1:
+                alone = rem + alone_cost[u]
+                if alone < best:
+                    best, to = alone, -1
+            for t in range(nt):
+                b = touched[t]
+                if b != a:
+                    delta = rem + _join(graph, stats, scale, u, b, acc[b])
+                    if delta < best:
+                        best, to = delta, b
+            if to != a and best < -scale[2]:
+                if to == -1:
+                    n_empty -= 1
+                    to = empty[n_empty]
+                _move(graph, label, stats, scale, u, to, acc[a], acc[to])
+                if size[a] == 0:
+                    empty[n_empty] = a
+                    n_empty += 1
                 moved += 1
+            for t in range(nt):
+                acc[touched[t]] = 0.0
+                seen[touched[t]] = False
         total += moved
     return total
 
@@ -232,7 +214,9 @@ def _unit_moves_local(graph: Graph, label: np.ndarray, stats: Stats, scale: Scal
                       active: np.ndarray) -> int:  # fmt: skip  # pragma: no cover
     """:func:`_unit_moves` over the ``active`` units only: each visit clears its flag, and a
     unit that moves activates its neighbours; sweeps in order until none is active. Changes
-    ``active`` in place."""
+    ``active`` in place. The unit move is written out in both kernels on purpose: as one shared
+    ``@njit`` helper (even ``inline="always"``), ``greedy_tree`` on a 1,000-agent swarm took
+    11 ms instead of 9."""
     ip, ix = graph[0], graph[1]
     uvol, ucut, us = graph[3], graph[4], graph[5]
     size = stats[3]
@@ -251,14 +235,34 @@ def _unit_moves_local(graph: Graph, label: np.ndarray, stats: Stats, scale: Scal
             active[u] = False
             if uvol[u] <= 0.0:
                 continue
-            alone = _phi(uvol[u], ucut[u], us[u], scale)
-            took, n_empty = _best_move(
-                graph, label, stats, scale, u, alone, acc, seen, touched, empty, n_empty
-            )
-            if took:
+            a = label[u]
+            nt = _links(graph, label, u, acc, seen, touched)
+            rem = _leave(graph, stats, scale, u, a, acc[a])
+            best, to = 0.0, a
+            if size[a] > 1:
+                alone = rem + _phi(uvol[u], ucut[u], us[u], scale)
+                if alone < best:
+                    best, to = alone, -1
+            for t in range(nt):
+                b = touched[t]
+                if b != a:
+                    delta = rem + _join(graph, stats, scale, u, b, acc[b])
+                    if delta < best:
+                        best, to = delta, b
+            if to != a and best < -scale[2]:
+                if to == -1:
+                    n_empty -= 1
+                    to = empty[n_empty]
+                _move(graph, label, stats, scale, u, to, acc[a], acc[to])
+                if size[a] == 0:
+                    empty[n_empty] = a
+                    n_empty += 1
                 total += 1
                 for p in range(ip[u], ip[u + 1]):
                     active[ix[p]] = True
+            for t in range(nt):
+                acc[touched[t]] = 0.0
+                seen[touched[t]] = False
         queue = np.flatnonzero(active)
     return total
 
