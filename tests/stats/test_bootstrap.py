@@ -66,6 +66,19 @@ def test_headline_gain_is_seeded_and_skips_tasks_without_both_roles():
     assert a.tasks == ["t1", "t2"]
 
 
+def test_headline_gain_of_a_task_does_not_move_when_other_tasks_grow():
+    # A study committed in stages adds runs task by task: a finished task's interval must stay.
+    before = headline_gain(RETURNS, TREATED, BASELINES, relative=True, reps=500, seed=0)
+    grown = {
+        "t0": {"c-x": [1.0, 2.0], "x": [1.5, 1.0]},  # a new task, sorted before the others
+        "t1": RETURNS["t1"],
+        "t2": {**RETURNS["t2"], "c-y": [-0.5, -2.0, -1.0]},  # a new algorithm on t2
+    }
+    after = headline_gain(grown, TREATED, BASELINES, relative=True, reps=500, seed=0)
+    assert after.per_task["t1"] == before.per_task["t1"]
+    assert after.per_task["t2"] != before.per_task["t2"]
+
+
 def test_headline_gain_equal_seeds_give_a_point_interval():
     gain = headline_gain({"t": {"c-x": [2.0, 2.0], "x": [1.0, 1.0]}}, ["c-x"], ["x"],
                          relative=True, reps=100, seed=0)  # fmt: skip

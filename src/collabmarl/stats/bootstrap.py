@@ -3,7 +3,7 @@ gain (its best labeled variant against its strongest baseline) and a correlation
 
 Both resample seeds (runs) with replacement, within each cell for the gain and as pairs for the
 correlation, and take the percentile interval of the resampled statistic, as rliable's
-intervals do. Each call draws from its own generator, seeded by
+intervals do. Each draws from its own generators, seeded by
 :func:`~collabmarl.stats.metrics.key_seed` ``(seed, name)``, so the same seed gives the same
 interval and no global random state is touched.
 """
@@ -83,8 +83,10 @@ def headline_gain(
     paper's "outperforms the strongest baselines by 8.4% on average": the paper gives no
     formula. The CI resamples the seeds of every (task, algorithm) cell independently (a
     stratified bootstrap) and recomputes the maxima in each draw, so the choice of the best
-    algorithm is part of the uncertainty. A relative gain with :math:`B^*_t = 0` is undefined
-    (NaN, and left out of the interval).
+    algorithm is part of the uncertainty. Each cell draws from its own generator, keyed by task
+    and algorithm, so adding runs to one cell, or a new task, leaves every other cell's draws
+    (and each untouched task's interval) as they were. A relative gain with :math:`B^*_t = 0` is
+    undefined (NaN, and left out of the interval).
 
     Args:
         returns: ``task -> algorithm -> final returns`` (one per seed).
@@ -108,7 +110,6 @@ def headline_gain(
     overlap = set(treated) & set(baselines)
     if overlap:
         raise CollabError(f"{sorted(overlap)} are both treated and baseline; give each one role.")
-    rng = np.random.default_rng(key_seed(seed, "headline_gain"))
     points, draws = {}, {}
     best, strongest = {}, {}
     for task, by_algorithm in returns.items():
@@ -122,7 +123,9 @@ def headline_gain(
         strongest[task] = max(theirs, key=means.__getitem__)
         points[task] = _gain(np.array(means[best[task]]), np.array(means[strongest[task]]),
                              relative)  # fmt: skip
-        resampled = {a: _resampled_means(cells[a], reps, rng) for a in (*ours, *theirs)}
+        resampled = {
+            a: _resampled_means(cells[a], reps, _cell_rng(seed, task, a)) for a in (*ours, *theirs)
+        }
         c_star = np.max([resampled[a] for a in ours], axis=0)
         b_star = np.max([resampled[a] for a in theirs], axis=0)
         draws[task] = _gain(c_star, b_star, relative)
@@ -203,6 +206,11 @@ def _cell(task: str, algorithm: str, values: Sequence[float] | np.ndarray) -> np
             f"one per seed; got {cell.tolist()!r}."
         )
     return cell
+
+
+def _cell_rng(seed: int, task: str, algorithm: str) -> np.random.Generator:
+    """The generator of one (task, algorithm) cell's resamples in :func:`headline_gain`."""
+    return np.random.default_rng(key_seed(seed, f"headline_gain/{task}/{algorithm}"))
 
 
 def _resampled_means(values: np.ndarray, reps: int, rng: np.random.Generator) -> np.ndarray:
