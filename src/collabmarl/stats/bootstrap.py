@@ -3,9 +3,9 @@ gain (its best labeled variant against its strongest baseline) and a correlation
 
 Both resample seeds (runs) with replacement, within each cell for the gain and as pairs for the
 correlation, and take the percentile interval of the resampled statistic, as rliable's
-intervals do. Each draws from its own generators, seeded by
-:func:`~collabmarl.stats.metrics.key_seed` ``(seed, name)``, so the same seed gives the same
-interval and no global random state is touched.
+intervals do. Each statistic draws from its own generators (one per cell for the gain),
+seeded by :func:`~collabmarl.stats.metrics.key_seed` ``(seed, name)``, so the same seed gives
+the same interval and no global random state is touched.
 """
 
 from __future__ import annotations
