@@ -1,5 +1,5 @@
 tasks:
-- vmas/discovery
+- vmas/wheel
 algorithms:
 - iddpg
 - maddpg
@@ -21,4 +21,4 @@ task_overrides: {}
 checkpoint_interval: 30000
 num_cpus: 1
 num_gpus: 0
-name: reproduction-stage4-offpolicy-discovery
+name: reproduction-stage4-offpolicy-wheel
