@@ -1,6 +1,10 @@
 tasks:
+- vmas/balance
+- vmas/discovery
 - vmas/wheel
+- vmas/passage
 algorithms:
+- vdn
 - iddpg
 - maddpg
 - masac
@@ -21,4 +25,4 @@ task_overrides: {}
 checkpoint_interval: 30000
 num_cpus: 1
 num_gpus: 0
-name: reproduction-stage4-offpolicy-wheel
+name: reproduction-stage4
