@@ -3,21 +3,40 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+LOCK := requirements.lock
 
-.PHONY: install browser test test-heavy lint demo docs clean
+.PHONY: install lock browser test test-latest test-heavy lint demo docs clean
 
 install: $(STAMP)
 
-# The CPU torch is installed first and pinned by constraints.txt, so that no dependency can
-# replace it with a multi-GB CUDA build. EXTRAS are what the tests use: the environment families
-# they train on, the loggers they log to (tensorboard, mlflow-skinny, wandb) and the docs tools
-# they build with.
+# EXTRAS are what the tests use: the environment families they train on, the loggers they log
+# to (tensorboard, mlflow-skinny, wandb), the docs tools they build with and the dev tools.
 EXTRAS := dev,pettingzoo,magent2,loggers,docs
-$(STAMP): pyproject.toml constraints.txt
+comma := ,
+# pip's own configuration here names a local folder of wheels (the CPU torch lies there); uv
+# does not read pip's configuration, so it is handed the same folder.
+FIND_LINKS := $(shell $(PY) -m pip config get global.find-links 2>/dev/null)
+UV_FLAGS := --python $(BIN)/python $(foreach f,$(FIND_LINKS),--find-links $(f))
+# The uv that installs the lock comes from the lock too, hashes checked by pip.
+UV_PIN = awk '/^uv==/ {p = 1; print; next} p && /^    --hash/ {print; next} {p = 0}' $(LOCK)
+
+# .venv is exactly requirements.lock (every package, exact versions and hashes), plus this
+# package in editable mode. `uv pip sync` also removes what the lock no longer lists.
+$(STAMP): pyproject.toml $(LOCK)
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/pip install --quiet torch==2.13.0
-	$(BIN)/pip install --quiet -c constraints.txt -e ".[$(EXTRAS)]"
+	$(UV_PIN) > $(VENV)/uv-pin.txt
+	$(BIN)/pip install --quiet --no-deps --require-hashes -r $(VENV)/uv-pin.txt
+	$(BIN)/uv pip sync --quiet $(UV_FLAGS) --require-hashes $(LOCK)
+	$(BIN)/uv pip install --quiet $(UV_FLAGS) --no-deps -e .
 	touch $(STAMP)
+
+# Regenerate requirements.lock from pyproject.toml after a change of its requirements: it keeps
+# the locked versions that still fit. `make lock UPGRADE=1` takes the newest that fit instead.
+lock:
+	test -x $(BIN)/uv || (test -x $(BIN)/python || $(PY) -m venv $(VENV); $(BIN)/pip install --quiet uv)
+	$(BIN)/uv pip compile --quiet $(UV_FLAGS) --no-emit-find-links --generate-hashes \
+	  $(foreach e,$(subst $(comma), ,$(EXTRAS)),--extra $(e)) -c constraints.txt \
+	  $(if $(UPGRADE),--upgrade) -o $(LOCK) pyproject.toml
 
 # The report tests render the HTML page in Debian's headless Chromium.
 browser:
@@ -37,6 +56,20 @@ test: lint browser
 test-heavy: install browser
 	$(BIN)/pytest -m heavy
 
+# Not part of CI: the newest releases that pyproject.toml allows, in a scratch venv, then lint
+# and the fast suite. It finds a new release that breaks us before a newcomer does.
+LATEST := .venv-latest
+test-latest: browser
+	rm -rf $(LATEST) && $(PY) -m venv $(LATEST)
+	$(LATEST)/bin/pip install --quiet uv
+	$(LATEST)/bin/uv pip install --quiet --python $(LATEST)/bin/python \
+	  $(foreach f,$(FIND_LINKS),--find-links $(f)) -c constraints.txt -e ".[$(EXTRAS)]"
+	$(LATEST)/bin/python tests/lockfile.py drift $(LOCK)
+	$(LATEST)/bin/ruff check src tests benchmarks examples docs results
+	$(LATEST)/bin/ruff format --check src tests benchmarks examples docs results
+	$(LATEST)/bin/mypy
+	$(LATEST)/bin/pytest -m "not heavy"
+
 demo: install
 	$(BIN)/collab demo
 
@@ -45,4 +78,4 @@ docs: install
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 clean:
-	rm -rf $(VENV) demo site
+	rm -rf $(VENV) $(LATEST) demo site

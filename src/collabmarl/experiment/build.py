@@ -73,7 +73,7 @@ def coalition_config(cfg: DictConfig) -> CoalitionConfig:
     """The ``coalition`` group as a checked :class:`CoalitionConfig`."""
     values = OmegaConf.to_container(cfg.coalition, resolve=True)
     assert isinstance(values, dict)
-    unknown = set(values) - set(CoalitionConfig.__dataclass_fields__) - {"_parsed"}
+    unknown = {str(k) for k in values} - set(CoalitionConfig.__dataclass_fields__) - {"_parsed"}
     if unknown:
         raise CollabError(f"coalition.{sorted(unknown)[0]} is not a coalition option.")
     return CoalitionConfig(**{str(k): v for k, v in values.items()})
