@@ -13,5 +13,7 @@ variants:
 seeds: [0, 1, 2]
 overrides: [experiment.max_n_frames=3000000]
 checkpoint_interval: 60000
+# Each kept checkpoint is evaluated on the same 100 deterministic episodes; the others go.
+keep_checkpoints: [180000, 480000, 960000, 1980000, 3000000]
 evaluate_episodes: 100
 resources: {num_cpus: 1, num_gpus: 0}

@@ -55,8 +55,10 @@ coalition (COLLAB) group:
 
 other:
   threads=N                       torch threads for this run (default 1: runs share cores)
-  --trust-pickles                 restore a run made by plain BenchMARL from its config.pkl
-                                  (a pickle, which can run code: only runs you trust)
+  --trust-run                     restore a run as its author wrote it: the classes its
+                                  collab_config.yaml names, or plain BenchMARL's config.pkl
+                                  (both can run code: only runs you trust; alias
+                                  --trust-pickles)
 
 example:
   collab train algorithm=mappo task=vmas/balance coalition.layout=contiguous:2 experiment=cpu
@@ -76,10 +78,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return 0
             from collabmarl.experiment.build import train
             from collabmarl.experiment.preemption import PREEMPTED_EXIT_CODE, Preempted
+            from collabmarl.runs import TRUST_ALIASES, TRUST_FLAG
 
-            trust = "--trust-pickles" in rest
+            flags = (TRUST_FLAG, *TRUST_ALIASES)
+            trust = any(a in flags for a in rest)
             try:
-                experiment = train([a for a in rest if a != "--trust-pickles"], trust_pickles=trust)
+                experiment = train([a for a in rest if a not in flags], trust_run=trust)
             except Preempted as stop:
                 print(
                     f"stopped by SIGTERM at {stop.frames} frames; checkpoint: {stop.checkpoint}\n"

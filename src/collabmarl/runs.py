@@ -20,12 +20,15 @@ __all__ = [
     "COALITIONS_FILE",
     "EVAL_FILE",
     "RUN_CONFIG",
-    "add_trust_pickles",
+    "TRUST_ALIASES",
+    "TRUST_FLAG",
+    "add_trust_run",
     "append_jsonl",
     "atomic_write_json",
     "MarlEval",
     "check_writable",
     "checkpoint_fingerprint",
+    "checkpoint_frames",
     "checkpoints",
     "describe_json_error",
     "find_runs",
@@ -39,6 +42,13 @@ __all__ = [
 RUN_CONFIG = "collab_config.yaml"
 """The composed config that ``collab train`` writes into every run folder: plain YAML, read with
 ``yaml.safe_load``, from which a run is rebuilt without reading BenchMARL's pickles."""
+
+
+TRUST_FLAG = "--trust-run"
+"""The one opt-in, for runs from someone you trust: the classes their stored config names and
+their pickles (:mod:`collabmarl.experiment.trust`)."""
+TRUST_ALIASES = ("--trust-pickles",)
+"""Older names of :data:`TRUST_FLAG`, still accepted."""
 
 
 EVAL_FILE = "collab_eval.json"
@@ -62,15 +72,28 @@ def checkpoint_fingerprint(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def add_trust_pickles(parser: argparse.ArgumentParser) -> None:
-    """The ``--trust-pickles`` flag of every command that loads a run's policy."""
+def add_trust_run(parser: argparse.ArgumentParser) -> None:
+    """The ``--trust-run`` flag (alias ``--trust-pickles``) of every command that loads a run
+    from its folder (:mod:`collabmarl.experiment.trust`)."""
     parser.add_argument(
-        "--trust-pickles",
+        TRUST_FLAG,
+        *TRUST_ALIASES,
+        dest="trust_run",
         action="store_true",
-        help="also load runs made by plain BenchMARL, whose only config is config.pkl, and "
-        "their checkpoints as full pickles: only for runs from someone you trust, since a "
-        "pickle can run any code",
+        help="load runs as their author wrote them: the classes their collab_config.yaml "
+        "names, BenchMARL's config.pkl and checkpoints as full pickles. Only for runs from "
+        "someone you trust, since each of these can run any code",
     )
+
+
+def checkpoint_frames(path: str | Path) -> int:
+    """The frames in a ``checkpoint_<frames>.pt`` name; -1 for any other name.
+
+    >>> checkpoint_frames("runs/r/checkpoints/checkpoint_180000.pt"), checkpoint_frames("x.pt")
+    (180000, -1)
+    """
+    frames = Path(path).stem.removeprefix("checkpoint_")
+    return int(frames) if frames.isdigit() and Path(path).suffix == ".pt" else -1
 
 
 def checkpoints(run: str | Path) -> list[Path]:
@@ -79,12 +102,8 @@ def checkpoints(run: str | Path) -> list[Path]:
     >>> checkpoints("no/such/run")
     []
     """
-    found = []
-    for path in (Path(run) / "checkpoints").glob("checkpoint_*.pt"):
-        frames = path.stem.removeprefix("checkpoint_")
-        if frames.isdigit():
-            found.append((int(frames), path))
-    return [path for _, path in sorted(found, reverse=True)]
+    found = [(checkpoint_frames(p), p) for p in (Path(run) / "checkpoints").glob("checkpoint_*.pt")]
+    return [path for frames, path in sorted(found, reverse=True) if frames >= 0]
 
 
 def find_runs(folder: str | Path) -> list[Path]:

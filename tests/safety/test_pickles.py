@@ -142,5 +142,5 @@ def test_benchmarl_only_run_is_refused_unless_trusted(trained, tmp_path):
     with pytest.raises(CollabError, match=r"only BenchMARL's config.pkl.*--trust-pickles"):
         evaluate_run(run, episodes=2)
     assert not (run / "collab_eval.json").exists()
-    result, _ = evaluate_run(run, episodes=2, trust_pickles=True)
+    result, _ = evaluate_run(run, episodes=2, trust_run=True)
     assert len(result["returns"]) == 2

@@ -144,6 +144,14 @@ def test_yaml_round_trip_keeps_ids(tmp_path):
         ({"evaluate_episodes": True}, r"evaluate_episodes=True must be a positive number"),
         ({"keep_checkpoints": "last"}, r"keep_checkpoints='last' must be one of all, final, none"),
         ({"keep_checkpoints": "none"}, r"keep_checkpoints=none would delete the final policy"),
+        ({"keep_checkpoints": []}, r"keep_checkpoints=\[\]: a list must hold positive whole"),
+        ({"keep_checkpoints": [0]}, r"keep_checkpoints=\[0\]: a list must hold positive whole"),
+        ({"keep_checkpoints": ["6e4"]}, r"a list must hold positive whole numbers of frames"),
+        ({"keep_checkpoints": [60000]}, r"needs checkpoint_interval, so that a checkpoint is"),
+        (
+            {"keep_checkpoints": [50000], "checkpoint_interval": 60000},
+            r"50000 frames is not a multiple of checkpoint_interval 60000",
+        ),
     ],
 )
 def test_bad_grids_name_the_value(changes, match):

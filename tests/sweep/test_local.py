@@ -148,7 +148,7 @@ def test_a_grid_evaluates_each_run_and_keeps_its_final_checkpoint_after_the_eval
     (run,) = expand(g)
     files = RunFiles.of(tmp_path, run.run_id)
 
-    def broken(folder, episodes):
+    def broken(folder, episodes, **_):
         raise CollabError("the evaluation env would not build")
 
     # An evaluation that fails deletes nothing: the run is failed, with every checkpoint.
@@ -173,6 +173,35 @@ def test_a_grid_evaluates_each_run_and_keeps_its_final_checkpoint_after_the_eval
     assert result["eval_return"] == evaluation["mean_return"] and result["eval_s"] > 0
     assert [a["resumed_from"] for a in files.read_attempts()] == [None, 600]
     assert read_scalar(folder, "counters_iter")[0].tolist() == [0, 1, 2]
+
+
+def test_a_list_of_frames_keeps_and_evaluates_those_checkpoints_and_the_final_one(tmp_path):
+    # BenchMARL alone keeps the newest 3 (600, 800, 1000); the list keeps 200 and 600 too.
+    g = grid(
+        variants=["none"], overrides=["experiment.max_n_iters=5"],
+        evaluate_episodes=2, keep_checkpoints=[600, 200],
+    )  # fmt: skip
+    assert g.keep_checkpoints == [200, 600]
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert status.counts()["done"] == 1
+    (folder,) = find_runs(tmp_path)
+    names = [p.name for p in checkpoints(folder)]
+    assert names == ["checkpoint_1000.pt", "checkpoint_600.pt", "checkpoint_200.pt"]
+    evaluation = read_json(folder / EVAL_FILE)
+    assert evaluation["checkpoint"] == "checkpoints/checkpoint_1000.pt"
+    assert evaluation["frames"] == 1000
+    earlier = evaluation["checkpoints"]
+    assert sorted(earlier) == ["200", "600"]
+    for frames, entry in earlier.items():
+        assert entry["checkpoint"] == f"checkpoints/checkpoint_{frames}.pt"
+        assert entry["frames"] == int(frames) and len(entry["returns"]) == 2
+
+
+def test_a_list_of_frames_past_a_runs_budget_is_refused_before_anything_runs(tmp_path):
+    g = grid(variants=["none"], keep_checkpoints=[400])  # the smoke preset trains 200 frames
+    with pytest.raises(CollabError, match="lists 400 frames, past run .* budget of 200"):
+        run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert not (tmp_path / "runs").exists()
 
 
 def test_keep_checkpoints_none_leaves_the_evaluation_and_no_checkpoint(tmp_path):

@@ -16,7 +16,7 @@ from collabmarl.analysis.entropy import collect_trajectories, write_entropy
 from collabmarl.entropy.graphs import GraphConfig
 from collabmarl.errors import CollabError
 from collabmarl.labeling import parse_labels
-from collabmarl.runs import add_trust_pickles, check_writable
+from collabmarl.runs import add_trust_run, check_writable
 
 __all__ = ["build_parser", "main"]
 
@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--reduce", choices=["mean", "sum"], default=defaults.reduce)
     p.add_argument("--out", required=True, type=Path, help="output folder")
     p.add_argument("--parquet", action="store_true", help="also write timeline.parquet")
-    add_trust_pickles(p)
+    add_trust_run(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -73,7 +73,7 @@ def _run(args: argparse.Namespace) -> None:
     trajectories, origin = collect_trajectories(
         args.source, random_task=args.task if args.random else None, n_agents=args.n_agents,
         episodes=args.episodes, steps=args.steps, seed=args.seed, dt=args.dt, labels=labels,
-        trust_pickles=args.trust_pickles,
+        trust_run=args.trust_run,
     )  # fmt: skip
     table = write_entropy(
         trajectories, origin, args.out, graph=graph, labels=labels, parquet=args.parquet,

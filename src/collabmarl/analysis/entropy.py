@@ -32,7 +32,7 @@ def collect_trajectories(
     seed: int = 0,
     dt: float | None = None,
     labels: list[int] | None = None,
-    trust_pickles: bool = False,
+    trust_run: bool = False,
 ) -> tuple[list[Trajectory], str]:
     """The trajectories to measure, and a name for where they come from.
 
@@ -56,7 +56,7 @@ def collect_trajectories(
     src = Path(source)
     if src.is_dir() or src.suffix == ".pt":
         runs = policy_rollout(
-            src, n_episodes=episodes, n_steps=steps, seed=seed, trust_pickles=trust_pickles
+            src, n_episodes=episodes, n_steps=steps, seed=seed, trust_run=trust_run
         )
         return runs, f"{src.name} (trained policy)"
     return [load_trajectory(src, dt=dt)], src.name

@@ -30,10 +30,19 @@ from collabmarl.experiment.resume import (
     truncate_scalars,
 )
 from collabmarl.experiment.task import make_task
+from collabmarl.experiment.trust import check_stored_config
 from collabmarl.labeling import CoalitionConfig
-from collabmarl.runs import RUN_CONFIG, check_writable, read_marl_eval
+from collabmarl.runs import RUN_CONFIG, TRUST_FLAG, check_writable, read_marl_eval
 
-__all__ = ["TrainSpec", "build_experiment", "compose_config", "load_run", "stored_spec", "train"]
+__all__ = [
+    "TrainSpec",
+    "build_experiment",
+    "check_run_config",
+    "compose_config",
+    "load_run",
+    "stored_spec",
+    "train",
+]
 
 
 @dataclass
@@ -79,18 +88,18 @@ def coalition_config(cfg: DictConfig) -> CoalitionConfig:
     return CoalitionConfig(**{str(k): v for k, v in values.items()})
 
 
-def build_experiment(spec: TrainSpec, *, trust_pickles: bool = False) -> CollabExperiment:
+def build_experiment(spec: TrainSpec, *, trust_run: bool = False) -> CollabExperiment:
     """Check every setting, then create the run folder and the BenchMARL experiment.
 
     Nothing is written before the coalition spec, the task and the algorithm have been checked.
     With ``experiment.restore_file=`` the run is rebuilt from its own folder (:func:`load_run`);
-    ``trust_pickles`` is passed on to it.
+    ``trust_run`` is passed on to it.
     """
     cfg = spec.cfg
     set_threads(cfg.threads)
     restore_file = cfg.experiment.restore_file
     if restore_file is not None:
-        return _restore(restore_file, spec, trust_pickles=trust_pickles)
+        return _restore(restore_file, spec, trust_run=trust_run)
 
     check_writable(cfg.experiment.save_folder or "outputs", "experiment.save_folder")
     parts = _components(spec)
@@ -137,21 +146,24 @@ def _write_run_config(spec: TrainSpec, folder: Path) -> None:
 _STORED_GROUPS = ("experiment", "algorithm", "task", "model", "critic_model", "coalition")
 
 
-def stored_spec(run_folder: str | Path) -> TrainSpec:
+def stored_spec(run_folder: str | Path, *, trust_run: bool = False) -> TrainSpec:
     """The config a run was trained with, rebuilt from its ``collab_config.yaml`` alone.
 
     As BenchMARL's own Hydra reload does, the task's and algorithm's config schemas are
     composed afresh and the stored values are merged into them, so every stored value is
-    type-checked. The file is read with ``yaml.safe_load``: nothing in it can run code.
-    Runs written before ``choices`` was stored take the task and algorithm from their
-    marl-eval json.
+    type-checked. The file is read with ``yaml.safe_load``, and every value that would select
+    code (a model's classes, an interpolation, the task, the algorithm, the loggers) is
+    checked against what the package ships before anything is composed or imported
+    (:mod:`collabmarl.experiment.trust`); ``trust_run`` skips that check. Runs written before
+    ``choices`` was stored take the task and algorithm from their marl-eval json.
 
     Raises:
-        CollabError: if the file is missing, is not valid YAML, or does not fit the schemas.
+        CollabError: if the file is missing, is not valid YAML, selects code the package does
+            not ship (and ``trust_run`` is False), or does not fit the schemas.
     """
     run = Path(run_folder)
     path = run / RUN_CONFIG
-    data, task_name, algorithm = _read_run_config(run)
+    data, task_name, algorithm = _read_run_config(run, trust_run=trust_run)
     spec = compose_config([f"algorithm={algorithm}", f"task={task_name}"])
     cfg = spec.cfg
     try:
@@ -168,8 +180,19 @@ def stored_spec(run_folder: str | Path) -> TrainSpec:
     return TrainSpec(cfg=cfg, task_name=task_name, algorithm=algorithm, overrides=())
 
 
-def _read_run_config(run: Path) -> tuple[dict[str, Any], str, str]:
-    """``RUN/collab_config.yaml`` as data, with the run's task and algorithm names."""
+def check_run_config(run_folder: str | Path, *, trust_run: bool = False) -> None:
+    """The checks that :func:`stored_spec` makes of ``RUN/collab_config.yaml`` before it
+    composes anything, alone: for a driver that resumes runs it did not write.
+
+    Raises:
+        CollabError: as :func:`stored_spec`, before composing.
+    """
+    _read_run_config(Path(run_folder), trust_run=trust_run)
+
+
+def _read_run_config(run: Path, *, trust_run: bool) -> tuple[dict[str, Any], str, str]:
+    """``RUN/collab_config.yaml`` as data, with the run's task and algorithm names, checked
+    (unless ``trust_run``) to select only code the package ships."""
     path = run / RUN_CONFIG
     try:
         data = yaml.safe_load(path.read_text())
@@ -182,6 +205,7 @@ def _read_run_config(run: Path) -> tuple[dict[str, Any], str, str]:
     missing = [g for g in _STORED_GROUPS if not isinstance(data, dict) or g not in data]
     if missing:
         raise CollabError(f"{path} lacks the {missing[0]!r} section; train the run again.")
+    check_stored_config(data, path, trust=trust_run)
     choices = data.get("choices") or _choices_from_marl_eval(run)
     try:
         task_name, algorithm = str(choices["task"]), str(choices["algorithm"])
@@ -197,17 +221,19 @@ def _choices_from_marl_eval(run: Path) -> dict[str, str]:
             f"run {run} names neither its task nor its algorithm ({RUN_CONFIG} has no choices "
             "and the marl-eval json is missing); train it again."
         )
-    return {
+    choices = {
         "task": f"{found.environment}/{found.task}",
         "algorithm": found.algorithm.rpartition("-")[2],
     }
+    check_stored_config({"choices": choices}, found.path, trust=False)
+    return choices
 
 
 def load_run(
     restore_file: str | Path,
     patch: dict[str, Any] | None = None,
     *,
-    trust_pickles: bool = False,
+    trust_run: bool = False,
     read_only: bool = False,
 ) -> CollabExperiment:
     """Rebuild a run from a checkpoint of it, to go on training it or to run its policy.
@@ -220,14 +246,16 @@ def load_run(
     Args:
         restore_file: a ``RUN/checkpoints/checkpoint_*.pt`` file.
         patch: experiment config fields to change, e.g. ``{"max_n_frames": 120_000}``.
-        trust_pickles: for runs made by plain BenchMARL, which have only ``config.pkl``: load
-            that pickle, and the checkpoint with ``weights_only=False``, as BenchMARL would.
+        trust_run: load the run as its author wrote it: the classes its config names, and
+            for runs made by plain BenchMARL, which have only ``config.pkl``, that pickle and
+            the checkpoint with ``weights_only=False``, as BenchMARL would.
         read_only: to run the policy only: nothing is written into the run folder (see
             :class:`~collabmarl.experiment.collab.CollabExperiment`).
 
     Raises:
         CollabError: if the checkpoint or the run's config is missing or unreadable, the run
-            has only pickles and ``trust_pickles`` is False, or a patch key is unknown.
+            has only pickles or its config selects code the package does not ship (and
+            ``trust_run`` is False), or a patch key is unknown.
     """
     restore = Path(restore_file).resolve()
     if not restore.is_file():
@@ -237,18 +265,18 @@ def load_run(
         )
     run = restore.parent.parent
     if (run / RUN_CONFIG).is_file():
-        parts = _components(stored_spec(run))
-        trusted = False
+        parts = _components(stored_spec(run, trust_run=trust_run))
+        trusted = trust_run
     elif not (run / "config.pkl").is_file():
         raise CollabError(
             f"experiment.restore_file={str(restore_file)!r} is not inside a run folder: "
             f"{run} has neither {RUN_CONFIG} nor config.pkl."
         )
-    elif not trust_pickles:
+    elif not trust_run:
         raise CollabError(
             f"run {run} has no {RUN_CONFIG}, only BenchMARL's config.pkl, a pickle: loading it "
             "can run any code its author put in it. If you trust whoever made this run, pass "
-            "--trust-pickles to load it as BenchMARL would."
+            f"{TRUST_FLAG} to load it as BenchMARL would."
         )
     else:
         parts = _unpickle_components(run / "config.pkl")
@@ -260,12 +288,12 @@ def load_run(
         if not hasattr(experiment_config, key):
             raise CollabError(f"experiment.{key} is not a BenchMARL experiment setting.")
         setattr(experiment_config, key, value)
-    return CollabExperiment(**parts, trust_pickles=trusted, read_only=read_only)
+    return CollabExperiment(**parts, trust_run=trusted, read_only=read_only)
 
 
 def _unpickle_components(config_file: Path) -> dict[str, Any]:
     """What BenchMARL's ``config.pkl`` holds, in the order ``Experiment`` pickles it. Only for
-    runs whose author the user trusts (``--trust-pickles``)."""
+    runs whose author the user trusts (``--trust-run``)."""
     try:
         with open(config_file, "rb") as f:
             task, task_config, algorithm_config, model_config, seed, experiment_config = (
@@ -289,7 +317,7 @@ def _unpickle_components(config_file: Path) -> dict[str, Any]:
     }
 
 
-def _restore(restore_file: str, spec: TrainSpec, *, trust_pickles: bool) -> CollabExperiment:
+def _restore(restore_file: str, spec: TrainSpec, *, trust_run: bool) -> CollabExperiment:
     """Rebuild the run of ``restore_file`` to go on training it.
 
     The run's own config comes from its folder (:func:`load_run`); ``experiment.*`` overrides
@@ -300,7 +328,7 @@ def _restore(restore_file: str, spec: TrainSpec, *, trust_pickles: bool) -> Coll
     keys = [o.split("=", 1)[0] for o in spec.overrides if o.startswith("experiment.")]
     names = [k.removeprefix("experiment.") for k in keys]
     patch = {k: spec.cfg.experiment[k] for k in names if k != "restore_file"}
-    experiment = load_run(restore_file, patch=patch, trust_pickles=trust_pickles)
+    experiment = load_run(restore_file, patch=patch, trust_run=trust_run)
     run_folder = Path(experiment.folder_name)
     truncate_scalars(run_folder, experiment.n_iters_performed)  # restored from the checkpoint
     truncate_coalitions(run_folder, experiment.n_iters_performed)
@@ -310,7 +338,7 @@ def _restore(restore_file: str, spec: TrainSpec, *, trust_pickles: bool) -> Coll
     return experiment
 
 
-def _with_run_choices(overrides: Sequence[str]) -> list[str]:
+def _with_run_choices(overrides: Sequence[str], *, trust_run: bool) -> list[str]:
     """``experiment.restore_file=CKPT`` alone is enough: a restored run's config is its own, so
     its task and algorithm are taken from its ``collab_config.yaml`` when not given."""
     restore = [o.split("=", 1)[1] for o in overrides if o.startswith("experiment.restore_file=")]
@@ -318,7 +346,7 @@ def _with_run_choices(overrides: Sequence[str]) -> list[str]:
     folder = Path(restore[-1]).resolve().parent.parent if restore and restore[-1] else None
     if folder is None or given or not (folder / RUN_CONFIG).is_file():
         return list(overrides)
-    _, task_name, algorithm = _read_run_config(folder)  # stored_spec composes it later
+    _, task_name, algorithm = _read_run_config(folder, trust_run=trust_run)
     return [f"algorithm={algorithm}", f"task={task_name}", *overrides]
 
 
@@ -329,14 +357,14 @@ def set_threads(threads: Any) -> None:
     torch.set_num_threads(threads)
 
 
-def train(overrides: Sequence[str], *, trust_pickles: bool = False) -> CollabExperiment:
+def train(overrides: Sequence[str], *, trust_run: bool = False) -> CollabExperiment:
     """``collab train``: compose, build and run one experiment; returns it after the run.
 
     Raises:
         Preempted: after a SIGTERM, once the iteration in progress is checkpointed.
     """
-    overrides = _with_run_choices(overrides)
-    experiment = build_experiment(compose_config(overrides), trust_pickles=trust_pickles)
+    overrides = _with_run_choices(overrides, trust_run=trust_run)
+    experiment = build_experiment(compose_config(overrides), trust_run=trust_run)
     with preemptible(experiment):
         experiment.run()
     return experiment

@@ -34,7 +34,7 @@ class CollabExperiment(Experiment):
 
     - ``algorithm_name`` comes from the task's coalition config (``c-mappo``, ``id-qmix``...),
       so that every output of a variant (folder, csv and json, logger metadata) has its own name;
-    - checkpoints are restored weights-only (``trust_pickles`` lifts that, for runs the user
+    - checkpoints are restored weights-only (``trust_run`` lifts that, for runs the user
       trusts), see :func:`~collabmarl.experiment.resume.load_checkpoint`;
     - :meth:`stop_after_iteration` checkpoints and stops at the end of the current iteration
       (what SIGTERM asks for, see :mod:`collabmarl.experiment.preemption`);
@@ -54,11 +54,11 @@ class CollabExperiment(Experiment):
         self,
         *args: Any,
         callbacks: list[Callback] | None = None,
-        trust_pickles: bool = False,
+        trust_run: bool = False,
         read_only: bool = False,
         **kwargs: Any,
     ):
-        self._trust_pickles = trust_pickles  # read by _load_experiment, inside BenchMARL's init
+        self._trust_run = trust_run  # read by _load_experiment, inside BenchMARL's init
         self._read_only = read_only  # read by _setup_name, inside BenchMARL's init
         self._stop_requested = False
         callbacks = list(callbacks or [])
@@ -178,7 +178,7 @@ class CollabExperiment(Experiment):
             load_checkpoint(
                 self.config.restore_file,
                 map_location=self.config.restore_map_location,
-                trust_pickles=self._trust_pickles,
+                trust_run=self._trust_run,
             )
         )
         return self

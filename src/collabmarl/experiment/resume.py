@@ -44,25 +44,25 @@ __all__ = [
 
 
 def load_checkpoint(
-    checkpoint: str | Path, map_location: Any = None, *, trust_pickles: bool = False
+    checkpoint: str | Path, map_location: Any = None, *, trust_run: bool = False
 ) -> dict[str, Any]:
     """A BenchMARL checkpoint, loaded with ``torch.load(weights_only=True)``.
 
     A BenchMARL checkpoint (losses, replay buffers, collector, counters) holds only tensors and
     plain containers, which the weights-only unpickler reads without running code; anything
-    else in the file is refused. ``trust_pickles`` loads it as a full pickle instead.
+    else in the file is refused. ``trust_run`` loads it as a full pickle instead.
 
     Raises:
         CollabError: if the file does not load: truncated (its writer was killed mid-write), or
             holding objects that the weights-only unpickler refuses.
     """
     try:
-        data = torch.load(checkpoint, map_location=map_location, weights_only=not trust_pickles)
+        data = torch.load(checkpoint, map_location=map_location, weights_only=not trust_run)
     except pickle.UnpicklingError as err:
         first = str(err).strip().splitlines()[0]
         raise CollabError(
             f"checkpoint {checkpoint} holds more than tensors and plain data ({first}); loading "
-            "it could run code. Pass --trust-pickles only if you trust whoever made it."
+            "it could run code. Pass --trust-run only if you trust whoever made it."
         ) from None
     except Exception as err:
         raise CollabError(

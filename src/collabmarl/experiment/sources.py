@@ -152,14 +152,14 @@ def latest_checkpoint(source: str | Path) -> Path:
     return found[0]
 
 
-def load_trained(source: str | Path, *, trust_pickles: bool = False) -> CollabExperiment:
+def load_trained(source: str | Path, *, trust_run: bool = False) -> CollabExperiment:
     """Rebuild a trained run for inference: its checkpoint loaded, its loggers off and the
-    experiment read-only, so that nothing in the run folder changes. ``trust_pickles``: see
+    experiment read-only, so that nothing in the run folder changes. ``trust_run``: see
     :func:`~collabmarl.experiment.build.load_run`."""
     return load_run(
         latest_checkpoint(source),
         patch={"loggers": [], "create_json": False},
-        trust_pickles=trust_pickles,
+        trust_run=trust_run,
         read_only=True,
     )
 
@@ -168,7 +168,7 @@ def run_source(
     path: str | Path,
     *,
     title: str | None = None,
-    trust_pickles: bool = False,
+    trust_run: bool = False,
     label_history: bool = False,
 ) -> PolicySource:
     """The trained policy of a run folder (or checkpoint), acting deterministically.
@@ -180,7 +180,7 @@ def run_source(
     ``coalitions.jsonl``; ``collab render`` does, evaluation needs no history).
     """
     checkpoint = latest_checkpoint(path)
-    experiment = load_trained(checkpoint, trust_pickles=trust_pickles)
+    experiment = load_trained(checkpoint, trust_run=trust_run)
     task = experiment.task
     (group, agents), *_ = experiment.group_map.items()
     task_name = f"{experiment.environment_name}/{experiment.task_name}"
@@ -246,7 +246,7 @@ def policy_rollout(
     n_episodes: int = 1,
     n_steps: int | None = None,
     seed: int = 0,
-    trust_pickles: bool = False,
+    trust_run: bool = False,
 ) -> list[Trajectory]:
     """Record ``n_episodes`` episodes of a run's trained policy, acting deterministically.
 
@@ -255,7 +255,7 @@ def policy_rollout(
     the run's coalition labels (for NMI/ARI against communities) when it trained with them
     and has one agent group.
     """
-    run = run_source(source, trust_pickles=trust_pickles)
+    run = run_source(source, trust_run=trust_run)
     try:
         labels = None
         if run.label_origin == RUN_LABELS and len(run.experiment.group_map) == 1:  # type: ignore[union-attr]
@@ -295,14 +295,14 @@ def random_return(task_name: str = "vmas/balance", *, episodes: int = 60, seed: 
 
 
 def episode_returns(
-    run: Path, *, episodes: int, seed: int, trust_pickles: bool = False
+    run: Path, *, episodes: int, seed: int, trust_run: bool = False
 ) -> tuple[list[float], dict[str, list[float]], list[int], dict[str, Any]]:
     """Roll out the run's trained policy deterministically on ``episodes`` parallel episodes.
 
     Returns per-episode returns, per-group returns, episode lengths and the run's identity
     (``task``, ``algorithm``, ``run_seed``, ``frames``).
     """
-    source = run_source(run, trust_pickles=trust_pickles)
+    source = run_source(run, trust_run=trust_run)
     experiment = source.experiment
     assert experiment is not None
     try:

@@ -20,7 +20,7 @@ from typing import Any
 
 from collabmarl.errors import CollabError
 from collabmarl.labeling import parse_labels
-from collabmarl.runs import add_trust_pickles, check_writable
+from collabmarl.runs import add_trust_run, check_writable
 
 __all__ = ["build_parser", "main", "render"]
 
@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", type=int, default=420, help="longest side of a panel, pixels")
     p.add_argument("--communities", action="store_true", help="halos of entropy communities")
     p.add_argument("--labels", default=None, help="colours for --random, e.g. 0,0,1,1")
-    add_trust_pickles(p)
+    add_trust_run(p)
     p.add_argument("--still", type=int, default=-1, help="--compare still frame step (-1: last)")
     return p
 
@@ -90,7 +90,7 @@ def render(args: argparse.Namespace) -> dict[str, Path]:
         if len(titles) != len(args.compare):
             raise CollabError(f"--titles has {len(titles)} names for {len(args.compare)} sources")
         runs: dict[int, Any] = {
-            i: run_source(s, title=titles[i], trust_pickles=args.trust_pickles, label_history=True)
+            i: run_source(s, title=titles[i], trust_run=args.trust_run, label_history=True)
             for i, s in enumerate(args.compare)
             if s != "random"
         }
@@ -120,7 +120,7 @@ def render(args: argparse.Namespace) -> dict[str, Path]:
     else:
         if labels is not None:
             raise CollabError("--labels is for --random; a run is coloured by its own labels")
-        source = run_source(args.source, trust_pickles=args.trust_pickles, label_history=True)
+        source = run_source(args.source, trust_run=args.trust_run, label_history=True)
     (rendered,) = render_sources([source], config)
     return write_single(rendered, args.out, config)
 

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from collabmarl.errors import CollabError
-from collabmarl.runs import add_trust_pickles
+from collabmarl.runs import add_trust_run
 
 __all__ = ["evaluate_main", "parse_pairs", "report_main"]
 
@@ -31,7 +31,7 @@ def evaluate_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=100, help="episodes to run (default 100)")
     p.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default 0)")
     p.add_argument("--force", action="store_true", help="recompute even if a result is stored")
-    add_trust_pickles(p)
+    add_trust_run(p)
     return p
 
 
@@ -95,7 +95,7 @@ def evaluate_main(argv: list[str]) -> int:
             episodes=args.episodes,
             seed=args.seed,
             force=args.force,
-            trust_pickles=args.trust_pickles,
+            trust_run=args.trust_run,
         )
     except CollabError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from collabmarl.errors import CollabError
+from collabmarl.runs import add_trust_run
 
 __all__ = ["main", "build_parser"]
 
@@ -84,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="leave runs that failed in an earlier sitting failed",
     )
     run.add_argument("--no-progress", action="store_true", help="hide the live display")
+    add_trust_run(run)
     status = sub.add_parser("status", help="print a table of a sweep's runs")
     status.add_argument("sweep_dir", type=Path)
     sub.add_parser("grids", help="list the shipped grids and their sizes")
@@ -154,6 +156,7 @@ def _run(args: argparse.Namespace) -> int:
                 executor,
                 retry_failed=not args.skip_failed,
                 progress=not args.no_progress,
+                trust_run=args.trust_run,
             )
     except KeyboardInterrupt:
         if executor.terminated:

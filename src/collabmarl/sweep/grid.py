@@ -43,7 +43,7 @@ _TASK = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+-]{0,99}(/[A-Za-z0-9_][A-Za-z0-9_.
 MAX_RESOURCES = 1024
 """Most CPUs or GPUs one run may ask for."""
 KEEP_CHECKPOINTS = ("all", "final", "none")
-"""The values of a grid's ``keep_checkpoints``."""
+"""The named values of a grid's ``keep_checkpoints``; a list of frames is the other kind."""
 MAX_GRID_BYTES = 1_000_000
 """Largest grid file read; a grid is a short YAML file."""
 MAX_DEPTH = 32
@@ -218,11 +218,16 @@ class GridSpec:
     evaluate_episodes: int | None = None
     """Once a run is trained, evaluate its final policy on this many deterministic episodes
     into ``collab_eval.json``, as ``collab evaluate --episodes N`` does; None leaves it to you."""
-    keep_checkpoints: str = "all"
+    keep_checkpoints: str | list[int] = "all"
     """What a finished run keeps of its checkpoints: ``all`` (what BenchMARL kept), ``final``
-    (the newest) or ``none`` (after the evaluation, so it needs ``evaluate_episodes``). A
-    checkpoint of an off-policy algorithm holds its replay buffer (about 550 MB for QMIX on
-    discovery under the cpu preset), so a large off-policy sweep needs ``final`` or ``none``."""
+    (the newest), ``none`` (after the evaluation, so it needs ``evaluate_episodes``), or a list
+    of frames, e.g. ``[180000, 480000, 960000]``: those and the final one, each evaluated
+    with ``evaluate_episodes``, for a study of scores against budget (``collab report
+    --budget``). A list turns off BenchMARL's rotation of checkpoints during the run
+    (``keep_checkpoints_num``), and each of its frames must be a multiple of
+    ``checkpoint_interval``. A checkpoint of an off-policy algorithm holds its replay buffer
+    (about 550 MB for QMIX on discovery under the cpu preset), so a large off-policy sweep
+    needs ``final`` or ``none``."""
     num_cpus: float = 1.0
     """CPUs each run asks Ray for; torch threads follow it."""
     num_gpus: float = 0.0
@@ -309,10 +314,12 @@ class GridSpec:
                 f"grid evaluate_episodes={brief(episodes)} must be a positive number of "
                 "episodes, e.g. 100, or null to evaluate yourself."
             )
-        if self.keep_checkpoints not in KEEP_CHECKPOINTS:
+        if isinstance(self.keep_checkpoints, list | tuple):
+            self._check_kept_frames()
+        elif self.keep_checkpoints not in KEEP_CHECKPOINTS:
             raise CollabError(
                 f"grid keep_checkpoints={brief(self.keep_checkpoints)} must be one of "
-                f"{', '.join(KEEP_CHECKPOINTS)}."
+                f"{', '.join(KEEP_CHECKPOINTS)}, or a list of frames such as [180000, 480000]."
             )
         if self.keep_checkpoints == "none" and episodes is None:
             raise CollabError(
@@ -336,6 +343,34 @@ class GridSpec:
         self.variants = [
             Variant.parse(v) if not isinstance(v, Variant) else v for v in self.variants
         ]
+
+    def _check_kept_frames(self) -> None:
+        given: list[Any] = list(self.keep_checkpoints)
+        interval = self.checkpoint_interval
+        bad = [f for f in given if isinstance(f, bool) or not isinstance(f, int) or f <= 0]
+        frames: list[int] = given
+        if not frames or bad:
+            raise CollabError(
+                f"grid keep_checkpoints={brief(self.keep_checkpoints)}: a list must hold "
+                "positive whole numbers of frames, e.g. [180000, 480000, 960000]."
+            )
+        if not interval:
+            raise CollabError(
+                f"grid keep_checkpoints={brief(frames)} needs checkpoint_interval, so that a "
+                "checkpoint is written at each of those frames (e.g. checkpoint_interval: 60000)."
+            )
+        off = [f for f in frames if f % interval]
+        if off:
+            raise CollabError(
+                f"grid keep_checkpoints: {off[0]} frames is not a multiple of checkpoint_interval "
+                f"{interval}, so no checkpoint is written there; use multiples of {interval}."
+            )
+        self.keep_checkpoints = sorted(set(frames))
+
+    @property
+    def kept_frames(self) -> tuple[int, ...]:
+        """The frames of ``keep_checkpoints`` when it is a list, else ()."""
+        return tuple(self.keep_checkpoints) if isinstance(self.keep_checkpoints, list) else ()
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> GridSpec:
@@ -383,6 +418,8 @@ def expand(grid: GridSpec) -> list[RunSpec]:
     execution = []
     if grid.checkpoint_interval is not None:
         execution.append(f"experiment.checkpoint_interval={grid.checkpoint_interval}")
+    if grid.kept_frames:  # BenchMARL keeps the newest 3; the worker prunes to the list
+        execution.append("experiment.keep_checkpoints_num=null")
     if grid.num_gpus > 0:
         execution += ["experiment.sampling_device=cuda", "experiment.train_device=cuda"]
     for task in grid.tasks:

@@ -35,6 +35,7 @@ def run_sweep(
     progress: bool = True,
     stream: IO[str] | None = None,
     refresh_s: float = 1.0,
+    trust_run: bool = False,
 ) -> SweepStatus:
     """Run every run of ``grid`` that is not done yet into ``sweep_dir``; return the status.
 
@@ -46,15 +47,26 @@ def run_sweep(
             from their checkpoints); False leaves them failed.
         progress: show a live display of runs and frames on ``stream`` (stderr).
         refresh_s: seconds between refreshes of the display and of the status file.
+        trust_run: resume runs whose stored config selects code the package does not ship
+            (``--trust-run``); by default every run to resume is checked first, since a sweep
+            folder may have been copied from anyone.
 
     Raises:
         CollabError: if a run's config does not compose (a wrong algorithm, task or override)
-            or cannot be scheduled, or if another live driver holds ``sweep_dir`` (see
+            or cannot be scheduled, if a run to resume has a stored config that selects code
+            the package does not ship, or if another live driver holds ``sweep_dir`` (see
             :class:`~collabmarl.sweep.status.DriverLock`); nothing runs then.
     """
     sweep_dir = Path(sweep_dir).resolve()
     runs = expand(grid)
     budgets = frame_budgets(runs)
+    beyond = [(r.run_id, f) for r in runs for f in grid.kept_frames if f > budgets[r.run_id]]
+    if beyond:
+        run_id, frames = beyond[0]
+        raise CollabError(
+            f"grid keep_checkpoints lists {frames} frames, past run {run_id}'s budget of "
+            f"{budgets[run_id]}; list only frames that every run reaches."
+        )
     executor.check(runs)
     sweep_dir.mkdir(parents=True, exist_ok=True)
     driver = DriverLock(sweep_dir).acquire()  # a second live driver is refused here
@@ -68,6 +80,7 @@ def run_sweep(
         return _sitting(
             grid, sweep_dir, runs, budgets, executor, driver,
             retry_failed=retry_failed, progress=progress, stream=stream, refresh_s=refresh_s,
+            trust_run=trust_run,
         )  # fmt: skip
     finally:
         driver.release()
@@ -85,6 +98,7 @@ def _sitting(
     progress: bool,
     stream: IO[str] | None,
     refresh_s: float,
+    trust_run: bool,
 ) -> SweepStatus:
     """One sitting of the sweep, by the driver that holds the folder's lock."""
     (sweep_dir / "grid.yaml").write_text(yaml.safe_dump(grid.to_dict(), sort_keys=False))
@@ -97,6 +111,7 @@ def _sitting(
     for run in runs:
         status.runs[run.run_id].max_frames = budgets[run.run_id]
     todo = select_runs(runs, status, retry_failed=retry_failed)
+    _check_stored_configs(sweep_dir, todo, trust_run=trust_run)
     status.save()
 
     lock = threading.Lock()
@@ -115,7 +130,9 @@ def _sitting(
     ticker.start()
     job = Job(
         sweep_dir=str(sweep_dir), session=session,
-        evaluate_episodes=grid.evaluate_episodes, keep_checkpoints=grid.keep_checkpoints,
+        evaluate_episodes=grid.evaluate_episodes,
+        keep_checkpoints=grid.kept_frames or str(grid.keep_checkpoints),
+        trust_run=trust_run,
     )  # fmt: skip
     try:
         for run, result in executor.run(todo, job):
@@ -136,6 +153,18 @@ def _sitting(
             status.save()
             display.close()
     return status
+
+
+def _check_stored_configs(sweep_dir: Path, todo: Sequence[RunSpec], *, trust_run: bool) -> None:
+    """Refuse the sitting before anything runs if a run to resume has a stored config that
+    selects code the package does not ship
+    (:func:`~collabmarl.experiment.build.check_run_config`)."""
+    from collabmarl.experiment.build import check_run_config
+    from collabmarl.runs import RUN_CONFIG
+
+    for run in todo:
+        for config in sorted(RunFiles.of(sweep_dir, run.run_id).folder.glob(f"*/{RUN_CONFIG}")):
+            check_run_config(config.parent, trust_run=trust_run)
 
 
 def select_runs(

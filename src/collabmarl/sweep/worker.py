@@ -31,7 +31,7 @@ from collabmarl.experiment.build import build_experiment, compose_config
 from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
-from collabmarl.runs import atomic_write_json, checkpoints, find_runs
+from collabmarl.runs import atomic_write_json, checkpoint_frames, checkpoints, find_runs
 from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.status import RunFiles
 
@@ -50,9 +50,12 @@ class Job:
     """How long an attempt waits for a previous attempt of the same run to let go of it."""
     evaluate_episodes: int | None = None
     """The grid's ``evaluate_episodes``: evaluate each run once it is trained (None: don't)."""
-    keep_checkpoints: str = "all"
-    """The grid's ``keep_checkpoints``: ``all``, ``final`` or ``none``, applied once a run is
-    trained (and evaluated)."""
+    keep_checkpoints: str | tuple[int, ...] = "all"
+    """The grid's ``keep_checkpoints``: ``all``, ``final``, ``none`` or the frames to keep
+    beside the final checkpoint, applied once a run is trained (and evaluated)."""
+    trust_run: bool = False
+    """Load each run's stored config as it is (``--trust-run``), not only what the package
+    ships (:mod:`collabmarl.experiment.trust`)."""
 
 
 def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
@@ -145,7 +148,7 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> tuple[dict[
             "start_iter": 0 if resume is None else resume[1]["n_iters_performed"],
         }
     )
-    experiment = build_experiment(compose_config(overrides))
+    experiment = build_experiment(compose_config(overrides), trust_run=job.trust_run)
     max_frames = experiment.config.get_max_n_frames(experiment.on_policy)
     progress = _Progress(files.progress, max_frames)
     progress.experiment = experiment
@@ -167,19 +170,37 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> tuple[dict[
 
 def _evaluate_and_prune(folder: Path, job: Job) -> dict[str, Any]:
     """The grid's ``evaluate_episodes`` and ``keep_checkpoints`` on a trained run: evaluate
-    its newest checkpoint, then delete the checkpoints it is not to keep, so that nothing is
-    deleted before the evaluation is written. Returns the evaluation's mean return and seconds
-    for the run's record (nothing when the grid does not evaluate)."""
+    its newest checkpoint (and, with a list of frames, each checkpoint at those frames), then
+    delete the checkpoints it is not to keep, so that nothing is deleted before the evaluation
+    is written. Returns the evaluation's mean return and seconds for the run's record (nothing
+    when the grid does not evaluate)."""
     recorded = {}
+    kept = job.keep_checkpoints if isinstance(job.keep_checkpoints, tuple) else ()
     if job.evaluate_episodes is not None:
         begin = time.perf_counter()
-        evaluation, _ = evaluate_run(folder, episodes=job.evaluate_episodes)
+        evaluation, _ = evaluate_run(
+            folder, episodes=job.evaluate_episodes, trust_run=job.trust_run
+        )
+        for frames in kept:
+            evaluate_run(
+                folder, episodes=job.evaluate_episodes, trust_run=job.trust_run, frames=frames
+            )
         recorded = {
             "eval_return": evaluation["mean_return"],
             "eval_s": round(time.perf_counter() - begin, 3),
         }
-    if job.keep_checkpoints != "all":
-        found = checkpoints(folder)
+    found = checkpoints(folder)
+    if kept:
+        missing = sorted(set(kept) - {checkpoint_frames(p) for p in found})
+        if missing:
+            raise CollabError(
+                f"run {folder} has no checkpoint at {missing} frames, which the grid's "
+                "keep_checkpoints lists; nothing was deleted."
+            )
+        for path in found[1:]:
+            if checkpoint_frames(path) not in kept:
+                path.unlink()
+    elif job.keep_checkpoints != "all":
         for path in found[1:] if job.keep_checkpoints == "final" else found:
             path.unlink()
     return recorded
