@@ -22,6 +22,7 @@ __all__ = [
     "RUN_CONFIG",
     "TRUST_ALIASES",
     "TRUST_FLAG",
+    "VERSIONS_FILE",
     "add_trust_run",
     "append_jsonl",
     "atomic_write_json",
@@ -49,6 +50,10 @@ TRUST_FLAG = "--trust-run"
 their pickles (:mod:`collabmarl.experiment.trust`)."""
 TRUST_ALIASES = ("--trust-pickles",)
 """Older names of :data:`TRUST_FLAG`, still accepted."""
+
+
+VERSIONS_FILE = "collab_versions.json"
+"""What a run ran on, written when it starts (:mod:`collabmarl.versions`)."""
 
 
 EVAL_FILE = "collab_eval.json"

@@ -16,6 +16,7 @@ import io
 import json
 import math
 import re
+import sys
 import tempfile
 import zipfile
 from collections import Counter
@@ -310,6 +311,32 @@ def probe_marl_eval(case: Case, work: Path | None = None) -> Outcome:
         return _judge(case, out)
 
 
+def probe_stored_config(case: Case, work: Path | None = None) -> Outcome:
+    """``check_run_config`` (what every command that loads a run checks first) on a run folder
+    whose ``collab_config.yaml`` is the case's mapping; no module may be imported meanwhile."""
+    from collabmarl.experiment.build import check_run_config
+    from collabmarl.experiment.trust import stored_config_problems
+
+    stored_config_problems(GOOD_STORED)  # the registries it reads are imported once, here
+    with _fresh(work) as folder:
+        run = Path(folder) / "run"
+        run.mkdir(exist_ok=True)
+        (run / "collab_config.yaml").write_text(yaml.safe_dump(case.data))
+        before = set(sys.modules)
+        try:
+            check_run_config(run)
+        except CollabError as err:
+            out = Outcome("refused", str(err))
+        except Exception as err:  # noqa: BLE001
+            out = Outcome("other", f"{type(err).__name__}: {err}"[:300])
+        else:
+            out = Outcome("accepted")
+        imported = sorted(set(sys.modules) - before)
+        if imported:
+            out.broken = f"imported {imported[:3]}"
+        return _judge(case, out)
+
+
 PROBES: dict[str, Callable[..., Outcome]] = {
     "npz": probe_trajectory,
     "csv": probe_trajectory,
@@ -319,6 +346,7 @@ PROBES: dict[str, Callable[..., Outcome]] = {
     "run-files": probe_marl_eval,
     "entropy-cli-npz": probe_entropy_cli,
     "entropy-cli-csv": probe_entropy_cli,
+    "stored-config": probe_stored_config,
 }
 
 
@@ -977,6 +1005,97 @@ def _coalition_cases(draw: st.DrawFn) -> Case:
     return Case("run-files", "coalitions.jsonl (bytes)", {"coalitions.jsonl": data}, None)
 
 
+GOOD_MODEL = {"name": "mlp", "num_cells": [64], "layer_class": "torch.nn.Linear",
+              "activation_class": "torch.nn.Tanh", "activation_kwargs": None,
+              "norm_class": None, "norm_kwargs": None}  # fmt: skip
+GOOD_STORED = {
+    "experiment": {"loggers": ["csv"], "wandb_extra_kwargs": {}, "project_name": "benchmarl"},
+    "algorithm": {"share_param_critic": True},
+    "task": {"max_steps": 100},
+    "model": GOOD_MODEL,
+    "critic_model": GOOD_MODEL,
+    "coalition": {"layout": "auto"},
+    "seed": 0,
+    "choices": {"task": "vmas/balance", "algorithm": "mappo"},
+}
+"""A stored config that selects only what the package ships (the other values do not matter
+to the check)."""
+_SEGMENT = st.from_regex(r"[A-Za-z_][A-Za-z0-9_]{0,10}", fullmatch=True)
+DOTTED = st.lists(_SEGMENT, min_size=1, max_size=5).map(".".join)
+"""Random dotted paths: what a planted class key could name."""
+_CLASS_KEYS = ["layer_class", "activation_class", "norm_class", "gnn_class", "mlp_layer_class",
+               "cnn_activation_class", "local_nn_activation_class", "subclass",
+               "x_class"]  # fmt: skip
+
+
+@st.composite
+def stored_config_cases(draw: st.DrawFn) -> Case:
+    """A stored ``collab_config.yaml`` with one planted value: a random dotted path (or a real,
+    importable module) at a class key of the model or the critic model, nested in sequence
+    layers to a random depth; a ``_target_`` anywhere; an interpolation at any leaf; an unknown
+    task, algorithm, model, logger or wandb setting. Sometimes the value is an allowed class."""
+    from collabmarl.experiment.trust import ALLOWED_CLASSES
+
+    data = json.loads(json.dumps(GOOD_STORED))
+    kind = draw(st.sampled_from(["class path", "target", "interpolation", "name"]))
+    refusal = r"collab_config\.yaml selects code that collab-marl does not ship.*--trust-run"
+    if kind == "class path":
+        value = draw(st.one_of(DOTTED, st.sampled_from(["os.system", "subprocess.Popen",
+                                                        "this.s", "antigravity.geohash",
+                                                        "builtins.eval", "torch.load"]),
+                               st.sampled_from(sorted(ALLOWED_CLASSES))))  # fmt: skip
+        group = draw(st.sampled_from(["model", "critic_model"]))
+        model: dict[str, Any] = {**GOOD_MODEL, draw(st.sampled_from(_CLASS_KEYS)): value}
+        for i in range(draw(st.integers(0, 3))):
+            model = {"layers": {f"l{i + 1}": model}, "intermediate_sizes": []}
+        data[group] = model
+        expect = None if value in ALLOWED_CLASSES else refusal
+        return Case("stored-config", f"class path ({group}, {value[:40]})", data, expect)
+    paths = [p for p in _paths(data) if p[0] != "seed"]
+    path = draw(st.sampled_from(paths))
+    if kind == "target":
+        where = (
+            _replace(data, path[:-1], {**_get(data, path[:-1]), "_target_": draw(DOTTED)})
+            if isinstance(_get(data, path[:-1]), dict)
+            else {**data, "_target_": draw(DOTTED)}
+        )
+        return Case("stored-config", "_target_", where, refusal)
+    if kind == "interpolation":
+        new = draw(st.sampled_from(["${oc.env:HOME}", "${oc.decode:'1'}", "x${now:%H}",
+                                    "${oc.env:PATH,torch.nn.Tanh}"]))  # fmt: skip
+        return Case("stored-config", f"interpolation ({'.'.join(map(str, path))})",
+                    _replace(data, path, new), refusal)  # fmt: skip
+    where = draw(st.sampled_from([("choices", "task"), ("choices", "algorithm"),
+                                  ("model", "name"), ("critic_model", "name")]))  # fmt: skip
+    bad = draw(st.one_of(DOTTED.filter(lambda v: v not in ("mlp", "gnn", "cnn", "gru", "lstm",
+                                                           "deepsets", "mappo", "ippo", "qmix",
+                                                           "vdn", "iql", "maddpg", "iddpg",
+                                                           "masac", "isac")),
+                         st.sampled_from([5, None, ["mappo"], {"a": 1}])))  # fmt: skip
+    if where[1] == "task" and bad is None:
+        bad = "vmas/no_such_task"
+    if where == ("choices", "algorithm") and bad is None:
+        bad = "no_such_algorithm"
+    data = _replace(data, where, bad)
+    if draw(st.booleans()):
+        extra = draw(
+            st.sampled_from(
+                [
+                    ("loggers", ["csv", draw(DOTTED)]),
+                    ("wandb_extra_kwargs", {"base_url": "http://x"}),
+                ]
+            )
+        )
+        data["experiment"][extra[0]] = extra[1]
+    return Case("stored-config", f"name ({'.'.join(where)})", data, refusal)
+
+
+def _get(value: Any, path: tuple[Any, ...]) -> Any:
+    for key in path:
+        value = value[key]
+    return value
+
+
 STRATEGIES: dict[str, st.SearchStrategy[Case]] = {
     "npz": npz_cases(),
     "csv": csv_cases(),
@@ -990,5 +1109,6 @@ STRATEGIES: dict[str, st.SearchStrategy[Case]] = {
     "entropy-cli-csv": csv_cases()
     .filter(lambda c: c.expect is not None)
     .map(lambda c: Case("entropy-cli-csv", c.what, c.data, c.expect)),
+    "stored-config": stored_config_cases(),
 }
 """Every strategy, by reader."""

@@ -98,6 +98,12 @@ def test_entropy_cli_on_hostile_csv_exits_2_and_writes_nothing(case):
     _keeps_contract(case)
 
 
+@settings(FUZZ, max_examples=150)
+@given(hostile.STRATEGIES["stored-config"])
+def test_stored_configs_select_only_what_the_package_ships(case):
+    _keeps_contract(case)
+
+
 def test_a_declared_ten_million_agents_is_refused_without_reading(tmp_path):
     from collabmarl.entropy.trajectory import load_trajectory
 

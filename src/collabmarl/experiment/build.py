@@ -33,6 +33,7 @@ from collabmarl.experiment.task import make_task
 from collabmarl.experiment.trust import check_stored_config
 from collabmarl.labeling import CoalitionConfig
 from collabmarl.runs import RUN_CONFIG, TRUST_FLAG, check_writable, read_marl_eval
+from collabmarl.versions import record_versions
 
 __all__ = [
     "TrainSpec",
@@ -111,6 +112,7 @@ def build_experiment(spec: TrainSpec, *, trust_run: bool = False) -> CollabExper
     experiment_config.save_folder = str(Path(experiment_config.save_folder).resolve())
     experiment = CollabExperiment(**parts)
     _write_run_config(spec, Path(experiment.folder_name))
+    record_versions(experiment.folder_name, iteration=0, threads=cfg.threads)
     return experiment
 
 
@@ -332,6 +334,7 @@ def _restore(restore_file: str, spec: TrainSpec, *, trust_run: bool) -> CollabEx
     run_folder = Path(experiment.folder_name)
     truncate_scalars(run_folder, experiment.n_iters_performed)  # restored from the checkpoint
     truncate_coalitions(run_folder, experiment.n_iters_performed)
+    record_versions(run_folder, iteration=experiment.n_iters_performed, threads=spec.cfg.threads)
     history = read_json_history(run_folder)
     if history is not None:
         restore_json_history(experiment, history)

@@ -84,8 +84,25 @@ def _protocol(report: Report) -> list[str]:
         "<code>absolute</code>: BenchMARL's best-episode-ever absolute_metrics).</li>",
         f"<li><b>Statistics:</b> rliable, {settings['reps']} stratified-bootstrap replications, "
         f"seed {settings['seed']}, {settings['confidence']:.0%} percentile CIs. "
-        f"{COMBINED} uses, per algorithm, the seeds present on every task.</li></ul>",
+        f"{COMBINED} uses, per algorithm, the seeds present on every task.</li>",
+        *_versions(report.metrics["versions"]),
+        "</ul>",
     ]
+
+
+def _versions(groups: list[dict[str, Any]]) -> list[str]:
+    """What the runs ran on; when they differ, which runs ran on which, said plainly."""
+    if len(groups) == 1:
+        return [f"<li><b>Versions:</b> {_esc(groups[0]['versions'])}.</li>"]
+    items = [
+        f"<li><b>Versions differ:</b> the runs ran on {len(groups)} different version sets, "
+        "so a comparison across them also compares versions.<ul>"
+    ]
+    for g in groups:
+        names = ", ".join(f"<code>{_esc(n)}</code>" for n in g["runs"])
+        items.append(f"<li>{len(g['runs'])} run(s): {_esc(g['versions'])}: {names}</li>")
+    items.append("</ul></li>")
+    return items
 
 
 def _headline(report: Report) -> list[str]:

@@ -36,6 +36,8 @@ from collabmarl.runs import (
     read_marl_eval,
     read_scalar,
 )
+from collabmarl.versions import NOT_RECORDED, read_versions
+from collabmarl.versions import describe as describe_versions
 
 __all__ = [
     "COMBINED",
@@ -307,7 +309,7 @@ def _check_paired(pairs: Mapping[str, str], found: set[str], names: dict[str, st
 _RUN_COLUMNS = [
     "run", "task", "algorithm", "base", "variant", "label", "aggregate", "seed", "frames",
     "return", "return_source", "n_episodes", "last_eval_return", "absolute_return",
-    "n_iterations", *TIMERS,
+    "n_iterations", *TIMERS, "versions",
 ]  # fmt: skip
 _CURVE_COLUMNS = ["run", "task", "algorithm", "seed", "frames", "return", "n_episodes"]
 
@@ -341,6 +343,7 @@ def _read_run(
     timers, timer_notes = _read_timers(run)
     notes.extend(timer_notes)
     row.update(timers)
+    row["versions"] = describe_versions(read_versions(run))
     history, history_notes = _read_labels(run, f"{environment}/{task}")
     notes.extend(history_notes)
     return row, curve, notes, history
@@ -355,7 +358,7 @@ def _read_entry(
     label, aggregate = _coalition_flags(None, split_algorithm(algorithm)[1])
     row = _row(where, task, algorithm, seed, steps, absolute, label, aggregate)
     row.update(_fallback_score(fallback, steps[-1]["return"], absolute))
-    row.update(dict.fromkeys(TIMERS, np.nan), n_iterations=np.nan)
+    row.update(dict.fromkeys(TIMERS, np.nan), n_iterations=np.nan, versions=NOT_RECORDED)
     return row, _curve(where, task, algorithm, seed, steps), notes, None
 
 

@@ -118,6 +118,16 @@ def make_report(
     return report
 
 
+def version_groups(runs: pd.DataFrame) -> list[dict[str, Any]]:
+    """The runs grouped by what they ran on (:func:`collabmarl.versions.describe`), the
+    largest group first: ``[{"versions": ..., "runs": [folder names]}]``."""
+    groups: dict[str, list[str]] = {}
+    for run, versions in zip(runs["run"], runs["versions"], strict=True):
+        groups.setdefault(str(versions), []).append(Path(str(run)).name)
+    ordered = sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0]))
+    return [{"versions": v, "runs": sorted(names)} for v, names in ordered]
+
+
 def _check_normalisation(mode: str, bounds: str | Path | None) -> None:
     if mode not in MODES:
         raise CollabError(f"--normalise {mode!r} is unknown; use one of {list(MODES)}.")
@@ -159,6 +169,7 @@ def compute(
         "probability_of_improvement": improvement,
         "performance_profiles": profiles,
         "headline_gain": _headline(runs, tasks, algorithms, settings),
+        "versions": version_groups(runs),
         "sample_efficiency": curve,
         "runs": _jsonable(runs.to_dict(orient="records")),
     }
@@ -628,6 +639,7 @@ def summary(report: Report) -> str:
     for key, est in m["probability_of_improvement"].get(COMBINED, {}).items():
         lines.append(f"  P({key}) = {est['point']:.3f} [{est['ci_low']:.3f}, {est['ci_high']:.3f}]")
     lines += _summary_headline(m.get("headline_gain"))
+    lines += _summary_versions(m["versions"])
     if "label_history" in m:
         n = len(m["label_history"]["runs"])
         lines.append(f"label history: {n} run(s) with a dynamic layout, "
@@ -636,6 +648,19 @@ def summary(report: Report) -> str:
     lines.append(f"wrote {report.out / 'index.html'}, {report.out / 'metrics.json'}, "
                  f"{len(report.files)} files in all")  # fmt: skip
     return "\n".join(lines)
+
+
+def _summary_versions(groups: list[dict[str, Any]]) -> list[str]:
+    """What the runs ran on: one line, or a warning and a line per version set."""
+    if len(groups) == 1:
+        return [f"versions: {groups[0]['versions']}"]
+    lines = [f"versions: the runs ran on {len(groups)} different version sets, so comparisons "
+             "across them also compare versions:"]  # fmt: skip
+    for g in groups:
+        names = g["runs"]
+        shown = ", ".join(names[:3]) + (f", ... {len(names) - 3} more" if len(names) > 3 else "")
+        lines.append(f"  {len(names)} run(s) ({shown}): {g['versions']}")
+    return lines
 
 
 def _summary_headline(headline: dict[str, Any] | None) -> list[str]:

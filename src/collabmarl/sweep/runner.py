@@ -101,8 +101,6 @@ def _sitting(
     trust_run: bool,
 ) -> SweepStatus:
     """One sitting of the sweep, by the driver that holds the folder's lock."""
-    (sweep_dir / "grid.yaml").write_text(yaml.safe_dump(grid.to_dict(), sort_keys=False))
-
     session = uuid.uuid4().hex[:12]
     status = SweepStatus.load(sweep_dir)
     status.add(runs)
@@ -111,7 +109,8 @@ def _sitting(
     for run in runs:
         status.runs[run.run_id].max_frames = budgets[run.run_id]
     todo = select_runs(runs, status, retry_failed=retry_failed)
-    _check_stored_configs(sweep_dir, todo, trust_run=trust_run)
+    _check_stored_configs(sweep_dir, todo, trust_run=trust_run)  # before anything is written
+    (sweep_dir / "grid.yaml").write_text(yaml.safe_dump(grid.to_dict(), sort_keys=False))
     status.save()
 
     lock = threading.Lock()

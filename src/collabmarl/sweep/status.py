@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from collabmarl.errors import CollabError
-from collabmarl.runs import atomic_write_json, checkpoints
+from collabmarl.runs import RUN_CONFIG, atomic_write_json, checkpoints
 from collabmarl.sweep.grid import RunSpec
 
 __all__ = [
@@ -536,7 +536,27 @@ def format_table(status: SweepStatus) -> str:
         if r.state == "failed" and r.error:
             last = r.error.strip().splitlines()[-1]
             lines.append(f"failed {r.run_id}: {last}  (full traceback in status.json)")
+    lines += _versions_lines(status)
     return "\n".join(line.rstrip() for line in lines)
+
+
+def _versions_lines(status: SweepStatus) -> list[str]:
+    """What the started runs ran on (:mod:`collabmarl.versions`): one line, or, when they
+    differ, a line per version set naming its runs."""
+    from collabmarl.versions import describe, read_versions
+
+    groups: dict[str, list[str]] = {}
+    for run_id in status.runs:
+        for folder in sorted(RunFiles.of(status.sweep_dir, run_id).folder.glob(f"*/{RUN_CONFIG}")):
+            groups.setdefault(describe(read_versions(folder.parent)), []).append(run_id)
+    if len(groups) <= 1:
+        return [f"versions: {v}" for v in groups]
+    lines = [f"versions differ: the started runs ran on {len(groups)} version sets; "
+             "comparisons across them also compare versions"]  # fmt: skip
+    for versions, ids in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        shown = ", ".join(ids[:3]) + (f", ... {len(ids) - 3} more" if len(ids) > 3 else "")
+        lines.append(f"  {len(ids)} run(s) ({shown}): {versions}")
+    return lines
 
 
 def _duration(seconds: float) -> str:

@@ -1,0 +1,140 @@
+"""What a run ran on: the versions that shape its numbers, the git commit, the CPU and threads.
+
+``collab train`` writes ``RUN/collab_versions.json`` when a run starts, and adds a segment when
+a restored run goes on under other versions, so that a run trained across an upgrade says so.
+``collab report`` and ``collab benchmark status`` read it to say which runs ran on what: two
+trainings of one setting can part in the 6th digit from such a change, and a comparison across
+versions is a different claim from one within a version.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import subprocess
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from collabmarl.runs import VERSIONS_FILE, atomic_write_json
+
+__all__ = ["PACKAGES", "NOT_RECORDED", "collect", "describe", "read_versions", "record_versions"]
+
+PACKAGES = ("torch", "torchrl", "tensordict", "benchmarl", "vmas", "numpy", "collab-marl")
+"""The distributions whose versions a run records."""
+NOT_RECORDED = "not recorded"
+"""What a run made before versions were recorded (or without its file) says."""
+FORMAT = 1
+
+
+def collect(*, threads: int | None = None) -> dict[str, Any]:
+    """This process's versions: python, :data:`PACKAGES`, the git commit of collab-marl's
+    checkout (None when installed from a wheel) with a dirty flag, the CPU model and the torch
+    threads (``threads``, or torch's current setting)."""
+    import torch
+
+    packages: dict[str, str | None] = {}
+    for name in PACKAGES:
+        try:
+            packages[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            packages[name] = None
+    return {
+        "python": platform.python_version(),
+        "packages": packages,
+        "git": _git(),
+        "cpu": _cpu_model(),
+        "torch_threads": int(threads if threads is not None else torch.get_num_threads()),
+    }
+
+
+def record_versions(run: str | Path, *, iteration: int, threads: int | None = None) -> None:
+    """Write ``RUN/collab_versions.json`` (atomically) for a run that starts at ``iteration``
+    0, or add a segment from ``iteration`` on when a restored run's versions differ from its
+    last segment's."""
+    path = Path(run) / VERSIONS_FILE
+    now = collect(threads=threads)
+    stored = read_versions(run) if iteration > 0 else None
+    segments = [] if stored is None else stored["segments"]
+    if segments and _same(segments[-1], now):
+        return
+    segments.append({"from_iteration": int(iteration), **now})
+    atomic_write_json(path, {"format": FORMAT, "segments": segments})
+
+
+def read_versions(run: str | Path) -> dict[str, Any] | None:
+    """``RUN/collab_versions.json`` if it is there and well formed, else None (plain JSON; a
+    damaged file reads as not recorded)."""
+    path = Path(run) / VERSIONS_FILE
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return None
+    segments = data.get("segments") if isinstance(data, dict) else None
+    if not isinstance(segments, list) or not segments:
+        return None
+    if not all(isinstance(s, dict) and isinstance(s.get("packages"), dict) for s in segments):
+        return None
+    return data
+
+
+def describe(versions: dict[str, Any] | None) -> str:
+    """One line for a run's versions (each segment's, joined by `` then ``), the key by which
+    reports group runs.
+
+    >>> describe(None)
+    'not recorded'
+    >>> describe({"segments": [{"python": "3.11.7", "packages": {"torch": "2.13.0"},
+    ...     "git": {"commit": "0123456789abcdef", "dirty": True}, "cpu": "Xeon",
+    ...     "torch_threads": 1}]})
+    'python 3.11.7, torch 2.13.0, git 0123456789ab (dirty), cpu Xeon, 1 thread(s)'
+    """
+    if versions is None:
+        return NOT_RECORDED
+    return " then ".join(_segment(s) for s in versions["segments"])
+
+
+def _segment(segment: dict[str, Any]) -> str:
+    parts = [f"python {segment.get('python')}"]
+    parts += [f"{k} {v}" for k, v in segment["packages"].items()]
+    git = segment.get("git")
+    if isinstance(git, dict):
+        dirty = " (dirty)" if git.get("dirty") else ""
+        parts.append(f"git {str(git.get('commit'))[:12]}{dirty}")
+    parts += [f"cpu {segment.get('cpu')}", f"{segment.get('torch_threads')} thread(s)"]
+    return ", ".join(parts)
+
+
+def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
+    return {k: v for k, v in a.items() if k != "from_iteration"} == b
+
+
+def _git() -> dict[str, Any] | None:
+    """The commit of the checkout collab-marl runs from, and whether its tracked files differ
+    from it; None outside a git checkout."""
+    root = Path(__file__).resolve().parents[2]
+    if not (root / ".git").exists():
+        return None
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True, text=True, timeout=10, check=True,
+        ).stdout.strip()  # fmt: skip
+        status = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=10, check=True,
+        ).stdout  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return {"commit": commit, "dirty": bool(status.strip())}
+
+
+def _cpu_model() -> str:
+    """The CPU's model name from ``/proc/cpuinfo``, else what ``platform`` says."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()

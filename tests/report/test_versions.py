@@ -1,0 +1,106 @@
+"""Every run records what it ran on, and a report says which runs ran on which versions."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+import torch
+
+from collabmarl.experiment.build import build_experiment, compose_config, train
+from collabmarl.report.pipeline import make_report
+from collabmarl.runs import VERSIONS_FILE, checkpoints
+from collabmarl.sweep.status import RunStatus, SweepStatus, format_table
+from collabmarl.versions import NOT_RECORDED, PACKAGES, describe, read_versions
+
+pytestmark = pytest.mark.timeout(300)
+
+
+@pytest.fixture(scope="module")
+def seeds(tmp_path_factory) -> list[Path]:
+    """Three smoke runs, seeds 0-2 (a report takes one run per task, algorithm and seed)."""
+    folders = []
+    for seed in range(3):
+        save = tmp_path_factory.mktemp(f"versions{seed}")
+        overrides = ["algorithm=mappo", "task=vmas/balance", "experiment=smoke", f"seed={seed}"]
+        overrides += ["experiment.max_n_iters=2", "experiment.checkpoint_interval=200"]
+        spec = compose_config([*overrides, f"experiment.save_folder={save}"])
+        experiment = build_experiment(spec)
+        experiment.run()
+        experiment.close()
+        folders.append(Path(experiment.folder_name))
+    return folders
+
+
+@pytest.fixture(scope="module")
+def run(seeds) -> Path:
+    return seeds[0]
+
+
+def test_a_new_run_records_its_versions_commit_cpu_and_threads(run):
+    (segment,) = read_versions(run)["segments"]
+    assert segment["from_iteration"] == 0
+    assert set(segment["packages"]) == set(PACKAGES)
+    assert segment["packages"]["torch"] == torch.__version__
+    assert segment["packages"]["collab-marl"] == "0.1.0"
+    assert segment["torch_threads"] == 1 and segment["cpu"]
+    git = segment["git"]  # the suite runs from a checkout
+    assert len(git["commit"]) == 40 and isinstance(git["dirty"], bool)
+
+
+def test_a_restored_run_adds_a_segment_only_when_its_versions_changed(run, tmp_path):
+    copy = tmp_path / run.name
+    shutil.copytree(run, copy)
+    first = checkpoints(copy)[-1]  # 200 frames, iteration 1
+    train([f"experiment.restore_file={first}", "threads=1"])
+    assert len(read_versions(copy)["segments"]) == 1  # same versions: nothing added
+    data = json.loads((copy / VERSIONS_FILE).read_text())
+    data["segments"][0]["packages"]["numpy"] = "0.0.1"
+    (copy / VERSIONS_FILE).write_text(json.dumps(data))
+    train([f"experiment.restore_file={first}", "threads=1"])
+    old, new = read_versions(copy)["segments"]
+    assert old["packages"]["numpy"] == "0.0.1" and new["from_iteration"] == 1
+    assert " then " in describe(read_versions(copy))
+
+
+def test_a_report_lists_the_versions_and_names_runs_that_differ(seeds, tmp_path):
+    same, other, old = (tmp_path / "runs" / r.name for r in seeds)
+    for source, folder in zip(seeds, (same, other, old), strict=True):
+        shutil.copytree(source, folder)
+    data = json.loads((other / VERSIONS_FILE).read_text())
+    data["segments"][0]["packages"]["benchmarl"] = "9.9.9"
+    (other / VERSIONS_FILE).write_text(json.dumps(data))
+    (old / VERSIONS_FILE).unlink()
+
+    one = make_report([same], tmp_path / "one", progress=False, reps=50)
+    (group,) = one.metrics["versions"]
+    assert group["versions"] == describe(read_versions(same)) and group["runs"] == [same.name]
+    assert f"versions: {group['versions']}" in one.summary
+    assert "<b>Versions:</b>" in (tmp_path / "one" / "index.html").read_text()
+
+    mixed = make_report([same, other, old], tmp_path / "mixed", progress=False, reps=50)
+    groups = mixed.metrics["versions"]
+    assert len(groups) == 3
+    assert {g["versions"] for g in groups} >= {NOT_RECORDED, describe(read_versions(other))}
+    assert "ran on 3 different version sets" in mixed.summary
+    page = (tmp_path / "mixed" / "index.html").read_text()
+    assert "Versions differ" in page and "benchmarl 9.9.9" in page
+    assert all(row["versions"] for row in mixed.metrics["runs"])
+
+
+def test_benchmark_status_names_runs_of_other_versions(run, tmp_path):
+    sweep = tmp_path / "sweep"
+    for i, version in enumerate(["2.4.6", "2.4.6", "1.0.0"]):
+        folder = sweep / "runs" / f"r{i}" / run.name
+        shutil.copytree(run, folder)
+        data = json.loads((folder / VERSIONS_FILE).read_text())
+        data["segments"][0]["packages"]["numpy"] = version
+        (folder / VERSIONS_FILE).write_text(json.dumps(data))
+    status = SweepStatus(sweep_dir=sweep)
+    for i in range(3):
+        status.runs[f"r{i}"] = RunStatus(f"r{i}", "vmas/balance", "mappo", "mappo", i)
+    table = format_table(status)
+    assert "versions differ: the started runs ran on 2 version sets" in table
+    assert "1 run(s) (r2): " in table and "numpy 1.0.0" in table
