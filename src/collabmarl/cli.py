@@ -19,13 +19,13 @@ commands:
   render    GIF/MP4 of a run's policy or a random one; --compare for side-by-side panels
 """
 
-TRAIN_HELP = """usage: collab train algorithm=ALGO task=vmas/TASK [override ...]
+TRAIN_HELP = """usage: collab train algorithm=ALGO task={families} [override ...]
 
 Trains one BenchMARL experiment. Overrides use BenchMARL's Hydra syntax and config groups.
 
 BenchMARL groups and keys:
-  algorithm=   ippo mappo maddpg iddpg vdn qmix masac (and iql isac)
-  task=        vmas/balance vmas/discovery vmas/passage vmas/wheel vmas/football, any vmas/*
+  algorithm=   {algorithms}
+{tasks}
   experiment=  a preset (below), then experiment.<key>=... e.g. experiment.max_n_frames=60000
   model=, model.<key>=, critic_model=, seed=
   experiment.save_folder=DIR      write the run folder under DIR
@@ -33,10 +33,7 @@ BenchMARL groups and keys:
                                   logged after CKPT are dropped and trained again
 
 experiment presets:
-  paper   BenchMARL defaults, 3M frames (hours on a CPU)
-  cpu     learns in minutes on 2 CPU cores: 60 envs, 6000 frames a batch, 180k frames
-  smoke   one tiny iteration, seconds; for tests
-  base_experiment   BenchMARL's own defaults
+{presets}
 
 coalition (COLLAB) group:
   coalition=c|a|ca|id|none        variant: label (default), aggregate, both, one-hot agent ID, off
@@ -51,7 +48,7 @@ coalition (COLLAB) group:
   coalition.name=                 algorithm name in outputs (default: c-mappo, a-mappo, ...)
   coalition.dynamic.<key>=        se/shuffle only: start (a static layout), interval (iterations),
                                   episodes, steps, deterministic, max_coalitions (K),
-                                  graph.{kernel,alpha,beta,gamma,eps,tau,window,reduce}
+                                  graph.{{kernel,alpha,beta,gamma,eps,tau,window,reduce}}
 
 other:
   threads=N                       torch threads for this run (default 1: runs share cores)
@@ -65,6 +62,46 @@ example:
 """
 
 
+def train_help() -> str:
+    """:data:`TRAIN_HELP` filled from what the package has: the algorithms BenchMARL
+    registers, the environment families collab-marl builds and their tasks, and the experiment
+    presets it ships (each with the first line of its YAML's comment)."""
+    import textwrap
+    from importlib import resources
+
+    from benchmarl.algorithms import algorithm_config_registry
+
+    from collabmarl.experiment.task import FAMILIES
+    from collabmarl.scenarios.registry import task_configs
+
+    families = [cls.env_name() for cls in FAMILIES]
+    tasks = [name for name in task_configs() if name.split("/")[0] in families]
+    examples = [next(t for t in tasks if t.startswith(f"{f}/")) for f in families]
+    vmas = sorted(t for t in tasks if t.startswith("vmas/"))
+    task_text = ", ".join([*examples, f"any of the {len(vmas)} vmas/* tasks"])
+    presets = []
+    folder = resources.files("collabmarl.conf") / "experiment"
+    for path in sorted(folder.iterdir(), key=lambda p: p.name):
+        if path.name.endswith(".yaml"):
+            lines = path.read_text().splitlines()
+            comment = " ".join(line.lstrip("# ") for line in lines if line.startswith("#"))
+            first = comment.split(". ")[0].rstrip(".")  # the comment's first sentence
+            presets.append((path.name.removesuffix(".yaml"), first))
+    presets.append(("base_experiment", "BenchMARL's own defaults"))
+    width = max(len(name) for name, _ in presets) + 2
+    rows = [
+        textwrap.fill(text, 98, initial_indent=f"  {name:<{width}}",
+                      subsequent_indent=" " * (width + 2))
+        for name, text in presets
+    ]  # fmt: skip
+    return TRAIN_HELP.format(
+        families="|".join(f"{f}/TASK" for f in families),
+        algorithms=" ".join(algorithm_config_registry),
+        tasks=textwrap.fill(f"  task=        {task_text}", 98, subsequent_indent=" " * 15),
+        presets="\n".join(rows),
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help"):
@@ -74,7 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if command == "train":
             if any(a in ("-h", "--help") for a in rest):
-                print(TRAIN_HELP)
+                print(train_help())
                 return 0
             from collabmarl.experiment.build import train
             from collabmarl.experiment.preemption import PREEMPTED_EXIT_CODE, Preempted

@@ -55,6 +55,39 @@ def test_bad_specs_fail_clearly_and_write_nothing(tmp_path, capsys, override, ta
     assert not out.exists()
 
 
+def test_train_help_lists_every_preset_family_algorithm_and_variant_the_package_has(capsys):
+    from importlib import resources
+
+    from benchmarl.algorithms import algorithm_config_registry
+
+    from collabmarl.experiment.task import FAMILIES
+    from collabmarl.labeling.config import coalition_groups
+
+    assert main(["train", "--help"]) == 0
+    text = capsys.readouterr().out
+    folder = resources.files("collabmarl.conf") / "experiment"
+    presets = [p.name.removesuffix(".yaml") for p in folder.iterdir() if p.name.endswith(".yaml")]
+    assert "cpu-offpolicy" in presets
+    for preset in [*presets, "base_experiment"]:
+        assert f"\n  {preset} " in text, preset
+    for family in FAMILIES:
+        assert f"{family.env_name()}/TASK" in text.splitlines()[0], family
+    for algorithm in algorithm_config_registry:
+        assert f" {algorithm}" in text, algorithm
+    listed = " ".join(line for line in text.splitlines() if line.startswith("  coalition="))
+    for group in coalition_groups():
+        assert group in listed.replace("|", " ").split("=")[-1].split() or (
+            f"|{group}" in listed or f"={group}|" in listed
+        ), group
+
+
+def test_evaluate_help_names_what_a_run_folder_holds_now(capsys):
+    assert main(["evaluate", "--help"]) == 0
+    text = capsys.readouterr().out
+    assert "holding config.pkl" not in text and "holding collab_config.yaml" in text
+    assert "--frames" in text
+
+
 def test_missing_algorithm_is_explained(capsys):
     assert main(["train", "task=vmas/balance"]) == 2
     assert "You must specify 'algorithm'" in capsys.readouterr().err

@@ -104,7 +104,7 @@ def test_missing_and_malformed_run_folders(tmp_path):
         render(_args(str(run), "--out", out))
     (run / "checkpoints").mkdir()
     (run / "checkpoints" / "checkpoint_200.pt").write_bytes(b"")
-    with pytest.raises(CollabError, match="only BenchMARL's config.pkl.*--trust-pickles"):
+    with pytest.raises(CollabError, match="only BenchMARL's config.pkl.*--trust-run"):
         render(_args(str(run), "--out", out))
     (run / "config.pkl").write_bytes(b"garbage")
     with pytest.raises(CollabError, match="config.pkl is unreadable"):

@@ -143,3 +143,84 @@ def test_bad_pair_options_name_the_value(values, match):
 def test_a_folder_with_neither_runs_nor_json_is_refused(tmp_path):
     with pytest.raises(CollabError, match="no marl-eval json under"):
         load_results([tmp_path])
+
+
+def _marl_eval_shape(seeds: list[str]) -> dict:
+    """A file shaped as marl-eval's own test data (``tests/mock_data_test.json``): run keys
+    that are bare integers, upper-case step keys and ``ABSOLUTE_METRICS`` without a
+    ``step_count``."""
+    data: dict = {"env_1": {"task_1": {}}}
+    for algorithm in ("algo_1", "c-algo_1"):
+        runs = {}
+        for key in seeds:
+            returns = _returns(algorithm, "task_1", len(key) * 7 + int(key[-1], 36))
+            entry = {
+                f"STEP_{k + 1}": {"step_count": 10006 * (k + 1), "return": r, "win_rate": [0.8]}
+                for k, r in enumerate(returns)
+            }
+            entry["ABSOLUTE_METRICS"] = {"return": [max(returns[-1])], "win_rate": [0.2]}
+            runs[key] = entry
+        data["env_1"]["task_1"][algorithm] = runs
+    return data
+
+
+def test_marl_evals_own_file_shape_is_read_and_its_iqm_equals_rliables(tmp_path):
+    from rliable import library as rly
+    from rliable import metrics as rmetrics
+
+    from collabmarl.stats.metrics import key_seed
+
+    data = _marl_eval_shape(["43289", "42", "7"])
+    (tmp_path / "mock.json").write_text(json.dumps(data))
+    out = tmp_path / "report"
+    argv = ["report", str(tmp_path / "mock.json"), "--out", str(out), "--reps", "50",
+            "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    runs = {(r["algorithm"], r["seed"]): r for r in metrics["runs"]}
+    assert sorted({seed for _, seed in runs}) == [7, 42, 43289]
+    raw = data["env_1"]["task_1"]
+    last = {(a, int(k)): np.mean(raw[a][k]["STEP_3"]["return"]) for a in raw for k in raw[a]}
+    for key, value in last.items():
+        assert runs[key]["return"] == pytest.approx(value) and runs[key]["frames"] == 30018
+    every = [np.mean(s["return"]) for a in raw for k in raw[a] for n, s in raw[a][k].items()
+             if n.startswith("STEP")]  # fmt: skip
+    low, high = min(every), max(every)
+    order = (43289, 42, 7)  # the file's order, which the report keeps
+    scores = np.array([(last[("c-algo_1", s)] - low) / (high - low) for s in order])
+    fs = (rmetrics.aggregate_median, rmetrics.aggregate_iqm, rmetrics.aggregate_mean,
+          rmetrics.aggregate_optimality_gap)  # fmt: skip
+    np.random.seed(key_seed(0, "c-algo_1"))  # noqa: NPY002  rliable 1.2 draws from it
+    point, ci = rly.get_interval_estimates(
+        {"c": scores[:, None]}, lambda x: np.array([f(x) for f in fs]), reps=50
+    )
+    iqm = metrics["metrics"]["task_1"]["c-algo_1"]["iqm"]
+    assert iqm["point"] == pytest.approx(point["c"][1])
+    assert [iqm["ci_low"], iqm["ci_high"]] == pytest.approx(ci["c"][:, 1].tolist())
+
+
+def test_named_run_keys_are_one_seed_each_across_algorithms(tmp_path):
+    (tmp_path / "named.json").write_text(json.dumps(_marl_eval_shape(["beta", "alpha", "3"])))
+    results = load_results([tmp_path / "named.json"])
+    runs = results.runs
+    assert sorted(runs["seed"].unique().tolist()) == [3, 4, 5]  # alpha 4, beta 5: after 3
+    for algorithm in ("algo_1", "c-algo_1"):
+        keyed = runs[runs["algorithm"] == algorithm].set_index("seed")["run"]
+        assert keyed[4].endswith("/alpha") and keyed[5].endswith("/beta")
+    (note,) = [p for p in results.problems if p.where == "marl-eval run keys"]
+    assert "2 run key(s) are names" in note.reason and "'alpha'=4" in note.reason
+    assert set(results.curves["seed"]) == {3, 4, 5}
+
+
+def test_a_file_whose_runs_are_all_refused_says_why_once_per_reason(tmp_path, capsys):
+    data = _marl_eval_shape([str(s) for s in range(19)])
+    for runs in data["env_1"]["task_1"].values():
+        for entry in runs.values():
+            for step in entry.values():
+                step["return"] = ["x"]
+    (tmp_path / "bad.json").write_text(json.dumps(data))
+    assert main(["report", str(tmp_path / "bad.json"), "--out", str(tmp_path / "r")]) == 2
+    message = capsys.readouterr().err
+    assert message.count("must be a list of finite numbers") == 1
+    assert "38 runs (" in message and "... 35 more" in message
+    assert len(message) < 1000 and len(message.splitlines()) <= 12

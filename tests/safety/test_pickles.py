@@ -1,6 +1,7 @@
 """No command runs code planted in a run folder: a payload in ``config.pkl`` or in a checkpoint
 is never executed, a run with only BenchMARL's pickles is refused unless the user passes
-``--trust-pickles``, and ``collab report`` reads no pickle at all."""
+``--trust-run`` (or its old name ``--trust-pickles``), and ``collab report`` reads no pickle
+at all."""
 
 from __future__ import annotations
 
@@ -128,9 +129,9 @@ def test_payload_in_a_checkpoint_is_refused(planted):
     state["extra"] = Payload(marker)
     newest = checkpoint.with_name("checkpoint_400.pt")
     torch.save(state, newest)
-    with pytest.raises(CollabError, match="more than tensors and plain data.*--trust-pickles"):
+    with pytest.raises(CollabError, match="more than tensors and plain data.*--trust-run"):
         evaluate_run(run, episodes=2)
-    with pytest.raises(CollabError, match="--trust-pickles"):
+    with pytest.raises(CollabError, match="--trust-run"):
         policy_rollout(run, n_steps=2)
     assert not marker.exists(), "a payload in a checkpoint ran"
 
@@ -139,7 +140,7 @@ def test_benchmarl_only_run_is_refused_unless_trusted(trained, tmp_path):
     run = tmp_path / trained.name
     shutil.copytree(trained, run)
     (run / RUN_CONFIG).unlink()  # as plain BenchMARL leaves it: config.pkl only
-    with pytest.raises(CollabError, match=r"only BenchMARL's config.pkl.*--trust-pickles"):
+    with pytest.raises(CollabError, match=r"only BenchMARL's config.pkl.*--trust-run"):
         evaluate_run(run, episodes=2)
     assert not (run / "collab_eval.json").exists()
     result, _ = evaluate_run(run, episodes=2, trust_run=True)

@@ -27,8 +27,18 @@ def evaluate_parser() -> argparse.ArgumentParser:
         "best-episode-ever absolute_metrics. Reuses a stored result of the same checkpoint, "
         "episodes and seed.",
     )
-    p.add_argument("run", type=Path, help="a run folder (holding config.pkl and checkpoints/)")
+    p.add_argument(
+        "run", type=Path, help="a run folder (holding collab_config.yaml and checkpoints/)"
+    )
     p.add_argument("--episodes", type=int, default=100, help="episodes to run (default 100)")
+    p.add_argument(
+        "--frames",
+        type=_frames_list,
+        default=None,
+        metavar="F[,F...]",
+        help="evaluate the checkpoints at these frames too (e.g. 180000,480000), each stored "
+        "under checkpoints in collab_eval.json beside the final one, for scores against budget",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the evaluation env (default 0)")
     p.add_argument("--force", action="store_true", help="recompute even if a result is stored")
     add_trust_run(p)
@@ -81,7 +91,8 @@ def parse_pairs(values: list[str]) -> dict[str, str]:
 
 
 def evaluate_main(argv: list[str]) -> int:
-    """``collab evaluate RUN [--episodes N] [--seed S] [--force]``; returns the exit status."""
+    """``collab evaluate RUN [--episodes N] [--seed S] [--force] [--frames F,...]``; returns the
+    exit status."""
     if any(a in ("-h", "--help") for a in argv):
         evaluate_parser().print_help()
         return 0
@@ -90,30 +101,48 @@ def evaluate_main(argv: list[str]) -> int:
 
     try:
         args = evaluate_parser().parse_args(argv)
-        result, computed = evaluate_run(
-            args.run,
-            episodes=args.episodes,
-            seed=args.seed,
-            force=args.force,
-            trust_run=args.trust_run,
-        )
+        done = [
+            evaluate_run(
+                args.run,
+                episodes=args.episodes,
+                seed=args.seed,
+                force=args.force,
+                trust_run=args.trust_run,
+                frames=frames,
+            )
+            for frames in [None, *(args.frames or [])]
+        ]
     except CollabError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    verb = "evaluated" if computed else "reused the stored evaluation of"
-    returns = result["returns"]
-    print(
-        f"{verb} {result['algorithm']} on {result['task']} (seed {result['run_seed']}), "
-        f"{result['checkpoint']}: {len(returns)} deterministic episodes, env seed "
-        f"{result['seed']}, mean return {result['mean_return']:.4f} "
-        f"(min {min(returns):.4f}, max {max(returns):.4f})"
-    )
+    for result, computed in done:
+        verb = "evaluated" if computed else "reused the stored evaluation of"
+        returns = result["returns"]
+        print(
+            f"{verb} {result['algorithm']} on {result['task']} (seed {result['run_seed']}), "
+            f"{result['checkpoint']}: {len(returns)} deterministic episodes, env seed "
+            f"{result['seed']}, mean return {result['mean_return']:.4f} "
+            f"(min {min(returns):.4f}, max {max(returns):.4f})"
+        )
     print(
         f"wrote {Path(args.run) / EVAL_FILE}"
-        if computed
+        if any(computed for _, computed in done)
         else "nothing recomputed; pass --force to recompute"
     )
     return 0
+
+
+def _frames_list(text: str) -> list[int]:
+    """``--frames 180000,480000`` as whole numbers of frames."""
+    try:
+        frames = [int(part) for part in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not a comma-separated list of frames, e.g. 180000,480000"
+        ) from None
+    if any(f <= 0 for f in frames):
+        raise argparse.ArgumentTypeError(f"{text!r}: frames must be positive, e.g. 180000")
+    return frames
 
 
 def report_main(argv: list[str]) -> int:

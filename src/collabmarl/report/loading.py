@@ -181,9 +181,10 @@ def load_results(
     Each item of ``folders`` is a run folder, a folder of run folders (a sweep's output,
     searched recursively), a marl-eval json file, or a folder of such files (searched
     recursively for ``*.json`` when it holds no run folder): the format that BenchMARL, Mava and
-    marl-eval write, with run keys ``seed_N`` or ``run_N``. A marl-eval json alone has no config,
-    timers or ``collab_eval.json``: its runs are scored by ``fallback`` and whether they are
-    complete is not checked (one note per file says so).
+    marl-eval write. A run key gives the seed (``seed_N``, ``run_N`` or a bare ``N``), or else
+    names the run, which then gets a seed of its own (one per name). A marl-eval json alone has
+    no config, timers or ``collab_eval.json``: its runs are scored by ``fallback`` and whether
+    they are complete is not checked (one note per file says so).
 
     Args:
         folders: run folders, sweep folders, marl-eval json files or folders of them.
@@ -242,6 +243,7 @@ def load_results(
             except _RunError as err:
                 problems.append(Problem(where, str(err), excluded=True))
     _check_paired(pairs or {}, {row["algorithm"] for _, (row, *_) in read}, names)
+    problems.extend(_seed_named_runs([(row, curve) for _, (row, curve, *_) in read]))
     rows: list[dict[str, Any]] = []
     curves: list[pd.DataFrame] = []
     labels: dict[str, RunLabels] = {}
@@ -268,6 +270,34 @@ def load_results(
         problems.extend(_missing_seeds(table))
     return Results(table, curve_table, problems, labels)
 
+
+def _seed_named_runs(read: list[tuple[dict[str, Any], pd.DataFrame]]) -> list[Problem]:
+    """Give each marl-eval run keyed by a name (not ``seed_N``, ``run_N`` or ``N``) a seed,
+    after the largest numbered one, one per distinct name in name order: marl-eval pairs runs
+    across algorithms by their key, and so does a shared seed. A note says which is which."""
+    named = sorted({row["run_key"] for row, _ in read if row["seed"] is None})
+    if not named:
+        return []
+    first = max((row["seed"] for row, _ in read if row["seed"] is not None), default=-1) + 1
+    given = {name: first + i for i, name in enumerate(named)}
+    for row, curve in read:
+        if row["seed"] is None:
+            row["seed"] = given[row["run_key"]]
+            curve["seed"] = row["seed"]
+    shown = ", ".join(f"{_short(n)}={s}" for n, s in list(given.items())[:NAMES_IN_NOTE])
+    more = f", ... {len(given) - NAMES_IN_NOTE} more" if len(given) > NAMES_IN_NOTE else ""
+    return [
+        Problem(
+            "marl-eval run keys",
+            f"{len(named)} run key(s) are names, not seeds: each name is one seed across "
+            f"algorithms, as marl-eval pairs them ({shown}{more})",
+            excluded=False,
+        )
+    ]
+
+
+NAMES_IN_NOTE = 5
+"""How many named run keys the note on their seeds lists."""
 
 _PLAIN_NOTE = (
     "marl-eval json without a run folder: scored by the fallback, with no timers, and whether "
@@ -337,6 +367,7 @@ def _read_run(
     notes.extend(_completeness_notes(config, base, steps[-1]["step_count"]))
     last = steps[-1]["return"]
     row = _row(str(run), task, algorithm, seed, steps, absolute, label, aggregate)
+    row["run_key"] = found.seed_key
     score, note = _final_score(run, fallback, last, absolute)
     notes.extend([note] if note else [])
     row.update(score)
@@ -359,11 +390,12 @@ def _read_entry(
     row = _row(where, task, algorithm, seed, steps, absolute, label, aggregate)
     row.update(_fallback_score(fallback, steps[-1]["return"], absolute))
     row.update(dict.fromkeys(TIMERS, np.nan), n_iterations=np.nan, versions=NOT_RECORDED)
+    row["run_key"] = entry.seed_key
     return row, _curve(where, task, algorithm, seed, steps), notes, None
 
 
 def _row(
-    where: str, task: str, algorithm: str, seed: int, steps: list[dict[str, Any]],
+    where: str, task: str, algorithm: str, seed: int | None, steps: list[dict[str, Any]],
     absolute: float | None, label: bool | None, aggregate: bool | None,
 ) -> dict[str, Any]:  # fmt: skip
     """The columns of a row of :attr:`Results.runs` that every run has."""
@@ -388,7 +420,7 @@ def _read_labels(run: Path, task_name: str) -> tuple[RunLabels | None, list[str]
 
 
 def _curve(
-    where: str, task: str, algorithm: str, seed: int, steps: list[dict[str, Any]]
+    where: str, task: str, algorithm: str, seed: int | None, steps: list[dict[str, Any]]
 ) -> pd.DataFrame:
     """The run's rows of :attr:`Results.curves`: mean return per evaluation step."""
     return pd.DataFrame(
@@ -445,16 +477,16 @@ def _fallback_score(fallback: str, last: list[float], absolute: float | None) ->
 
 def _read_evaluations(
     found: MarlEval, names: dict[str, str]
-) -> tuple[str, str, str, int, list[dict[str, Any]], float | None, list[str]]:
+) -> tuple[str, str, str, int | None, list[dict[str, Any]], float | None, list[str]]:
     """``environment, task, algorithm, seed, steps (by frames), best return, notes`` of one
     marl-eval run, the algorithm renamed by ``names`` (``--pair``). Every value is checked
     before use: a damaged entry raises :class:`_RunError` naming it."""
     where = f"marl-eval json {found.path.name}"
-    match = re.fullmatch(r"(?:seed|run)_(-?[0-9]{1,18})", found.seed_key)
-    if match is None:
+    seed = seed_of(found.seed_key)
+    if seed is None and (not found.seed_key.strip() or len(found.seed_key) > MAX_NAME):
         raise _RunError(
-            f"{where}: seed key {_short(found.seed_key)} is not seed_N (or marl-eval's run_N) "
-            "with N an integer"
+            f"{where}: run key {_short(found.seed_key)} must be a seed (seed_N, run_N or N) or "
+            f"a name of 1 to {MAX_NAME} characters"
         )
     for kind, name in (("task", found.task), ("algorithm", found.algorithm)):
         if not name.strip() or len(name) > MAX_NAME or name == COMBINED:
@@ -462,18 +494,40 @@ def _read_evaluations(
                 f"{where}: {kind} name {_short(name)} must be 1 to {MAX_NAME} characters and "
                 f"not {COMBINED} (the report's all-task column)"
             )
-    steps = _steps(where, found.entry)
-    best, notes = _best_return(where, found.entry)
+    entry = _lower_keys(found.entry)  # marl-eval lowercases every key: STEP_1, ABSOLUTE_METRICS
+    steps = _steps(where, entry)
+    best, notes = _best_return(where, entry)
     algorithm = names.get(found.algorithm, found.algorithm)
-    return found.environment, found.task, algorithm, int(match.group(1)), steps, best, notes
+    return found.environment, found.task, algorithm, seed, steps, best, notes
+
+
+def seed_of(run_key: str) -> int | None:
+    """The seed in a marl-eval run key: ``seed_N`` (BenchMARL), ``run_N`` (marl-eval's README)
+    or a bare ``N`` (marl-eval's own test data); None for any other key, which names a run.
+
+    >>> [seed_of(k) for k in ("seed_3", "run_1", "43289", "-2", "seed_x", "alpha")]
+    [3, 1, 43289, -2, None, None]
+    """
+    match = re.fullmatch(r"(?:(?:seed|run)_)?(-?[0-9]{1,18})", run_key.strip().lower())
+    return None if match is None else int(match.group(1))
+
+
+def _lower_keys(value: Any, depth: int = 0) -> Any:
+    """``value`` with every mapping key lowercased, two levels deep (steps and metrics), as
+    marl-eval reads its files."""
+    if not isinstance(value, dict) or depth > 1:
+        return value
+    return {str(k).lower(): _lower_keys(v, depth + 1) for k, v in value.items()}
 
 
 def _steps(where: str, entry: dict[str, Any]) -> list[dict[str, Any]]:
-    """The ``step_K`` evaluations that logged episodes, checked, sorted by frames."""
+    """The evaluations that logged episodes, checked, sorted by frames. As marl-eval reads a
+    run, every key but the absolute block (a key containing ``absolute``) is a step, whatever
+    its name (``step_K`` in BenchMARL's files)."""
     steps: list[dict[str, Any]] = []
     seen: dict[int, str] = {}
     for key, value in entry.items():
-        if not key.startswith("step_"):
+        if "absolute" in key:
             continue
         if not isinstance(value, dict):
             raise _RunError(f"{where}: {_short(key)} is a {type(value).__name__}, not a mapping")
@@ -503,8 +557,9 @@ def _steps(where: str, entry: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def _best_return(where: str, entry: dict[str, Any]) -> tuple[float | None, list[str]]:
-    """BenchMARL's ``absolute_metrics.return`` (None if absent), and a note if it is damaged."""
-    absolute = entry.get("absolute_metrics")
+    """BenchMARL's ``absolute_metrics.return`` (None if absent), and a note if it is damaged.
+    As marl-eval does, the block is the first key that contains ``absolute``."""
+    absolute = next((v for k, v in entry.items() if "absolute" in k), None)
     best = absolute.get("return") if isinstance(absolute, dict) else None
     if best is None or best == []:
         return None, []

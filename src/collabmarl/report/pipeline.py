@@ -33,7 +33,7 @@ from collabmarl.report.loading import (
     load_results,
     split_algorithm,
 )
-from collabmarl.report.model import Report
+from collabmarl.report.model import Report, group_problems
 from collabmarl.runs import check_writable
 from collabmarl.stats.bootstrap import headline_gain
 from collabmarl.stats.metrics import (
@@ -96,8 +96,11 @@ def make_report(
     check_writable(out, "--out")
     results = load_results(folders, fallback=fallback, pairs=pairs)
     if results.runs.empty:
-        listed = "; ".join(f"{p.where}: {p.reason}" for p in results.problems)
-        raise CollabError(f"no usable run among {len(results.problems)} found: {listed}")
+        groups = group_problems(results.problems, runs=[])
+        listed = "".join(f"\n  - {g.label()}: {g.reason}" for g in groups[:SUMMARY_PROBLEMS])
+        more = len(groups) - SUMMARY_PROBLEMS
+        listed += f"\n  ... and {more} more kinds of problem" if more > 0 else ""
+        raise CollabError(f"no usable run among {len(results.problems)} found:{listed}")
     norm = (
         minmax_bounds(results.runs, results.curves)
         if normalisation == "minmax"
