@@ -51,10 +51,19 @@ def report_parser() -> argparse.ArgumentParser:
         description="Tables 1-2, Figures 4 and 6, performance profiles, probability of "
         "improvement, index.html and metrics.json from many runs (rliable statistics).",
     )
-    p.add_argument("folders", nargs="+", type=Path,
+    p.add_argument("folders", nargs="*", type=Path,
                    help="run folders, sweep folders, or marl-eval json files (Mava, BenchMARL, "
                    "marl-eval) or folders of them")  # fmt: skip
-    p.add_argument("--out", required=True, type=Path, help="output folder")
+    p.add_argument("--out", type=Path, help="output folder")
+    p.add_argument("--redraw", type=Path, default=None, metavar="REPORT_DIR",
+                   help="draw the report in REPORT_DIR again from the arguments its "
+                   "metrics.json records (no folders, no other option)")  # fmt: skip
+    p.add_argument("--budget", type=_frames_list, action="append", default=[],
+                   metavar="F[,F...]",
+                   help="also score every run at these frames, from its collab_eval.json "
+                   "evaluation of the checkpoint there (collab evaluate RUN --frames F): "
+                   "aggregates and P(C-X > X) per budget, a table and a figure "
+                   "(repeatable)")  # fmt: skip
     p.add_argument("--normalise", choices=["minmax", "fixed"], default="minmax",
                    help="minmax: per task over every run in the report (marl-eval); fixed: "
                    "bounds from --bounds")  # fmt: skip
@@ -150,10 +159,23 @@ def report_main(argv: list[str]) -> int:
     if any(a in ("-h", "--help") for a in argv):
         report_parser().print_help()
         return 0
-    from collabmarl.report.pipeline import make_report
+    from collabmarl.report.pipeline import make_report, redraw
 
     try:
         args = report_parser().parse_args(argv)
+        if args.redraw is not None:
+            others = [
+                a for a in argv if a.startswith("--") and a not in ("--redraw", "--no-progress")
+            ]
+            if args.folders or others:
+                raise CollabError(
+                    "--redraw REPORT_DIR takes no folders and no option but --no-progress: "
+                    "the report's metrics.json records them."
+                )
+            print(redraw(args.redraw, progress=not args.no_progress).summary)
+            return 0
+        if not args.folders or args.out is None:
+            raise CollabError("collab report needs FOLDERS and --out OUT (or --redraw REPORT_DIR).")
         report = make_report(
             args.folders,
             args.out,
@@ -165,6 +187,7 @@ def report_main(argv: list[str]) -> int:
             fallback=args.fallback,
             pairs=parse_pairs(args.pair),
             progress=not args.no_progress,
+            budgets=[f for frames in args.budget for f in frames],
         )
     except CollabError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -23,6 +23,7 @@ from collabmarl.report.loading import COMBINED, improvement_key, split_algorithm
 
 __all__ = [
     "COLUMN",
+    "improvement_by_budget",
     "iteration_time",
     "label_history",
     "performance_profile",
@@ -73,9 +74,54 @@ def write_all(metrics: dict[str, Any], folder: Path) -> list[Path]:
             ("probability_of_improvement", probability_of_improvement),
         ):
             files += _save(draw(metrics), folder, name)
+        if metrics.get("budgets"):
+            files += _save(improvement_by_budget(metrics), folder, BUDGET_FIGURE)
         for run in metrics.get("label_history", {}).get("runs", []):
             files += _save(label_history(run), folder, run["figure"])
     return files
+
+
+BUDGET_FIGURE = "probability_of_improvement_by_budget"
+"""The figure of P(C-X > X) against frames, drawn for a report with ``--budget``."""
+
+
+def improvement_by_budget(metrics: dict[str, Any]) -> Figure:
+    """P(variant > baseline) against the frames of each budget, with its CI as a band, one
+    panel per task and over all tasks, one line per variant pair; 0.5 marks no difference."""
+    budgets = metrics["budgets"]
+    frames = sorted(int(f) for f in budgets)
+    by_panel: dict[str, dict[str, list[tuple[int, dict[str, float]]]]] = {}
+    for f in frames:
+        for where, by_key in budgets[str(f)]["probability_of_improvement"].items():
+            for key, est in by_key.items():
+                by_panel.setdefault(where, {}).setdefault(key, []).append((f, est))
+    panels = _panels(metrics, by_panel)
+    if not panels:
+        return _empty("no probability of improvement at any budget: no variant has its baseline")
+    colour = colours(metrics["algorithms"])
+    fig, axes = _grid(len(panels), width=PAGE, height=2.0)
+    for ax, panel in zip(axes, panels, strict=True):
+        for key, points in by_panel[panel].items():
+            c = colour[next(a for a in colour if key == improvement_key(a))]
+            xs = [f for f, _ in points]
+            ax.fill_between(
+                xs,
+                [e["ci_low"] for _, e in points],
+                [e["ci_high"] for _, e in points],
+                color=c,
+                alpha=0.2,
+                lw=0,
+            )
+            ax.plot(xs, [e["point"] for _, e in points], "o-", color=c, ms=3,
+                    label=f"P({_plain(key)})")  # fmt: skip
+        ax.axhline(0.5, color="grey", ls="--", lw=0.8)
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(_title(panel))
+        ax.set_xlabel("frames")
+        ax.set_ylabel("probability of improvement")
+    axes[0].legend(loc="best", frameon=False)
+    fig.tight_layout()
+    return fig
 
 
 def _save(fig: Figure, folder: Path, name: str) -> list[Path]:

@@ -7,7 +7,7 @@ import html
 from pathlib import Path
 from typing import Any
 
-from collabmarl.report import tables
+from collabmarl.report import figures, tables
 from collabmarl.report.loading import COMBINED
 from collabmarl.report.model import ProblemGroup, Report
 
@@ -19,6 +19,8 @@ FIGURES = (
     ("performance_profile", "Performance profiles, per task and over all tasks"),
     ("probability_of_improvement", "Probability of improvement of each variant on its baseline"),
 )
+
+BUDGET_CAPTION = "Probability of improvement of each variant on its baseline, at each budget"
 
 CSS = """
 body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -53,6 +55,11 @@ def render(report: Report) -> str:
         *_headline(report),
         "<h2>Figures</h2>",
         *(_figure(report.out, name, caption) for name, caption in FIGURES),
+        *(
+            [_figure(report.out, figures.BUDGET_FIGURE, BUDGET_CAPTION)]
+            if report.metrics.get("budgets")
+            else []
+        ),
         *_label_history(report),
         *_problems(report),
         "</body></html>",

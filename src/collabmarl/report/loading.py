@@ -48,6 +48,7 @@ __all__ = [
     "RunLabels",
     "improvement_key",
     "load_results",
+    "scores_at",
     "split_algorithm",
 ]
 
@@ -638,6 +639,57 @@ def _expected_last_eval(config: dict[str, Any] | None, base: str) -> int | None:
         return int(total // interval * interval)
     except Exception:  # noqa: BLE001 - any unreadable config only disables the partial check
         return None
+
+
+def scores_at(runs: pd.DataFrame, frames: int) -> tuple[pd.DataFrame, list[Problem]]:
+    """Each run's score at ``frames``: the mean return of its ``collab_eval.json`` evaluation
+    of the checkpoint at those frames (``collab evaluate RUN --frames F``, or a grid's
+    ``keep_checkpoints`` list), or of the final checkpoint when it is at those frames. A run
+    without one is left out and named, with how to score it.
+
+    Returns:
+        The rows of ``runs`` that have a score, with ``return``, ``n_episodes``,
+        ``return_source`` and ``frames`` of that evaluation; and a Problem per run left out.
+    """
+    rows, problems = [], []
+    for row in runs.to_dict(orient="records"):
+        found, why = _evaluation_at(Path(str(row["run"])), frames)
+        if found is None:
+            problems.append(Problem(str(row["run"]), f"no score at {frames} frames: {why}", True))
+            continue
+        returns = found["returns"]
+        rows.append({**row, "return": float(np.mean(returns)), "n_episodes": len(returns),
+                     "return_source": f"{EVAL_FILE} at {frames}", "frames": frames})  # fmt: skip
+    return pd.DataFrame(rows, columns=runs.columns), problems
+
+
+def _evaluation_at(run: Path, frames: int) -> tuple[dict[str, Any] | None, str]:
+    """The run's stored evaluation of its checkpoint at ``frames``, checked as
+    :func:`_read_collab_eval` checks the final one; else None and the reason."""
+    how = f"evaluate it with collab evaluate {run.name} --frames {frames}"
+    path = run / EVAL_FILE
+    if not path.is_file():
+        return None, f"no {EVAL_FILE} ({how})"
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+        earlier = data.get("checkpoints") or {}
+        entry = earlier.get(str(frames)) if isinstance(earlier, dict) else None
+        if entry is None and data.get("frames") == frames:
+            entry = data
+        if entry is None:
+            return None, f"{EVAL_FILE} holds no evaluation at {frames} frames ({how})"
+        if not isinstance(entry.get("checkpoint"), str) or not _finite_numbers(
+            entry.get("returns")
+        ):
+            raise ValueError(f"its evaluation at {frames} frames is not a checkpoint and returns")
+    except (OSError, AttributeError, TypeError, ValueError, RecursionError) as err:
+        return None, f"{EVAL_FILE} is unreadable ({describe_json_error(err)})"
+    checkpoint = run / entry["checkpoint"]
+    if checkpoint.is_file() and entry.get("checkpoint_sha256") != checkpoint_fingerprint(
+        checkpoint
+    ):
+        return None, f"{EVAL_FILE} was made from another file named {entry['checkpoint']} ({how})"
+    return entry, ""
 
 
 def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:

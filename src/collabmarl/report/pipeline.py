@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -31,6 +32,7 @@ from collabmarl.report.loading import (
     algorithm_order,
     improvement_key,
     load_results,
+    scores_at,
     split_algorithm,
 )
 from collabmarl.report.model import Report, group_problems
@@ -73,6 +75,7 @@ def make_report(
     fallback: str = "last",
     pairs: Mapping[str, str] | None = None,
     progress: bool = True,
+    budgets: Sequence[int] = (),
 ) -> Report:
     """Build the full report of the runs under ``folders`` into ``out``.
 
@@ -88,12 +91,21 @@ def make_report(
         fallback: final score of runs without ``collab_eval.json`` (``last`` or ``absolute``).
         pairs: ``{C: BASE}``, algorithms to compare whatever their names (``--pair C=BASE``).
         progress: show a progress bar for the bootstrap work, on stderr.
+        budgets: frames at which to score every run as well, from its ``collab_eval.json``
+            evaluations of its checkpoints there (:func:`~collabmarl.report.loading.scores_at`):
+            the aggregates and P(C-X > X) at each budget, under ``budgets`` in
+            ``metrics.json``, a table and a figure. A run without a score at a budget is left
+            out of that budget and named.
+
+    The arguments are recorded in ``metrics.json`` (``arguments``, paths relative to ``out``),
+    so that :func:`redraw` draws the report again from them alone.
 
     Raises:
         CollabError: on a bad setting, or when no run can be used (the problems are listed).
     """
     _check_normalisation(normalisation, bounds)
     check_writable(out, "--out")
+    budgets = _check_budgets(budgets)
     results = load_results(folders, fallback=fallback, pairs=pairs)
     if results.runs.empty:
         groups = group_problems(results.problems, runs=[])
@@ -110,6 +122,14 @@ def make_report(
     metrics["settings"]["fallback"] = fallback
     if pairs:
         metrics["settings"]["pairs"] = dict(pairs)
+    if budgets:
+        settings = {"reps": reps, "seed": seed, "confidence": confidence}
+        metrics["budgets"], missing = budget_metrics(results, norm, budgets, settings)
+        metrics["problems"] += [p.__dict__ for p in missing]
+    metrics["arguments"] = _arguments(
+        folders, out, normalisation=normalisation, bounds=bounds, reps=reps, seed=seed,
+        confidence=confidence, fallback=fallback, pairs=pairs, budgets=budgets,
+    )  # fmt: skip
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     report = Report(out, results, norm, metrics)
@@ -119,6 +139,89 @@ def make_report(
     report.files.append(html_page.write(report))
     report.summary = summary(report)
     return report
+
+
+def redraw(report_dir: str | Path, *, progress: bool = True) -> Report:
+    """Draw the report in ``report_dir`` again from the arguments its ``metrics.json`` records
+    (folders and bounds relative to it), into the same folder. Run it from where the report was
+    first drawn for the same bytes: the report records run paths as they were given.
+
+    Raises:
+        CollabError: if ``report_dir`` has no ``metrics.json`` with recorded arguments.
+    """
+    folder = Path(report_dir)
+    path = folder / "metrics.json"
+    try:
+        arguments = json.loads(path.read_bytes().decode("utf-8"))["arguments"]
+        folders = [_near(folder, f) for f in arguments["folders"]]
+        bounds = arguments["bounds"]
+        options = {k: arguments[k] for k in ("normalisation", "reps", "seed", "confidence",
+                                              "fallback", "pairs", "budgets")}  # fmt: skip
+    except FileNotFoundError:
+        raise CollabError(f"--redraw {folder}: no metrics.json there; is it a report?") from None
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as err:
+        raise CollabError(
+            f"--redraw {folder}: {path} does not record the arguments that drew it "
+            f"({type(err).__name__}: {err}); draw it with collab report FOLDERS --out {folder}."
+        ) from None
+    return make_report(
+        folders, folder, bounds=None if bounds is None else _near(folder, bounds),
+        progress=progress, **options,
+    )  # fmt: skip
+
+
+def _near(folder: Path, relative: str) -> Path:
+    """``relative`` (as :func:`_arguments` records it) from ``folder``, without ``..``."""
+    return Path(os.path.normpath(folder / relative))
+
+
+def _arguments(
+    folders: Sequence[str | Path], out: str | Path, *, bounds: str | Path | None,
+    pairs: Mapping[str, str] | None, budgets: Sequence[int], **options: Any,
+) -> dict[str, Any]:  # fmt: skip
+    """The ``arguments`` section of ``metrics.json``: what :func:`redraw` needs."""
+    return {
+        "folders": [os.path.relpath(f, out) for f in folders],
+        "bounds": None if bounds is None else os.path.relpath(bounds, out),
+        **options,
+        "pairs": dict(pairs or {}),
+        "budgets": list(budgets),
+    }
+
+
+def _check_budgets(budgets: Sequence[int]) -> list[int]:
+    bad = [b for b in budgets if isinstance(b, bool) or not isinstance(b, int) or b <= 0]
+    if bad:
+        raise CollabError(f"--budget {bad[0]!r} must be a positive whole number of frames.")
+    return sorted(set(budgets))
+
+
+def budget_metrics(
+    results: Results, norm: Normalisation, budgets: Sequence[int], settings: dict[str, Any]
+) -> tuple[dict[str, Any], list[Problem]]:
+    """``{frames: {n_runs, metrics, probability_of_improvement}}``: the aggregates (S1-S4 and
+    mean return) of every cell and P(C-X > X), from each run's score at ``frames``, normalised
+    as the report is; and a Problem for each run left out of a budget."""
+    out: dict[str, Any] = {}
+    missing: list[Problem] = []
+    boot: Bootstrap = {**settings, "tick": lambda: None}
+    for frames in budgets:
+        runs, left_out = scores_at(results.runs, frames)
+        missing += left_out
+        if runs.empty:
+            out[str(frames)] = {"n_runs": 0, "metrics": {}, "probability_of_improvement": {}}
+            continue
+        runs = _scored(runs, norm)
+        tasks = [t for t in results.tasks if t in set(runs["task"])]
+        algorithms = [a for a in results.algorithms if a in set(runs["algorithm"])]
+        combined = _combined_scores(runs, tasks, algorithms, [])
+        table = {task: _task_cells(runs[runs["task"] == task], boot) for task in tasks}
+        table[COMBINED] = _combined_cells(combined, boot)
+        improvement = _improvement(_pairs(runs, tasks, algorithms, combined), boot)
+        _add_improvement(table, improvement, algorithms)
+        out[str(frames)] = {"n_runs": len(runs), "metrics": table,
+                            "probability_of_improvement": improvement}  # fmt: skip
+    return out, missing
 
 
 def version_groups(runs: pd.DataFrame) -> list[dict[str, Any]]:
@@ -642,6 +745,7 @@ def summary(report: Report) -> str:
     for key, est in m["probability_of_improvement"].get(COMBINED, {}).items():
         lines.append(f"  P({key}) = {est['point']:.3f} [{est['ci_low']:.3f}, {est['ci_high']:.3f}]")
     lines += _summary_headline(m.get("headline_gain"))
+    lines += _summary_budgets(m.get("budgets"))
     lines += _summary_versions(m["versions"])
     if "label_history" in m:
         n = len(m["label_history"]["runs"])
@@ -651,6 +755,20 @@ def summary(report: Report) -> str:
     lines.append(f"wrote {report.out / 'index.html'}, {report.out / 'metrics.json'}, "
                  f"{len(report.files)} files in all")  # fmt: skip
     return "\n".join(lines)
+
+
+def _summary_budgets(budgets: dict[str, Any] | None) -> list[str]:
+    """P(variant > baseline) over all tasks at each budget, a line per budget and pair."""
+    if not budgets:
+        return []
+    lines = [f"at each budget ({len(budgets)}), over all tasks:"]
+    for frames in sorted(budgets, key=int):
+        found = budgets[frames]
+        pairs = found["probability_of_improvement"].get(COMBINED, {})
+        shown = "; ".join(f"P({k}) = {e['point']:.3f} [{e['ci_low']:.3f}, {e['ci_high']:.3f}]"
+                          for k, e in pairs.items()) or "no pair on every task"  # fmt: skip
+        lines.append(f"  {int(frames):>9,} frames, {found['n_runs']} runs: {shown}")
+    return lines
 
 
 def _summary_versions(groups: list[dict[str, Any]]) -> list[str]:

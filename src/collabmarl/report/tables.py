@@ -134,7 +134,7 @@ def report_tables(report: Report) -> dict[str, Table]:
         for a, c in report.results.runs.groupby("algorithm").first().iterrows()
     }
     confidence = m["settings"]["confidence"]
-    return {
+    found = {
         "table1": table1(
             estimates,
             m["algorithms"],
@@ -144,6 +144,56 @@ def report_tables(report: Report) -> dict[str, Table]:
         ),
         "table2": table2(estimates, flags, m["algorithms"], m["tasks"], confidence=confidence),
     }
+    if m.get("budgets"):
+        found["budget_improvement"] = budget_table(m, "improvement", confidence=confidence)
+        found["budget_iqm"] = budget_table(m, "iqm", confidence=confidence)
+    return found
+
+
+def budget_table(metrics: Mapping[str, Any], kind: str, *, confidence: float) -> Table:
+    """The scores at each budget (``collab report --budget``), a column per budget: with
+    ``kind`` ``improvement``, P(variant > baseline) per task and over all tasks; with ``iqm``,
+    each algorithm's IQM of normalised score."""
+    budgets = metrics["budgets"]
+    frames = sorted(budgets, key=int)
+    places = [*metrics["tasks"], COMBINED]
+    header = ["Task", "Pair" if kind == "improvement" else "Algorithm"]
+    header += [f"{int(f):,} frames" for f in frames]
+    what = ("P(variant > baseline)" if kind == "improvement"
+            else "IQM of normalised final score")  # fmt: skip
+    table = Table(
+        f"{what} at each budget, from every run's evaluation of its checkpoint there, with "
+        f"{confidence:.0%} CIs; – where no run has a score at that budget.",
+        header,
+    )
+    for place in places:
+        names = _budget_names(metrics, place, kind)
+        if names:
+            table.group_starts.add(len(table.rows))
+        for name in names:
+            cells = [Cell("all tasks" if place == COMBINED else place), Cell(name)]
+            cells += [estimate_cell(_at_budget(budgets[f], place, kind, name)) for f in frames]
+            table.rows.append(cells)
+    return table
+
+
+def _budget_names(metrics: Mapping[str, Any], place: str, kind: str) -> list[str]:
+    """The pairs (``improvement``) or algorithms (``iqm``) with a value at some budget."""
+    budgets = metrics["budgets"].values()
+    if kind == "improvement":
+        return sorted({k for b in budgets for k in b["probability_of_improvement"].get(place, {})})
+    return [
+        a for a in metrics["algorithms"] if any(a in b["metrics"].get(place, {}) for b in budgets)
+    ]
+
+
+def _at_budget(budget: Mapping[str, Any], place: str, kind: str, name: str) -> Estimate | None:
+    """One budget's P(pair) or IQM of an algorithm at ``place``; None where it has none."""
+    if kind == "improvement":
+        found = budget["probability_of_improvement"].get(place, {}).get(name)
+    else:
+        found = budget["metrics"].get(place, {}).get(name, {}).get("iqm")
+    return None if found is None else Estimate(found["point"], found["ci_low"], found["ci_high"])
 
 
 def _flag(value: Any) -> bool | None:

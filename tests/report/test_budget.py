@@ -1,0 +1,115 @@
+"""Scores against budget: a grid keeps and evaluates checkpoints at listed frames, ``collab
+report --budget`` draws the aggregates and P(C-X > X) at each, and ``--redraw`` draws the same
+report again from what its metrics.json records."""
+
+from __future__ import annotations
+
+import filecmp
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from collabmarl.cli import main
+from collabmarl.runs import EVAL_FILE, find_runs
+from collabmarl.sweep.executors import LocalExecutor
+from collabmarl.sweep.grid import GridSpec
+from collabmarl.sweep.runner import run_sweep
+
+pytestmark = pytest.mark.timeout(600)
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("budget") / "sweep"
+    grid = GridSpec(
+        tasks=["vmas/balance"], algorithms=["mappo"], variants=["none", "c"], seeds=[0, 1],
+        experiment="smoke", overrides=["experiment.max_n_iters=3"], checkpoint_interval=200,
+        keep_checkpoints=[200, 400], evaluate_episodes=3,
+    )  # fmt: skip
+    assert run_sweep(grid, folder, LocalExecutor(), progress=False).counts()["done"] == 4
+    return folder
+
+
+def _report(args: list[str], capsys) -> str:
+    assert main(["report", *args, "--reps", "30", "--no-progress"]) == 0
+    return capsys.readouterr().out
+
+
+def test_each_budget_is_scored_from_the_evaluation_of_the_checkpoint_there(sweep, tmp_path, capsys):
+    out = tmp_path / "report"
+    printed = _report([str(sweep), "--out", str(out), "--budget", "200,400", "--budget", "600"],
+                      capsys)  # fmt: skip
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert sorted(metrics["budgets"], key=int) == ["200", "400", "600"]
+    for run in find_runs(sweep):
+        evaluation = json.loads((run / EVAL_FILE).read_text())
+        for frames in ("200", "400"):
+            row = next(r for r in metrics["runs"] if Path(r["run"]) == run)
+            cell = metrics["budgets"][frames]["metrics"]["balance"][row["algorithm"]]
+            assert cell["n_runs"] == 2
+        assert evaluation["frames"] == 600 and set(evaluation["checkpoints"]) == {"200", "400"}
+    # At 600 frames every run's final evaluation is its score, as in the main report.
+    final = metrics["budgets"]["600"]["metrics"]["balance"]["c-mappo"]["mean_return"]["point"]
+    main_report = metrics["metrics"]["balance"]["c-mappo"]["mean_return"]["point"]
+    assert final == pytest.approx(main_report)
+    # At 200 frames the mean return is that of the 200-frame evaluations.
+    returns = [
+        np.mean(json.loads((r / EVAL_FILE).read_text())["checkpoints"]["200"]["returns"])
+        for r in find_runs(sweep)
+        if "c-mappo" in r.name
+    ]
+    at_200 = metrics["budgets"]["200"]["metrics"]["balance"]["c-mappo"]["mean_return"]["point"]
+    assert at_200 == pytest.approx(np.mean(returns))
+    assert "c-mappo > mappo" in metrics["budgets"]["400"]["probability_of_improvement"]["balance"]
+    assert (out / "figures" / "probability_of_improvement_by_budget.png").is_file()
+    assert (out / "tables" / "budget_improvement.md").read_text().count("frames") >= 3
+    assert "at each budget (3), over all tasks:" in printed
+    assert (
+        "Probability of improvement of each variant on its baseline, at each budget"
+        in (out / "index.html").read_text()
+    )
+
+
+def test_a_run_without_a_score_at_a_budget_is_named_not_dropped(sweep, tmp_path, capsys):
+    copy = tmp_path / "sweep"
+    shutil.copytree(sweep, copy)
+    run = find_runs(copy)[0]
+    data = json.loads((run / EVAL_FILE).read_text())
+    del data["checkpoints"]["400"]
+    (run / EVAL_FILE).write_text(json.dumps(data))
+    out = tmp_path / "report"
+    _report([str(copy), "--out", str(out), "--budget", "400"], capsys)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["budgets"]["400"]["n_runs"] == 3
+    (problem,) = [p for p in metrics["problems"] if "no score at 400 frames" in p["reason"]]
+    assert problem["where"] == str(run) and problem["excluded"]
+    assert f"collab evaluate {run.name} --frames 400" in problem["reason"]
+
+
+def test_redraw_draws_the_same_report_from_its_metrics_alone(sweep, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    shutil.copytree(sweep, "sweep")
+    first = _report(["sweep", "--out", "study/report", "--budget", "200,400"], capsys)
+    shutil.copytree("study/report", "kept")
+    shutil.rmtree("study/report/figures")
+    assert main(["report", "--redraw", "study/report", "--no-progress"]) == 0
+    again = capsys.readouterr().out
+    assert again.splitlines() == first.splitlines()
+    compared = filecmp.dircmp("kept", "study/report")
+    assert not compared.diff_files and not compared.left_only and not compared.right_only
+    for sub in ("figures", "tables"):
+        folder = filecmp.dircmp(f"kept/{sub}", f"study/report/{sub}")
+        assert not folder.diff_files and not folder.left_only and not folder.right_only, sub
+    recorded = json.loads(Path("study/report/metrics.json").read_text())["arguments"]
+    assert recorded["folders"] == ["../../sweep"] and recorded["budgets"] == [200, 400]
+
+
+def test_redraw_refuses_a_folder_without_recorded_arguments(tmp_path, capsys):
+    (tmp_path / "metrics.json").write_text("{}")
+    assert main(["report", "--redraw", str(tmp_path)]) == 2
+    assert "does not record the arguments that drew it" in capsys.readouterr().err
+    assert main(["report", "--redraw", str(tmp_path), "--reps", "5"]) == 2
+    assert "takes no folders and no option" in capsys.readouterr().err
