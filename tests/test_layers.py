@@ -16,7 +16,7 @@ import collabmarl
 LAYERS = [
     {"errors", "conf"},
     {"__init__", "runs", "video"},
-    {"entropy", "stats"},
+    {"entropy", "stats", "versions"},
     {"labeling", "scenarios"},
     {"rollout"},
     {"experiment"},

@@ -220,7 +220,8 @@ class MarlEval:
 
 def read_marl_eval(run: str | Path) -> MarlEval | None:
     """The marl-eval json of the run folder ``run``: ``RUN/RUN.json``, or the folder's one other
-    json file (besides ``collab_eval.json``) when the folder was renamed; None if it has neither.
+    json file (besides ``collab_eval.json`` and ``collab_versions.json``) when the folder was
+    renamed; None if it has neither.
 
     Raises:
         CollabError: if the file does not read as UTF-8 JSON (truncated, not text, nested too
@@ -229,7 +230,8 @@ def read_marl_eval(run: str | Path) -> MarlEval | None:
     run = Path(run)
     path = run / f"{run.name}.json"
     if not path.is_file():
-        others = [p for p in run.glob("*.json") if p.name != EVAL_FILE and p.is_file()]
+        ours = (EVAL_FILE, VERSIONS_FILE)
+        others = [p for p in run.glob("*.json") if p.name not in ours and p.is_file()]
         if len(others) != 1:
             return None
         path = others[0]

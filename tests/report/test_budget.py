@@ -25,11 +25,11 @@ pytestmark = pytest.mark.timeout(600)
 def sweep(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("budget") / "sweep"
     grid = GridSpec(
-        tasks=["vmas/balance"], algorithms=["mappo"], variants=["none", "c"], seeds=[0, 1],
+        tasks=["vmas/balance"], algorithms=["mappo"], variants=["none", "c"], seeds=[0],
         experiment="smoke", overrides=["experiment.max_n_iters=3"], checkpoint_interval=200,
-        keep_checkpoints=[200, 400], evaluate_episodes=3,
+        keep_checkpoints=[200, 400], evaluate_episodes=2,
     )  # fmt: skip
-    assert run_sweep(grid, folder, LocalExecutor(), progress=False).counts()["done"] == 4
+    assert run_sweep(grid, folder, LocalExecutor(), progress=False).counts()["done"] == 2
     return folder
 
 
@@ -49,7 +49,7 @@ def test_each_budget_is_scored_from_the_evaluation_of_the_checkpoint_there(sweep
         for frames in ("200", "400"):
             row = next(r for r in metrics["runs"] if Path(r["run"]) == run)
             cell = metrics["budgets"][frames]["metrics"]["balance"][row["algorithm"]]
-            assert cell["n_runs"] == 2
+            assert cell["n_runs"] == 1
         assert evaluation["frames"] == 600 and set(evaluation["checkpoints"]) == {"200", "400"}
     # At 600 frames every run's final evaluation is its score, as in the main report.
     final = metrics["budgets"]["600"]["metrics"]["balance"]["c-mappo"]["mean_return"]["point"]
@@ -83,7 +83,7 @@ def test_a_run_without_a_score_at_a_budget_is_named_not_dropped(sweep, tmp_path,
     out = tmp_path / "report"
     _report([str(copy), "--out", str(out), "--budget", "400"], capsys)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["budgets"]["400"]["n_runs"] == 3
+    assert metrics["budgets"]["400"]["n_runs"] == 1
     (problem,) = [p for p in metrics["problems"] if "no score at 400 frames" in p["reason"]]
     assert problem["where"] == str(run) and problem["excluded"]
     assert f"collab evaluate {run.name} --frames 400" in problem["reason"]

@@ -1,8 +1,9 @@
 """``collab report`` over a committed sweep redraws its committed report byte for byte: every
 file of ``report/`` (metrics, tables, figures, the HTML page) and ``summary.txt``, the printed
-summary, but for its last line, which names the output folder. The sweep is named as the
-results' READMEs name it, relative to the repository, since the report records run paths as
-given."""
+summary, but for its last line, which names the output folder. The sweep and the output are
+named as the results' READMEs name them, relative to the repository, since the report records
+run paths as given and its arguments relative to itself: the test draws into a scratch folder
+laid out as the repository, whose ``results/NAME/sweep`` is a link to the committed one."""
 
 from __future__ import annotations
 
@@ -30,15 +31,16 @@ def _same_tree(ours: Path, committed: Path) -> list[str]:
 def _redraw(
     name: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.chdir(ROOT)
     folder = Path("results") / name
-    out = tmp_path / "report"
+    (tmp_path / folder).mkdir(parents=True)
+    (tmp_path / folder / "sweep").symlink_to(ROOT / folder / "sweep", target_is_directory=True)
+    monkeypatch.chdir(tmp_path)
+    out = folder / "report"
     assert main(["report", str(folder / "sweep"), "--out", str(out), "--no-progress"]) == 0
     printed = capsys.readouterr().out.splitlines()
-    committed = (folder / "summary.txt").read_text().splitlines()
-    assert printed[-1].startswith("wrote ") and committed[-1].startswith("wrote ")
-    assert printed[:-1] == committed[:-1]
-    assert _same_tree(out, folder / "report") == []
+    committed = (ROOT / folder / "summary.txt").read_text().splitlines()
+    assert printed == committed
+    assert _same_tree(tmp_path / out, ROOT / folder / "report") == []
 
 
 def test_the_drones_report_redraws_byte_for_byte(tmp_path, capsys, monkeypatch):

@@ -141,7 +141,7 @@ def test_report_writes_every_table_figure_and_page(report):
         "c-mappo > mappo", "a-mappo > mappo", "ca-mappo > mappo"
     }  # fmt: skip
     assert len(data["sample_efficiency"]["COMBINED"]["mappo"]["frames"]) == 5
-    assert list(data)[-2:] == ["runs", "problems"]  # no label_history without a history
+    assert list(data)[-3:] == ["runs", "problems", "arguments"]  # no label_history here
 
 
 def test_headline_gain_compares_the_c_variants_with_the_baselines_only(report, fake_root):
@@ -270,7 +270,7 @@ def test_fixed_bounds_and_absolute_fallback(fake_root, tmp_path):
         (["report", "{fake}", "--out", "X", "--normalise", "zscore"], "invalid choice"),
         (["report", "{fake}", "--out", "X", "--reps", "0"], "reps=0 must be a positive"),
         (["report", "{fake}", "--out", "X", "--confidence", "1.5"], "strictly between 0 and 1"),
-        (["report", "{fake}"], "required: --out"),
+        (["report", "{fake}"], "needs FOLDERS and --out OUT"),
         (["evaluate", "/nonexistent/run"], "does not exist"),
         (["evaluate", "{empty}"], "holds no run"),
     ],
@@ -291,7 +291,7 @@ def test_bad_inputs_raise_collab_error(fake_root, fakes, tmp_path):
     broken = tmp_path / "broken"
     run = fakes.write_run(broken, task="balance", algorithm="mappo", seed=0)
     (run / f"{run.name}.json").write_text("{")
-    with pytest.raises(CollabError, match="no usable run among 1 found: .*corrupt marl-eval"):
+    with pytest.raises(CollabError, match="(?s)no usable run among 1 found:.*corrupt marl-eval"):
         make_report([broken], tmp_path / "o2", progress=False)
 
 

@@ -884,10 +884,13 @@ def marl_eval_cases(draw: st.DrawFn) -> Case:
                        600)  # fmt: skip
         return Case("marl-eval", kind, _dump(doc), r"are both at 600 frames")
     if kind == "bad name":
-        depth = draw(st.integers(1, 3))  # task, algorithm, seed key (the env name is not read)
+        depth = draw(st.integers(1, 3))  # task, algorithm, run key (the env name is not read)
         bad = ["", " ", "COMBINED", "x" * 300]
         name = draw(st.sampled_from([*bad, "seed_x", "seed_1.5", "seed_", "seed_٣", "seed_1_0"]))
-        expect = r"seed key" if depth == 3 else r"name .* must be 1 to" if name in bad else None
+        if depth == 3:  # as marl-eval, any run key names a run; only an empty or huge one is bad
+            expect = r"run key .* must be a seed" if name in ("", " ", "x" * 300) else None
+        else:
+            expect = r"name .* must be 1 to" if name in bad else None
         return Case("marl-eval", f"{kind} (level {depth})", _dump(_rename(GOOD_JSON, depth, name)),
                     expect)  # fmt: skip
     if kind == "deep nesting":
