@@ -1,5 +1,8 @@
 """No command runs code that a run folder's ``collab_config.yaml`` names.
 
+Each command runs as the command line runs it, through ``collabmarl.cli.main``, in this process
+(torch and BenchMARL load once for all of them), with the planted module importable.
+
 BenchMARL imports the class of every model key that ends in ``class`` and calls it with the
 matching ``*_kwargs``; OmegaConf resolves ``${...}``; Hydra instantiates ``_target_``. The
 payloads below go through every class key of the model and the critic model, a ``_target_``,
@@ -12,9 +15,7 @@ traceback, and name each key. ``--trust-run`` loads them, which shows the payloa
 from __future__ import annotations
 
 import contextlib
-import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -24,6 +25,7 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from collabmarl.cli import main
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import _components, build_experiment, compose_config, stored_spec
 from collabmarl.experiment.trust import ALLOWED_CLASSES, stored_config_problems
@@ -84,7 +86,6 @@ def payload(tmp_path, monkeypatch) -> Path:
     markers = tmp_path / "markers"
     markers.mkdir()
     monkeypatch.setenv("COLLAB_MARKER_DIR", str(markers))
-    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(modules), *sys.path]))
     monkeypatch.syspath_prepend(str(modules))
     yield markers
     sys.modules.pop(MODULE, None)
@@ -97,28 +98,28 @@ def planted(trained, tmp_path) -> tuple[Path, list[str]]:
     return run, _plant(run / RUN_CONFIG)
 
 
-def _collab(*args: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "collabmarl.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        env={**os.environ, "OMP_NUM_THREADS": "1"},
-    )
+def _collab(capsys: pytest.CaptureFixture[str], *args: str | Path) -> tuple[int, str]:
+    """``collab ARGS`` as the command line runs it (``collabmarl.cli.main``, which turns a
+    CollabError into a message and exit status 2; any other exception escapes and fails the
+    test): its status and what it printed on stderr."""
+    code = main([str(a) for a in args])
+    return code, capsys.readouterr().err
 
 
-def _assert_refused(done: subprocess.CompletedProcess[str], keys: list[str], markers: Path):
+def _assert_refused(done: tuple[int, str], keys: list[str], markers: Path) -> None:
+    code, err = done
     assert list(markers.iterdir()) == [], "a planted class was imported"
-    assert done.returncode != 0, done.stdout[-2000:]
-    assert "Traceback" not in done.stderr, done.stderr[-3000:]
-    assert "selects code that collab-marl does not ship" in done.stderr, done.stderr[-3000:]
-    assert "--trust-run" in done.stderr
+    assert code == 2, err[-2000:]
+    assert "selects code that collab-marl does not ship" in err, err[-3000:]
+    assert "--trust-run" in err
     for key in keys[:8]:  # the refusal lists the first 8 and counts the rest
-        assert f"{key}:" in done.stderr, (key, done.stderr[-3000:])
+        assert f"{key}:" in err, (key, err[-3000:])
 
 
 @pytest.mark.parametrize("command", ["evaluate", "render", "entropy", "train"])
-def test_no_command_imports_a_class_a_stored_config_names(command, planted, payload, tmp_path):
+def test_no_command_imports_a_class_a_stored_config_names(
+    command, planted, payload, tmp_path, capsys
+):
     run, keys = planted
     out = tmp_path / "out"
     out.mkdir()
@@ -129,15 +130,15 @@ def test_no_command_imports_a_class_a_stored_config_names(command, planted, payl
         "train": ["train", f"experiment.restore_file={checkpoints(run)[0]}"],
     }[command]
     before = sorted(p.relative_to(run) for p in run.rglob("*"))
-    _assert_refused(_collab(*args), keys, payload)
+    _assert_refused(_collab(capsys, *args), keys, payload)
     assert sorted(p.relative_to(run) for p in run.rglob("*")) == before, "something was written"
     assert list(out.iterdir()) == []
 
 
-def test_a_resumed_copy_of_a_sweep_is_refused_before_any_run(trained, payload, tmp_path):
+def test_a_resumed_copy_of_a_sweep_is_refused_before_any_run(payload, tmp_path, capsys):
     grid = GridSpec(
         tasks=["vmas/balance"], algorithms=["mappo"], variants=["none"], seeds=[0],
-        experiment="smoke", checkpoint_interval=200, overrides=["experiment.max_n_iters=2"],
+        experiment="smoke", checkpoint_interval=200,
     )  # fmt: skip
     sweep = tmp_path / "theirs"
     run_sweep(grid, sweep, LocalExecutor(), progress=False)
@@ -149,7 +150,7 @@ def test_a_resumed_copy_of_a_sweep_is_refused_before_any_run(trained, payload, t
     grid_file = tmp_path / "grid.yaml"
     grid_file.write_text(yaml.safe_dump(grid.to_dict()))
     attempts = files.read_attempts()
-    done = _collab("benchmark", "run", grid_file, "--out", sweep, "--executor", "local")
+    done = _collab(capsys, "benchmark", "run", grid_file, "--out", sweep, "--executor", "local")
     _assert_refused(done, keys, payload)
     assert files.read_attempts() == attempts, "the run was started"
 
