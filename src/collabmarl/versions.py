@@ -51,11 +51,14 @@ def collect(*, threads: int | None = None) -> dict[str, Any]:
 def record_versions(run: str | Path, *, iteration: int, threads: int | None = None) -> None:
     """Write ``RUN/collab_versions.json`` (atomically) for a run that starts at ``iteration``
     0, or add a segment from ``iteration`` on when a restored run's versions differ from its
-    last segment's."""
+    last segment's. A run restored from before versions were recorded gets a first segment
+    that says so, from iteration 0."""
     path = Path(run) / VERSIONS_FILE
     now = collect(threads=threads)
     stored = read_versions(run) if iteration > 0 else None
     segments = [] if stored is None else stored["segments"]
+    if iteration > 0 and stored is None:
+        segments = [{"from_iteration": 0, "not_recorded": True}]
     if segments and _same(segments[-1], now):
         return
     segments.append({"from_iteration": int(iteration), **now})
@@ -73,7 +76,11 @@ def read_versions(run: str | Path) -> dict[str, Any] | None:
     segments = data.get("segments") if isinstance(data, dict) else None
     if not isinstance(segments, list) or not segments:
         return None
-    if not all(isinstance(s, dict) and isinstance(s.get("packages"), dict) for s in segments):
+    if not all(
+        isinstance(s, dict)
+        and (isinstance(s.get("packages"), dict) or s.get("not_recorded") is True)
+        for s in segments
+    ):
         return None
     return data
 
@@ -95,6 +102,8 @@ def describe(versions: dict[str, Any] | None) -> str:
 
 
 def _segment(segment: dict[str, Any]) -> str:
+    if segment.get("not_recorded"):
+        return NOT_RECORDED
     parts = [f"python {segment.get('python')}"]
     parts += [f"{k} {v}" for k, v in segment["packages"].items()]
     git = segment.get("git")

@@ -104,3 +104,13 @@ def test_benchmark_status_names_runs_of_other_versions(run, tmp_path):
     table = format_table(status)
     assert "versions differ: the started runs ran on 2 version sets" in table
     assert "1 run(s) (r2): " in table and "numpy 1.0.0" in table
+
+
+def test_a_run_restored_from_before_versions_were_recorded_says_so(run, tmp_path):
+    copy = tmp_path / run.name
+    shutil.copytree(run, copy)
+    (copy / VERSIONS_FILE).unlink()
+    train([f"experiment.restore_file={checkpoints(copy)[-1]}", "threads=1"])
+    before, after = read_versions(copy)["segments"]
+    assert before == {"from_iteration": 0, "not_recorded": True} and after["from_iteration"] == 1
+    assert describe(read_versions(copy)).startswith(f"{NOT_RECORDED} then python ")
