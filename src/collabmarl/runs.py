@@ -4,9 +4,11 @@ JSON beside it atomically; the names of the files collab-marl adds."""
 from __future__ import annotations
 
 import argparse
+import errno
 import hashlib
 import json
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,6 +34,7 @@ __all__ = [
     "checkpoint_frames",
     "checkpoints",
     "describe_json_error",
+    "disk_full",
     "find_runs",
     "marl_eval_entries",
     "read_jsonl",
@@ -184,17 +187,61 @@ def check_writable(path: str | Path, what: str) -> Path:
 
 
 def atomic_write_json(path: str | Path, data: Any) -> None:
-    """Write JSON to ``path`` through a temporary file and :func:`os.replace`."""
+    """Write JSON to ``path`` through a temporary file and :func:`os.replace`, so that a reader
+    sees the old file or the new one, whole.
+
+    Raises:
+        CollabError: when the disk is full (:func:`disk_full`); the old file is left as it was.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    except OSError as err:
+        raise disk_full(path, "a JSON file", err) or err from None
     try:
         with os.fdopen(fd, "w") as f:
             json.dump(data, f, indent=1)
         os.replace(tmp, path)
+    except OSError as err:
+        Path(tmp).unlink(missing_ok=True)
+        raise disk_full(path, "a JSON file", err) or err from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def disk_full(path: str | Path, what: str, err: BaseException) -> CollabError | None:
+    """The error to raise when writing ``what`` to ``path`` failed because its disk is full
+    (``ENOSPC`` or ``EDQUOT``, or a C++ writer's stream error with no space left), naming the
+    folder, its free space and what was being written; None for any other failure.
+
+    >>> import errno
+    >>> disk_full("/x/y.json", "a JSON file", OSError(errno.EACCES, "denied")) is None
+    True
+    """
+    folder = Path(path).parent
+    try:
+        free = shutil.disk_usage(folder).free
+    except OSError:
+        free = None
+    full = isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT)
+    # torch.save reports a full disk as RuntimeError ("iostream error", "failed writing file").
+    low = free is not None and free < LOW_SPACE_BYTES
+    if not full and not (isinstance(err, RuntimeError) and low):
+        return None
+    left = "unknown" if free is None else f"{free:,} bytes"
+    return CollabError(
+        f"the disk is full: writing {what} to {path} failed ({type(err).__name__}: "
+        f"{str(err).strip().splitlines()[0] if str(err).strip() else err!r}); {folder} has "
+        f"{left} free. Nothing half-written was left under that name. Free some space, then "
+        "rerun the same command: a run resumes from its last whole checkpoint."
+    )
+
+
+LOW_SPACE_BYTES = 1 << 20
+"""Free space under which a writer's unspecific error (torch.save's stream error) is taken for a
+full disk."""
 
 
 def describe_json_error(err: BaseException) -> str:

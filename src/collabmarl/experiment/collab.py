@@ -22,6 +22,7 @@ from collabmarl.experiment.preemption import Preempted
 from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabTask
+from collabmarl.runs import disk_full
 from collabmarl.scenarios.registry import extras_for
 from collabmarl.video import gif_bytes, write_mp4
 
@@ -164,8 +165,12 @@ class CollabExperiment(Experiment):
         folder.mkdir(parents=False, exist_ok=True)
         path = folder / f"checkpoint_{self.total_frames}.pt"
         partial = folder / f".{path.name}.partial"  # not matched by checkpoint_*.pt
-        torch.save(self.state_dict(), partial)
-        os.replace(partial, path)
+        try:
+            torch.save(self.state_dict(), partial)
+            os.replace(partial, path)
+        except (OSError, RuntimeError) as err:
+            partial.unlink(missing_ok=True)
+            raise disk_full(path, "a checkpoint", err) or err from None
         self._checkpointed_files.append(path)
         done = self.n_iters_performed >= self.config.get_max_n_iters(self.on_policy)
         if self._stop_requested and not done:
