@@ -207,6 +207,7 @@ def test_each_kind_of_stored_value_that_selects_code_is_named():
             "name": "mlp",
             "layers": None,
             "activation_kwargs": {"_target_": "os.system"},
+            "norm_class": ["torch.nn.LayerNorm"],
         },
         "critic_model": {
             "layers": {
@@ -224,6 +225,7 @@ def test_each_kind_of_stored_value_that_selects_code_is_named():
     named = [p.split(":")[0] for p in problems]
     assert named == [
         "model.activation_kwargs._target_",
+        "model.norm_class",
         "critic_model.layers.l1.norm_class",
         "choices.algorithm",
         "critic_model.layers.l2.name",

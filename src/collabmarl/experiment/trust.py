@@ -139,7 +139,11 @@ def stored_config_problems(data: Mapping[str, Any]) -> list[str]:
             problems.append(f"{key}: {brief(value)} (Hydra would instantiate it)")
         elif isinstance(value, str) and "${" in value:
             problems.append(f"{key}: {brief(value)} (an interpolation, resolved when read)")
-        elif last.endswith("class") and value is not None and value not in ALLOWED_CLASSES:
+        elif (
+            last.endswith("class")
+            and value is not None
+            and not (isinstance(value, str) and value in ALLOWED_CLASSES)
+        ):
             problems.append(f"{key}: {brief(value)} (not a class collab-marl allows)")
     for group in _MODEL_GROUPS:
         for key, name in _model_names(data.get(group), group):
