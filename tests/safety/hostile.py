@@ -123,6 +123,18 @@ def _judge(case: Case, out: Outcome, *, name: str | None = None) -> Outcome:
     return record(case, out)
 
 
+def _attempt(read: Callable[[], Any]) -> tuple[Outcome, Any]:
+    """Call a reader: ``refused`` on a CollabError, ``other`` on any other exception (what the
+    probes look for), else ``accepted`` with what it returned."""
+    try:
+        found = read()
+    except CollabError as err:
+        return Outcome("refused", str(err)), None
+    except Exception as err:  # noqa: BLE001 - what the probes are looking for
+        return Outcome("other", f"{type(err).__name__}: {err}"[:300]), None
+    return Outcome("accepted"), found
+
+
 def _listing(folder: Path) -> set[str]:
     return {str(p.relative_to(folder)) for p in folder.rglob("*")}
 
@@ -145,14 +157,8 @@ def probe_trajectory(case: Case, work: Path | None = None) -> Outcome:
         path = folder / f"input.{case.reader}"
         path.write_bytes(case.data)
         before = _listing(folder)
-        try:
-            tr = load_trajectory(path)
-        except CollabError as err:
-            out = Outcome("refused", str(err))
-        except Exception as err:  # noqa: BLE001 - what the probe is looking for
-            out = Outcome("other", f"{type(err).__name__}: {err}"[:300])
-        else:
-            out = Outcome("accepted")
+        out, tr = _attempt(lambda: load_trajectory(path))
+        if out.status == "accepted":
             pos = tr.positions
             if not (
                 pos.dtype == np.float64
@@ -207,14 +213,8 @@ def probe_grid(case: Case, work: Path | None = None) -> Outcome:
         path = folder / "grid.yaml"
         path.write_bytes(case.data.replace(b"{WORK}", str(folder).encode()))
         before = _listing(folder)
-        try:
-            runs = expand(load_grid(path))
-        except CollabError as err:
-            out = Outcome("refused", str(err))
-        except Exception as err:  # noqa: BLE001
-            out = Outcome("other", f"{type(err).__name__}: {err}"[:300])
-        else:
-            out = Outcome("accepted")
+        out, runs = _attempt(lambda: expand(load_grid(path)))
+        if out.status == "accepted":
             for run in runs:
                 ok = re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.+-]*", run.run_id)
                 if not ok or not all(isinstance(o, str) for o in run.overrides):
@@ -228,20 +228,17 @@ def probe_layout(case: Case, work: Path | None = None) -> Outcome:
     """``parse_layout`` then ``resolve_labels`` for ``case.n_agents``."""
     from collabmarl.labeling.spec import parse_layout, resolve_labels
 
-    try:
-        labels = resolve_labels(parse_layout(case.data), case.n_agents)
-    except CollabError as err:
-        out = Outcome("refused", str(err))
-    except Exception as err:  # noqa: BLE001
-        out = Outcome("other", f"{type(err).__name__}: {err}"[:300])
-    else:
-        out = Outcome("accepted")
-        if labels is not None and not (
+    out, labels = _attempt(lambda: resolve_labels(parse_layout(case.data), case.n_agents))
+    if (
+        out.status == "accepted"
+        and labels is not None
+        and not (
             labels.dtype == np.int64
             and labels.shape == (case.n_agents,)
             and (labels.size == 0 or (labels.min() >= 0 and labels.max() <= MAX_LABEL))
-        ):
-            out.broken = f"accepted labels {labels!r}"
+        )
+    ):
+        out.broken = f"accepted labels {labels!r}"
     return _judge(case, out)
 
 
@@ -323,14 +320,7 @@ def probe_stored_config(case: Case, work: Path | None = None) -> Outcome:
         run.mkdir(exist_ok=True)
         (run / "collab_config.yaml").write_text(yaml.safe_dump(case.data))
         before = set(sys.modules)
-        try:
-            check_run_config(run)
-        except CollabError as err:
-            out = Outcome("refused", str(err))
-        except Exception as err:  # noqa: BLE001
-            out = Outcome("other", f"{type(err).__name__}: {err}"[:300])
-        else:
-            out = Outcome("accepted")
+        out, _ = _attempt(lambda: check_run_config(run))
         imported = sorted(set(sys.modules) - before)
         if imported:
             out.broken = f"imported {imported[:3]}"

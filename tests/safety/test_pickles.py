@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from collabmarl.errors import CollabError
-from collabmarl.experiment.build import build_experiment, compose_config, train
+from collabmarl.experiment.build import train
 from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.sources import latest_checkpoint, policy_rollout, run_source
 from collabmarl.report.loading import load_results
@@ -30,15 +30,6 @@ class Payload:
 
     def __reduce__(self):
         return (Path.touch, (self.marker,))
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    save = tmp_path_factory.mktemp("trained")
-    overrides = ["algorithm=mappo", "task=vmas/balance", "experiment=smoke"]
-    experiment = build_experiment(compose_config([*overrides, f"experiment.save_folder={save}"]))
-    experiment.run()
-    return Path(experiment.folder_name)
 
 
 @pytest.fixture

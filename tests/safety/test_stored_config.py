@@ -27,7 +27,7 @@ from hypothesis import strategies as st
 
 from collabmarl.cli import main
 from collabmarl.errors import CollabError
-from collabmarl.experiment.build import _components, build_experiment, compose_config, stored_spec
+from collabmarl.experiment.build import _components, stored_spec
 from collabmarl.experiment.trust import ALLOWED_CLASSES, stored_config_problems
 from collabmarl.runs import RUN_CONFIG, checkpoints
 from collabmarl.sweep.executors import LocalExecutor
@@ -59,16 +59,6 @@ def _plant(config: Path, *, extra: dict | None = None) -> list[str]:
     data.update(extra or {})
     config.write_text(yaml.safe_dump(data))
     return keys
-
-
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    save = tmp_path_factory.mktemp("trained")
-    overrides = ["algorithm=mappo", "task=vmas/balance", "experiment=smoke"]
-    experiment = build_experiment(compose_config([*overrides, f"experiment.save_folder={save}"]))
-    experiment.run()
-    experiment.close()
-    return Path(experiment.folder_name)
 
 
 @pytest.fixture
