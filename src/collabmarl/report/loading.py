@@ -678,10 +678,7 @@ def _evaluation_at(run: Path, frames: int) -> tuple[dict[str, Any] | None, str]:
             entry = data
         if entry is None:
             return None, f"{EVAL_FILE} holds no evaluation at {frames} frames ({how})"
-        if not isinstance(entry.get("checkpoint"), str) or not _finite_numbers(
-            entry.get("returns")
-        ):
-            raise ValueError(f"its evaluation at {frames} frames is not a checkpoint and returns")
+        _check_evaluation(entry)
     except (OSError, AttributeError, TypeError, ValueError, RecursionError) as err:
         return None, f"{EVAL_FILE} is unreadable ({describe_json_error(err)})"
     checkpoint = run / entry["checkpoint"]
@@ -692,6 +689,15 @@ def _evaluation_at(run: Path, frames: int) -> tuple[dict[str, Any] | None, str]:
     return entry, ""
 
 
+def _check_evaluation(entry: Any) -> None:
+    """One evaluation of ``collab_eval.json`` names its checkpoint and holds finite returns;
+    a TypeError or ValueError names the value otherwise."""
+    if not isinstance(entry.get("checkpoint"), str):
+        raise TypeError(f"checkpoint={_short(entry.get('checkpoint'))} is not a path")
+    if not _finite_numbers(entry.get("returns")):
+        raise ValueError(f"returns={_short(entry.get('returns'))} is not a list of numbers")
+
+
 def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:
     """The run's ``collab_eval.json`` if it is valid and of the newest checkpoint."""
     path = run / EVAL_FILE
@@ -699,11 +705,8 @@ def _read_collab_eval(run: Path) -> tuple[dict[str, Any] | None, str | None]:
         return None, None
     try:
         data = json.loads(path.read_bytes().decode("utf-8"))
-        if not isinstance(data.get("checkpoint"), str):
-            raise TypeError(f"checkpoint={_short(data.get('checkpoint'))} is not a path")
+        _check_evaluation(data)
         checkpoint = run / data["checkpoint"]
-        if not _finite_numbers(data.get("returns")):
-            raise ValueError(f"returns={_short(data.get('returns'))} is not a list of numbers")
     except (OSError, AttributeError, TypeError, ValueError, RecursionError) as err:
         why = describe_json_error(err)
         return None, f"{EVAL_FILE} is unreadable ({why}); used the json's evaluation instead"

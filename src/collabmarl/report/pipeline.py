@@ -215,13 +215,24 @@ def budget_metrics(
         tasks = [t for t in results.tasks if t in set(runs["task"])]
         algorithms = [a for a in results.algorithms if a in set(runs["algorithm"])]
         combined = _combined_scores(runs, tasks, algorithms, [])
-        table = {task: _task_cells(runs[runs["task"] == task], boot) for task in tasks}
-        table[COMBINED] = _combined_cells(combined, boot)
-        improvement = _improvement(_pairs(runs, tasks, algorithms, combined), boot)
-        _add_improvement(table, improvement, algorithms)
+        pairs = _pairs(runs, tasks, algorithms, combined)
+        table, improvement = _cell_table(runs, tasks, algorithms, combined, pairs, boot)
         out[str(frames)] = {"n_runs": len(runs), "metrics": table,
                             "probability_of_improvement": improvement}  # fmt: skip
     return out, missing
+
+
+def _cell_table(
+    runs: pd.DataFrame, tasks: list[str], algorithms: list[str], combined: Combined,
+    pairs: Pairs, boot: Bootstrap,
+) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:  # fmt: skip
+    """Every cell's aggregates (per task and COMBINED) with its P(variant > baseline), and the
+    probabilities of improvement by place: the report's and each budget's."""
+    table = {task: _task_cells(runs[runs["task"] == task], boot) for task in tasks}
+    table[COMBINED] = _combined_cells(combined, boot)
+    improvement = _improvement(pairs, boot)
+    _add_improvement(table, improvement, algorithms)
+    return table, improvement
 
 
 def version_groups(runs: pd.DataFrame) -> list[dict[str, Any]]:
@@ -261,10 +272,7 @@ def compute(
     settings = {"reps": reps, "seed": seed, "confidence": confidence}
     with _progress(_n_bootstraps(runs, combined, pairs), progress) as tick:
         boot: Bootstrap = {**settings, "tick": tick}
-        table = {task: _task_cells(runs[runs["task"] == task], boot) for task in tasks}
-        table[COMBINED] = _combined_cells(combined, boot)
-        improvement = _improvement(pairs, boot)
-        _add_improvement(table, improvement, algorithms)
+        table, improvement = _cell_table(runs, tasks, algorithms, combined, pairs, boot)
         curve = _curves(curves, runs, tasks, algorithms, notes, boot)
         profiles = _profiles(runs, combined, boot)
     computed = {
