@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LOCK := requirements.lock
 
-.PHONY: install lock browser test test-latest test-heavy lint demo docs clean
+.PHONY: install lock browser slurm test test-latest test-heavy lint demo docs clean
 
 install: $(STAMP)
 
@@ -42,18 +42,24 @@ lock:
 browser:
 	command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium)
 
+# The Slurm tests start a single-node Slurm (Debian's slurm-wlm and munge) in a network
+# namespace of its own (collabmarl.sweep.local_slurm); they need root.
+slurm:
+	command -v slurmctld >/dev/null || (apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq slurm-wlm munge)
+
 lint: install
 	$(BIN)/ruff check src tests benchmarks examples docs results
 	$(BIN)/ruff format --check src tests benchmarks examples docs results
 	$(BIN)/mypy
 
 # `make test` is the suite without the tests marked heavy (other environment families'
-# training loops, multi-node clusters, preemption of real runs), in under 10 minutes;
+# training loops, multi-node Ray and Slurm clusters, preemption of real runs), in under 10 minutes;
 # `make test-heavy` runs those, and CI (.ci/run) runs both.
 test: lint browser
 	$(BIN)/pytest -m "not heavy"
 
-test-heavy: install browser
+test-heavy: install browser slurm
 	$(BIN)/pytest -m heavy
 
 # Not part of CI: the newest releases that pyproject.toml allows, in a scratch venv, then lint

@@ -15,13 +15,14 @@ import collabmarl
 
 LAYERS = [
     {"errors", "conf"},
+    {"atomic"},
     {"__init__", "runs", "video"},
     {"entropy", "stats", "versions"},
     {"labeling", "scenarios"},
     {"rollout"},
     {"experiment"},
     {"analysis", "demo", "report", "render", "sweep"},
-    {"cli"},
+    {"cli", "slurm_job"},
 ]
 """Packages (or top-level modules) of collabmarl, bottom up. A module may import its own
 package and any package of a lower layer; never one of its own layer or above."""

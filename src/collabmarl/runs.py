@@ -1,14 +1,12 @@
 """Reading what BenchMARL writes into a run folder (csv scalars, marl-eval json), and writing
-JSON beside it atomically; the names of the files collab-marl adds."""
+JSON lines beside it whole (:mod:`collabmarl.atomic` holds every such write); the names of the
+files collab-marl adds."""
 
 from __future__ import annotations
 
 import argparse
-import errno
 import hashlib
 import json
-import os
-import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from collabmarl.atomic import append_line, atomic_write_text, whole_lines
 from collabmarl.errors import CollabError
 
 __all__ = [
@@ -27,14 +26,12 @@ __all__ = [
     "VERSIONS_FILE",
     "add_trust_run",
     "append_jsonl",
-    "atomic_write_json",
     "MarlEval",
     "check_writable",
     "checkpoint_fingerprint",
     "checkpoint_frames",
     "checkpoints",
     "describe_json_error",
-    "disk_full",
     "find_runs",
     "marl_eval_entries",
     "read_jsonl",
@@ -123,20 +120,23 @@ def read_scalar(run: str | Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     """``(iterations, values)`` of one csv scalar, e.g. ``collection_reward_episode_reward_mean``.
 
     BenchMARL's csv logger writes ``RUN/RUN_NAME/scalars/<name>.csv`` with rows ``step,value``.
-    A file that exists but is still empty (a run that just started) gives empty arrays.
+    A file that exists but is still empty (a run that just started) gives empty arrays. A last
+    row without its newline is a write cut short (a full disk, a killed writer), whose value
+    may be cut too (``0.93`` of ``0.9371``): it is left out (:func:`~collabmarl.atomic.
+    whole_lines`).
     """
     run = Path(run)
     path = run / run.name / "scalars" / f"{name}.csv"
     if not path.is_file():
         raise CollabError(f"run {run} has no scalar {name!r} (looked for {path}).")
     try:
-        text = path.read_bytes().decode("utf-8").strip()
+        lines = [line for line in whole_lines(path.read_bytes().decode("utf-8")) if line.strip()]
     except UnicodeDecodeError as err:
         raise CollabError(f"scalar file {path} is not UTF-8 text ({err}).") from None
-    if not text:
+    if not lines:
         return np.zeros(0, dtype=np.int64), np.zeros(0)
     try:
-        rows = np.loadtxt(text.splitlines(), delimiter=",", ndmin=2)
+        rows = np.loadtxt(lines, delimiter=",", ndmin=2)
     except ValueError as err:
         raise CollabError(
             f"scalar file {path} is not rows of step,value numbers ({err})."
@@ -184,64 +184,6 @@ def check_writable(path: str | Path, what: str) -> Path:
             "folder you can write to."
         ) from None
     return path
-
-
-def atomic_write_json(path: str | Path, data: Any) -> None:
-    """Write JSON to ``path`` through a temporary file and :func:`os.replace`, so that a reader
-    sees the old file or the new one, whole.
-
-    Raises:
-        CollabError: when the disk is full (:func:`disk_full`); the old file is left as it was.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    except OSError as err:
-        raise disk_full(path, "a JSON file", err) or err from None
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    except OSError as err:
-        Path(tmp).unlink(missing_ok=True)
-        raise disk_full(path, "a JSON file", err) or err from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def disk_full(path: str | Path, what: str, err: BaseException) -> CollabError | None:
-    """The error to raise when writing ``what`` to ``path`` failed because its disk is full
-    (``ENOSPC`` or ``EDQUOT``, or a C++ writer's stream error with no space left), naming the
-    folder, its free space and what was being written; None for any other failure.
-
-    >>> import errno
-    >>> disk_full("/x/y.json", "a JSON file", OSError(errno.EACCES, "denied")) is None
-    True
-    """
-    folder = Path(path).parent
-    try:
-        free = shutil.disk_usage(folder).free
-    except OSError:
-        free = None
-    full = isinstance(err, OSError) and err.errno in (errno.ENOSPC, errno.EDQUOT)
-    # torch.save reports a full disk as RuntimeError ("iostream error", "failed writing file").
-    low = free is not None and free < LOW_SPACE_BYTES
-    if not full and not (isinstance(err, RuntimeError) and low):
-        return None
-    left = "unknown" if free is None else f"{free:,} bytes"
-    return CollabError(
-        f"the disk is full: writing {what} to {path} failed ({type(err).__name__}: "
-        f"{str(err).strip().splitlines()[0] if str(err).strip() else err!r}); {folder} has "
-        f"{left} free. Nothing half-written was left under that name. Free some space, then "
-        "rerun the same command: a run resumes from its last whole checkpoint."
-    )
-
-
-LOW_SPACE_BYTES = 1 << 20
-"""Free space under which a writer's unspecific error (torch.save's stream error) is taken for a
-full disk."""
 
 
 def describe_json_error(err: BaseException) -> str:
@@ -351,38 +293,26 @@ def _runs_of(data: Any) -> list[tuple[str, str, str, str, dict[str, Any]]]:
     return found
 
 
-def append_jsonl(path: str | Path, record: dict[str, Any]) -> None:
-    """Append ``record`` to a JSON-lines file as one whole line.
+def append_jsonl(
+    path: str | Path, record: dict[str, Any], what: str = "a JSON line", *, fsync: bool = False
+) -> None:
+    """Append ``record`` to a JSON-lines file as one whole line (:func:`~collabmarl.atomic.
+    append_line`): a full disk or a killed writer leaves the file as it was, or with at most a
+    torn last line without its newline, which :func:`read_jsonl` skips.
 
-    The line goes out in a single ``write`` on a file opened with ``O_APPEND``, so a writer
-    killed part way (even by SIGKILL) leaves at most a torn last line, with no newline. Such a
-    tail, left by an earlier writer, is cut off first, so that it never glues onto this line;
-    :func:`read_jsonl` skips one it finds.
+    Raises:
+        DiskFull: when the disk is full; the file is as it was before the call.
     """
-    line = (json.dumps(record, separators=(",", ":")) + "\n").encode()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o644)
-    try:
-        size = os.fstat(fd).st_size
-        if size and os.pread(fd, 1, size - 1) != b"\n":
-            os.ftruncate(fd, os.pread(fd, size, 0).rfind(b"\n") + 1)
-        os.write(fd, line)
-    finally:
-        os.close(fd)
+    append_line(path, json.dumps(record, separators=(",", ":")) + "\n", what, fsync=fsync)
 
 
-def write_jsonl(path: str | Path, records: list[dict[str, Any]]) -> None:
-    """Replace a JSON-lines file by ``records``, through a temporary file and :func:`os.replace`."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.writelines(json.dumps(r, separators=(",", ":")) + "\n" for r in records)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+def write_jsonl(
+    path: str | Path, records: list[dict[str, Any]], what: str = "a JSON-lines file"
+) -> None:
+    """Replace a JSON-lines file by ``records``, atomically
+    (:func:`~collabmarl.atomic.atomic_write_bytes`)."""
+    text = "".join(json.dumps(r, separators=(",", ":")) + "\n" for r in records)
+    atomic_write_text(path, text, what)
 
 
 def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
@@ -401,9 +331,8 @@ def read_jsonl(path: str | Path) -> list[dict[str, Any]]:
         return []
     except UnicodeDecodeError as err:
         raise CollabError(f"{path} is not UTF-8 text ({err}).") from None
-    lines = text.split("\n")[:-1]  # the piece after the last newline is empty or torn
     records = []
-    for number, line in enumerate(lines, start=1):
+    for number, line in enumerate(whole_lines(text), start=1):
         try:
             record = json.loads(line)
         except (ValueError, RecursionError) as err:

@@ -16,7 +16,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from collabmarl.runs import VERSIONS_FILE, atomic_write_json
+from collabmarl.atomic import atomic_write_json
+from collabmarl.runs import VERSIONS_FILE
 
 __all__ = ["PACKAGES", "NOT_RECORDED", "collect", "describe", "read_versions", "record_versions"]
 

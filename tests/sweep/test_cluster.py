@@ -4,10 +4,8 @@ a job. The scenario is ``benchmarks/cluster_node_loss.py``'s; this test checks i
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
-from pathlib import Path
 
 import pytest
 
@@ -16,17 +14,10 @@ from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
 
 pytestmark = [pytest.mark.timeout(300), pytest.mark.heavy]
 
-SCENARIO = Path(__file__).parents[2] / "benchmarks" / "cluster_node_loss.py"
 
-
-def load_scenario():
-    spec = importlib.util.spec_from_file_location("cluster_node_loss", SCENARIO)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-def test_lost_node_run_is_retried_on_the_survivor_from_its_checkpoint(tmp_path, monkeypatch, procs):
+def test_lost_node_run_is_retried_on_the_survivor_from_its_checkpoint(
+    tmp_path, monkeypatch, procs, benchmark_script
+):
     home = tmp_path / "home"
     home.mkdir()
     monkeypatch.setenv("HOME", str(home))
@@ -45,7 +36,8 @@ def test_lost_node_run_is_retried_on_the_survivor_from_its_checkpoint(tmp_path, 
         ours.update({p: s for p, s in found.items() if p not in before})
         sockets[stage] = procs.listening([os.getpid(), driver_pid, *found])
 
-    out = load_scenario().node_loss(tmp_path / "scenario", iters=3, watch=watch)
+    scenario = benchmark_script("cluster_node_loss")
+    out = scenario.node_loss(tmp_path / "scenario", iters=3, watch=watch)
     print(
         f"recovery: retry started {out['recovery_s']:.1f} s after the kill (its worker process "
         f"{out['retry_process_s']:.1f} s), training again after {out['training_again_s']:.1f} s; "

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
+from collabmarl.atomic import atomic_write_json
 from collabmarl.errors import CollabError
-from collabmarl.runs import atomic_write_json
 from collabmarl.sweep.grid import GridSpec, expand
 from collabmarl.sweep.status import (
     RunFiles,
@@ -55,7 +55,7 @@ def test_sync_reads_states_from_run_files(tmp_path):
     atomic_write_json(running.progress, {"frames": 600, "max_frames": 1000})
     stale.append_attempt({"session": "old", "start": now - 5})
 
-    status.sync(session="new")
+    status.sync(sessions={"new"})
     rows = [status.runs[r.run_id] for r in RUNS]
     assert [r.state for r in rows] == ["done", "running", "pending"]
     assert [r.attempts for r in rows] == [1, 2, 1]
@@ -65,7 +65,7 @@ def test_sync_reads_states_from_run_files(tmp_path):
 
     # a result older than the latest attempt belongs to an earlier attempt: not the state now
     atomic_write_json(running.result, {"state": "failed", "start": now - 20, "error": "boom"})
-    status.sync(session="new")
+    status.sync(sessions={"new"})
     assert status.runs[RUNS[1].run_id].state == "running"
     status.sync()  # no sitting in progress: an attempt without a result is not running
     assert status.runs[RUNS[1].run_id].state == "pending"

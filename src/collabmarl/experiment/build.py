@@ -20,6 +20,7 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from collabmarl.atomic import atomic_write_text, find_disk_full
 from collabmarl.errors import CollabError
 from collabmarl.experiment.collab import CollabExperiment
 from collabmarl.experiment.preemption import preemptible
@@ -142,7 +143,7 @@ def _write_run_config(spec: TrainSpec, folder: Path) -> None:
     data = OmegaConf.to_container(spec.cfg, resolve=True)
     assert isinstance(data, dict)
     data["choices"] = {"task": spec.task_name, "algorithm": spec.algorithm}
-    OmegaConf.save(OmegaConf.create(data), folder / RUN_CONFIG)
+    atomic_write_text(folder / RUN_CONFIG, OmegaConf.to_yaml(OmegaConf.create(data)), RUN_CONFIG)
 
 
 _STORED_GROUPS = ("experiment", "algorithm", "task", "model", "critic_model", "coalition")
@@ -365,9 +366,19 @@ def train(overrides: Sequence[str], *, trust_run: bool = False) -> CollabExperim
 
     Raises:
         Preempted: after a SIGTERM, once the iteration in progress is checkpointed.
+        DiskFull: when the disk fills, also under a writer that is not ours (its ``ENOSPC``
+            OSError, :func:`~collabmarl.atomic.find_disk_full`); the run resumes from its last
+            whole checkpoint.
     """
     overrides = _with_run_choices(overrides, trust_run=trust_run)
-    experiment = build_experiment(compose_config(overrides), trust_run=trust_run)
-    with preemptible(experiment):
-        experiment.run()
+    spec = compose_config(overrides)
+    try:
+        experiment = build_experiment(spec, trust_run=trust_run)
+        with preemptible(experiment):
+            experiment.run()
+    except Exception as err:
+        full = find_disk_full(err, spec.cfg.experiment.save_folder or "outputs")
+        if full is None or full is err:
+            raise
+        raise full from None
     return experiment

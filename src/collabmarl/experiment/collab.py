@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
 import tempfile
@@ -12,17 +13,18 @@ from typing import Any
 import torch
 from benchmarl.experiment import Experiment
 from benchmarl.experiment.callback import Callback
-from benchmarl.experiment.logger import Logger
+from benchmarl.experiment.logger import JsonWriter, Logger
+from torchrl.record.loggers.csv import CSVExperiment, CSVLogger
 from torchrl.record.loggers.mlflow import MLFlowLogger
 from torchrl.record.loggers.tensorboard import TensorboardLogger
 from torchrl.record.loggers.wandb import WandbLogger
 
+from collabmarl.atomic import append_line, disk_full
 from collabmarl.errors import CollabError
 from collabmarl.experiment.preemption import Preempted
 from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabTask
-from collabmarl.runs import disk_full
 from collabmarl.scenarios.registry import extras_for
 from collabmarl.video import gif_bytes, write_mp4
 
@@ -48,7 +50,12 @@ class CollabExperiment(Experiment):
       and saves the current labels with each checkpoint;
     - ``read_only`` (a run restored to run its policy, not to train it): BenchMARL rewrites the
       run's ``config.pkl`` each time it builds an experiment; a read-only one writes nothing
-      into the run folder.
+      into the run folder;
+    - every file BenchMARL writes during training is written whole or not at all, and a full
+      disk stops training with :class:`~collabmarl.atomic.DiskFull`: the checkpoint and the
+      marl-eval json through a temporary file renamed into place, each csv row as one whole
+      appended line (:func:`~collabmarl.atomic.append_line`), and ``config.pkl`` put back as
+      it was when its rewrite fails (:meth:`_setup_name`).
     """
 
     def __init__(
@@ -75,9 +82,26 @@ class CollabExperiment(Experiment):
 
     def _setup_name(self) -> None:
         """BenchMARL's names and run folder; read-only, those of the restored run, without
-        BenchMARL's rewrite of its ``config.pkl``."""
+        BenchMARL's rewrite of its ``config.pkl``.
+
+        BenchMARL writes ``config.pkl`` in place, so a full disk leaves it torn: a restored
+        run's old file is then written back (in the space its truncation freed), and a new
+        run's torn one is removed, so that the folder is not taken for a run."""
         if not self._read_only:
-            super()._setup_name()
+            restore = self.config.restore_file
+            pkl = None if restore is None else Path(restore).resolve().parents[1] / "config.pkl"
+            old = pkl.read_bytes() if pkl is not None and pkl.is_file() else None
+            try:
+                super()._setup_name()
+            except OSError as err:
+                folder = getattr(self, "folder_name", None)
+                written = pkl or Path(folder or ".") / "config.pkl"
+                if old is not None:
+                    with contextlib.suppress(OSError):
+                        written.write_bytes(old)
+                elif folder is not None:
+                    written.unlink(missing_ok=True)
+                raise disk_full(written, "BenchMARL's config.pkl", err) or err from None
             return
         if self.config.restore_file is None:
             raise CollabError("a read-only experiment restores a run: set its restore_file")
@@ -129,6 +153,12 @@ class CollabExperiment(Experiment):
             logger.loggers.append(_MLFlowLogger(exp_name=self.name, tracking_uri=uri))
         for each in logger.loggers:
             each.log_video = _PyAVVideo(each)  # type: ignore[method-assign]
+            if isinstance(each, CSVLogger):
+                csv = each.experiment
+                csv.add_scalar = functools.partial(_add_csv_row, csv)  # type: ignore[method-assign]
+        if logger.json_writer is not None:
+            writer = logger.json_writer
+            writer.write = functools.partial(_write_marl_eval, writer)  # type: ignore[method-assign]
         coalition: dict[str, Any] = {}
         if isinstance(self.task, CollabTask):
             groups = {group: len(agents) for group, agents in self.group_map.items()}
@@ -214,6 +244,41 @@ def _log_hparams(loggers: list[Any], extra: dict[str, Any], **hparams: Any) -> N
             )
         else:
             logger.log_hparams(hparams)
+
+
+def _add_csv_row(csv: CSVExperiment, name: str, value: float, global_step: int | None = None):
+    """TorchRL's ``CSVExperiment.add_scalar``, but each row appended as one whole line
+    (:func:`~collabmarl.atomic.append_line`): TorchRL's buffered file leaves a torn row on a
+    full disk, and writes the rest of it later, when space is back."""
+    if global_step is None:
+        global_step = len(csv.scalars[name])
+    value = float(value)
+    csv.scalars[name].append((global_step, value))
+    path = Path(csv.log_dir) / "scalars" / f"{name}.csv"
+    append_line(path, f"{global_step},{value}\n", "a csv row")
+
+
+def _write_marl_eval(
+    writer: JsonWriter, total_frames: int, metrics: dict[str, Any], evaluation_step: int
+) -> None:
+    """BenchMARL's ``JsonWriter.write`` (which rewrites the whole marl-eval json in place, so a
+    full disk leaves it torn), pointed at a temporary sibling that is then renamed over the
+    file: a reader sees the old evaluations or the new ones, whole."""
+    final = Path(writer.path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{final.name}.", dir=final.parent)
+    except OSError as err:
+        raise disk_full(final, "the marl-eval json", err) or err from None
+    os.close(fd)
+    writer.path = Path(tmp)
+    try:
+        JsonWriter.write(writer, total_frames, metrics, evaluation_step)
+        os.replace(tmp, final)
+    except OSError as err:
+        raise disk_full(final, "the marl-eval json", err) or err from None
+    finally:
+        writer.path = final
+        Path(tmp).unlink(missing_ok=True)
 
 
 class _MLFlowLogger(MLFlowLogger):

@@ -12,11 +12,11 @@ import time
 from pathlib import Path
 from typing import Any
 
+from collabmarl.atomic import atomic_write_json
 from collabmarl.errors import CollabError
 from collabmarl.experiment.sources import episode_returns, latest_checkpoint
 from collabmarl.runs import (
     EVAL_FILE,
-    atomic_write_json,
     checkpoint_fingerprint,
     checkpoint_frames,
     checkpoints,

@@ -17,17 +17,16 @@ counters, but not the run's logs as they were at the checkpoint:
 
 from __future__ import annotations
 
-import os
 import pickle
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from collabmarl.atomic import atomic_write_json, atomic_write_text, whole_lines
 from collabmarl.errors import CollabError
 from collabmarl.runs import (
     COALITIONS_FILE,
-    atomic_write_json,
     read_jsonl,
     read_marl_eval,
     write_jsonl,
@@ -89,15 +88,15 @@ def checkpoint_counters(checkpoint: str | Path) -> dict[str, int]:
 
 def truncate_scalars(run_folder: str | Path, n_iters: int) -> None:
     """Drop the csv rows of iterations ``>= n_iters``: a run resumed from a checkpoint taken
-    after ``n_iters`` iterations logs them again."""
+    after ``n_iters`` iterations logs them again. A torn last row (no newline: its write was
+    cut short) is dropped too. Each file is rewritten atomically."""
     run_folder = Path(run_folder)
     for csv in (run_folder / run_folder.name / "scalars").glob("*.csv"):
-        lines = csv.read_text().splitlines()
-        kept = [line for line in lines if line and int(float(line.split(",", 1)[0])) < n_iters]
-        if len(kept) != len(lines):
-            tmp = csv.with_suffix(".csv.tmp")
-            tmp.write_text("".join(line + "\n" for line in kept))
-            os.replace(tmp, csv)
+        text = csv.read_text()
+        lines = [line for line in whole_lines(text) if line]
+        kept = [line for line in lines if int(float(line.split(",", 1)[0])) < n_iters]
+        if len(kept) != len(lines) or (text and not text.endswith("\n")):
+            atomic_write_text(csv, "".join(line + "\n" for line in kept), "a csv file")
 
 
 def truncate_coalitions(run_folder: str | Path, n_iters: int) -> None:

@@ -10,7 +10,9 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import sys
+import tempfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -20,6 +22,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from collabmarl.atomic import DiskFull, disk_full, find_disk_full, move_into
 from collabmarl.errors import CollabError
 from collabmarl.labeling import group_history, parse_layout, resolve_labels
 from collabmarl.labeling.history import GroupHistory
@@ -82,7 +85,8 @@ def make_report(
     Args:
         folders: run folders, folders of runs (searched recursively) or marl-eval json files
             (:func:`~collabmarl.report.loading.load_results`).
-        out: output folder; created if needed, files in it are overwritten.
+        out: output folder; created if needed, files in it are overwritten, once the whole new
+            report is written (a full disk leaves an old report there intact).
         normalisation: ``minmax`` (per task, over every run in the report) or ``fixed``.
         bounds: YAML file of per-task bounds, required by ``fixed`` and used only by it.
         reps: bootstrap replications per estimate.
@@ -130,14 +134,48 @@ def make_report(
         folders, out, normalisation=normalisation, bounds=bounds, reps=reps, seed=seed,
         confidence=confidence, fallback=fallback, pairs=pairs, budgets=budgets,
     )  # fmt: skip
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    report = Report(out, results, norm, metrics)
-    report.files += _write_tables(report)
-    report.files += figures.write_all(report.metrics, out / "figures")
-    report.files.append(_write_json(out / "metrics.json", metrics))
-    report.files.append(html_page.write(report))
+    report = _write_report(Report(Path(out), results, norm, metrics))
     report.summary = summary(report)
+    return report
+
+
+def _write_report(report: Report) -> Report:
+    """Write the tables, figures, ``metrics.json`` and ``index.html`` of ``report`` into a
+    temporary folder inside ``report.out``, then move each file into place
+    (:func:`~collabmarl.atomic.move_into`: renames, which need no space). A full disk stops the
+    build before any file of an old report in ``report.out`` is replaced.
+
+    Raises:
+        DiskFull: when the disk fills during the build; the old report is left intact.
+    """
+    out = report.out
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        build = Path(tempfile.mkdtemp(prefix=".report-new-", dir=out))
+    except OSError as err:
+        raise disk_full(out / ".report-new", "the report", err) or err from None
+    what = "the report's tables"
+    try:
+        report.out = build
+        _write_tables(report)
+        what = "the report's figures"
+        figures.write_all(report.metrics, build / "figures")
+        what = "the report's metrics.json"
+        _write_json(build / "metrics.json", report.metrics)
+        what = "the report's index.html"
+        html_page.write(report)
+    except BaseException as err:
+        shutil.rmtree(build, ignore_errors=True)
+        full = find_disk_full(err, build, what) if isinstance(err, Exception) else None
+        if full is None:
+            raise
+        raise DiskFull(
+            f"{full} The old report in {out} is intact: the new one was being built in a "
+            "temporary folder beside it, now removed, and no file of it was replaced."
+        ) from None
+    finally:
+        report.out = out
+    report.files = move_into(build, out)
     return report
 
 

@@ -1,8 +1,9 @@
-"""``collab benchmark``: run a grid of experiments (locally or on Ray) and show its status.
+"""``collab benchmark``: run a grid of experiments (locally, on Ray or on Slurm) and show its
+status.
 
 Forms::
 
-    collab benchmark run GRID --out SWEEP_DIR [--executor ray|local] [--address ADDR] ...
+    collab benchmark run GRID --out SWEEP_DIR [--executor ray|local|slurm] [--address ADDR] ...
     collab benchmark GRID --out SWEEP_DIR ...          (run is the default subcommand)
     collab benchmark status SWEEP_DIR
     collab benchmark grids                             (the shipped grids and their sizes)
@@ -23,12 +24,17 @@ from collabmarl.runs import add_trust_run
 
 __all__ = ["main", "build_parser"]
 
+SLURM_OPTIONS = ("partition", "time", "mem", "account", "qos", "sbatch_arg", "detach")
+"""The options of ``run`` that only ``--executor slurm`` takes (``--time-warning`` has a
+default, so it is not among them)."""
+
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``collab benchmark``."""
     p = argparse.ArgumentParser(
         prog="collab benchmark",
-        description="Sweeps of tasks x algorithms x variants x seeds, resumable, on Ray or local.",
+        description="Sweeps of tasks x algorithms x variants x seeds, resumable, on Ray, on "
+        "Slurm or local.",
     )
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a grid (rerun the same command to resume)")
@@ -36,9 +42,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", required=True, type=Path, help="sweep folder")
     run.add_argument(
         "--executor",
-        choices=["ray", "local"],
+        choices=["ray", "local", "slurm"],
         default="ray",
-        help="ray (default): Ray tasks; local: one run after another in-process",
+        help="ray (default): Ray tasks; local: one run after another in-process; slurm: one "
+        "sbatch job per run",
     )
     run.add_argument(
         "--address",
@@ -70,7 +77,32 @@ def build_parser() -> argparse.ArgumentParser:
         "--max-retries",
         type=int,
         default=3,
-        help="Ray retries of a run whose worker or node died (default 3)",
+        help="retries of a run whose worker, node or Slurm job died without a record (default 3)",
+    )
+    slurm = run.add_argument_group("slurm", "with --executor slurm (sbatch's own options)")
+    slurm.add_argument("--partition", default=None, help="sbatch --partition")
+    slurm.add_argument("--time", default=None, help="sbatch --time per job, e.g. 4:00:00")
+    slurm.add_argument("--mem", default=None, help="sbatch --mem per run, e.g. 8G")
+    slurm.add_argument("--account", default=None, help="sbatch --account")
+    slurm.add_argument("--qos", default=None, help="sbatch --qos")
+    slurm.add_argument(
+        "--sbatch-arg",
+        action="append",
+        default=[],
+        metavar="ARG",
+        help="a further sbatch argument, e.g. --sbatch-arg=--constraint=avx2 (repeatable)",
+    )
+    slurm.add_argument(
+        "--time-warning",
+        type=int,
+        default=120,
+        metavar="SECONDS",
+        help="checkpoint and requeue a job this long before its time limit (default 120)",
+    )
+    slurm.add_argument(
+        "--detach",
+        action="store_true",
+        help="exit once every run is submitted; rerun the command to collect and resubmit",
     )
     run.add_argument(
         "--override",
@@ -103,7 +135,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         if not args.sweep_dir.is_dir():
             raise CollabError(f"sweep folder {str(args.sweep_dir)!r} does not exist.")
-        print(format_table(SweepStatus.load(args.sweep_dir)))
+        from collabmarl.sweep.slurm import job_states
+
+        status = SweepStatus.load(args.sweep_dir)
+        print(format_table(status, job_states(args.sweep_dir, list(status.runs))))
         return 0
     if args.command == "grids":
         from collabmarl.sweep.grid import expand, load_grid, named_grids
@@ -139,10 +174,22 @@ def _run(args: argparse.Namespace) -> int:
         grid.num_gpus = args.gpus_per_run
     grid.__post_init__()
     executor: Executor
+    if args.executor != "ray" and args.address is not None:
+        raise CollabError("--address joins a Ray cluster; it needs --executor ray.")
+    given = [f"--{k.replace('_', '-')}" for k in SLURM_OPTIONS if getattr(args, k)]
+    if args.executor != "slurm" and given:
+        raise CollabError(f"{', '.join(given)} set Slurm's sbatch; they need --executor slurm.")
     if args.executor == "local":
-        if args.address is not None:
-            raise CollabError("--address joins a Ray cluster; it needs --executor ray.")
         executor = LocalExecutor()
+    elif args.executor == "slurm":
+        from collabmarl.sweep.slurm import SlurmOptions
+        from collabmarl.sweep.slurm_executor import SlurmExecutor
+
+        options = SlurmOptions(
+            partition=args.partition, time=args.time, mem=args.mem, account=args.account,
+            qos=args.qos, sbatch_args=tuple(args.sbatch_arg), warn_s=args.time_warning,
+        )  # fmt: skip
+        executor = SlurmExecutor(options, max_retries=args.max_retries, detach=args.detach)
     else:
         from collabmarl.sweep.ray_executor import RayExecutor, RaySession
 
@@ -178,5 +225,15 @@ def _run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return PREEMPTED_EXIT_CODE
-    print(format_table(status))
+    from collabmarl.sweep.slurm import job_states
+    from collabmarl.sweep.slurm_executor import SlurmExecutor
+
+    print(format_table(status, job_states(args.out, list(status.runs))))
+    if isinstance(executor, SlurmExecutor) and executor.detach:
+        print(
+            f"submitted {len(executor.submitted)} job(s), adopted {len(executor.adopted)}; "
+            f"collab benchmark status {args.out} shows them. Rerun this command to collect "
+            "them and resubmit what failed or was cancelled.",
+            file=sys.stderr,
+        )
     return 1 if status.counts()["failed"] else 0

@@ -2,7 +2,8 @@
 
 An :class:`Executor` takes a list of runs and yields each run's result as it ends, in any
 order. :class:`LocalExecutor` runs them one after another in this process (for debugging);
-:class:`~collabmarl.sweep.ray_executor.RayExecutor` sends each to a Ray task.
+:class:`~collabmarl.sweep.ray_executor.RayExecutor` sends each to a Ray task;
+:class:`~collabmarl.sweep.slurm.SlurmExecutor` submits each as a Slurm batch job.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import abc
 import traceback
 from collections.abc import Iterator, Sequence
+from pathlib import Path
 from types import TracebackType
 from typing import Any
 
@@ -33,8 +35,14 @@ class Executor(abc.ABC):
         A run that raises yields a ``failed`` result; the others go on.
         """
 
-    def check(self, runs: Sequence[RunSpec]) -> None:  # noqa: B027
-        """Raise :class:`~collabmarl.errors.CollabError` when a run can never be scheduled."""
+    def check(self, runs: Sequence[RunSpec], sweep_dir: Path) -> None:  # noqa: B027
+        """Raise :class:`~collabmarl.errors.CollabError` when a run can never be scheduled
+        (``sweep_dir`` holds what earlier sittings measured)."""
+
+    def adopted_sessions(self) -> set[str]:
+        """Earlier sittings whose runs this executor watches as its own (Slurm adopts queued and
+        running jobs): their attempts count as running, as the current sitting's do."""
+        return set()
 
     def close(self) -> None:  # noqa: B027
         """Release what the executor started."""

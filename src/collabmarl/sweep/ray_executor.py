@@ -228,7 +228,7 @@ class RayExecutor(Executor):
                 self._previous_sigterm = None
         return self
 
-    def check(self, runs: Sequence[RunSpec]) -> None:
+    def check(self, runs: Sequence[RunSpec], sweep_dir: Path) -> None:
         import ray
 
         if not self.session.local:

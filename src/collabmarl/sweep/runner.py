@@ -7,6 +7,7 @@ runs are running, so ``collab benchmark status`` shows the sweep from another te
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import threading
 import time
@@ -17,9 +18,11 @@ from typing import IO, Any
 
 import yaml
 
+from collabmarl.atomic import DiskFull, atomic_write_text
 from collabmarl.errors import CollabError
 from collabmarl.sweep.executors import Executor
 from collabmarl.sweep.grid import GridSpec, RunSpec, expand
+from collabmarl.sweep.space import space_warning
 from collabmarl.sweep.status import DriverLock, RunFiles, SweepStatus
 from collabmarl.sweep.worker import Job
 
@@ -59,6 +62,7 @@ def run_sweep(
     """
     sweep_dir = Path(sweep_dir).resolve()
     runs = expand(grid)
+    executor.check(runs, sweep_dir)
     budgets = frame_budgets(runs)
     beyond = [(r.run_id, f) for r in runs for f in grid.kept_frames if f > budgets[r.run_id]]
     if beyond:
@@ -67,7 +71,6 @@ def run_sweep(
             f"grid keep_checkpoints lists {frames} frames, past run {run_id}'s budget of "
             f"{budgets[run_id]}; list only frames that every run reaches."
         )
-    executor.check(runs)
     sweep_dir.mkdir(parents=True, exist_ok=True)
     driver = DriverLock(sweep_dir).acquire()  # a second live driver is refused here
     try:
@@ -110,18 +113,31 @@ def _sitting(
         status.runs[run.run_id].max_frames = budgets[run.run_id]
     todo = select_runs(runs, status, retry_failed=retry_failed)
     _check_stored_configs(sweep_dir, todo, trust_run=trust_run)  # before anything is written
-    (sweep_dir / "grid.yaml").write_text(yaml.safe_dump(grid.to_dict(), sort_keys=False))
+    warning = space_warning(sweep_dir, grid, todo)
+    if warning is not None:
+        print(f"warning: {warning}", file=stream or sys.stderr)
+    grid_text = yaml.safe_dump(grid.to_dict(), sort_keys=False)
+    atomic_write_text(sweep_dir / "grid.yaml", grid_text, "the grid")
     status.save()
+
+    def live() -> set[str]:
+        """The sittings whose attempts are running: this one and those the executor adopted."""
+        return {session, *executor.adopted_sessions()}
 
     lock = threading.Lock()
     display = _Display(status, ids, stream or sys.stderr, enabled=progress)
     stop = threading.Event()
+    full: list[DiskFull] = []  # what stopped the sitting: a full disk, seen by either thread
 
     def refresh() -> None:
         while not stop.wait(refresh_s):
             with lock:
-                status.sync([r.run_id for r in todo], session=session)
-                status.save()
+                status.sync([r.run_id for r in todo], sessions=live())
+                try:
+                    status.save()
+                except DiskFull as err:
+                    full.append(err)
+                    return
                 display.update()
             driver.beat()
 
@@ -141,16 +157,29 @@ def _sitting(
                     attempts = files.read_attempts()
                     start = attempts[-1]["start"] if attempts else time.time()
                     files.write_result({**result, "start": start})
-                status.sync([run.run_id], session=session)
-                status.save()
+                status.sync([run.run_id], sessions=live())
+                if result.get("disk_full"):
+                    full.append(DiskFull(f"run {run.run_id} stopped, resumable: {result['error']}"))
+                with contextlib.suppress(DiskFull):
+                    status.save()  # the per-run files hold it all; the next sync rebuilds it
                 display.update()
+            if full:
+                break
     finally:
         stop.set()
         ticker.join()
         with lock:
             status.sync(ids)  # a run cut off by Ctrl-C goes back to pending
-            status.save()
+            try:
+                status.save()
+            except DiskFull as err:
+                full.append(err)
             display.close()
+    if full:
+        raise DiskFull(
+            f"{full[0]} The sweep stopped; every run not done is pending in its folder's "
+            "files, and rerunning the sweep resumes each from its last whole checkpoint."
+        )
     return status
 
 

@@ -30,13 +30,14 @@ import os
 import socket
 import sys
 import time
-from collections.abc import Iterable
+from collections.abc import Collection, Iterable
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from collabmarl.atomic import atomic_write_json, disk_full
 from collabmarl.errors import CollabError
-from collabmarl.runs import RUN_CONFIG, atomic_write_json, checkpoints
+from collabmarl.runs import RUN_CONFIG, append_jsonl, checkpoints, read_jsonl
 from collabmarl.sweep.grid import RunSpec
 
 __all__ = [
@@ -120,10 +121,9 @@ class RunFiles:
         return inside.relative_to(self.sweep_dir).as_posix()
 
     def read_attempts(self) -> list[dict[str, Any]]:
-        """Every attempt's start record, oldest first."""
-        if not self.attempts.is_file():
-            return []
-        return [json.loads(line) for line in self.attempts.read_text().splitlines() if line]
+        """Every attempt's start record, oldest first (a torn last line, whose write was cut
+        short, is left out: :func:`~collabmarl.runs.read_jsonl`)."""
+        return read_jsonl(self.attempts)
 
     def current_result(self, attempts: list[dict[str, Any]]) -> dict[str, Any] | None:
         """``result.json`` if it records the latest of ``attempts`` (or there are none), with
@@ -149,11 +149,9 @@ class RunFiles:
         return max((int(p.stem.removeprefix("checkpoint_")) for p in newest), default=0)
 
     def append_attempt(self, record: dict[str, Any]) -> None:
-        self.folder.mkdir(parents=True, exist_ok=True)
-        with open(self.attempts, "a") as f:
-            f.write(json.dumps(record) + "\n")
-            f.flush()
-            os.fsync(f.fileno())
+        """Append ``record`` to ``attempts.jsonl`` as one whole line, on the disk when this
+        returns (:func:`~collabmarl.runs.append_jsonl`; a full disk raises DiskFull)."""
+        append_jsonl(self.attempts, record, "attempts.jsonl", fsync=True)
 
 
 @dataclass
@@ -185,7 +183,7 @@ class RunStatus:
     """BenchMARL's run folder, relative to the sweep folder (:meth:`SweepStatus.run_folder`
     resolves it); absolute only when an older record's folder is not in the sweep folder."""
     error: str | None = None
-    """The traceback of a failed run."""
+    """The traceback of a failed run, or why a pending one stopped (a full disk)."""
 
     @classmethod
     def for_run(cls, run: RunSpec) -> RunStatus:
@@ -253,12 +251,13 @@ class SweepStatus:
         for run in runs:
             self.runs.setdefault(run.run_id, RunStatus.for_run(run))
 
-    def sync(self, run_ids: Iterable[str] | None = None, *, session: str | None = None) -> None:
+    def sync(self, run_ids: Iterable[str] | None = None, *, sessions: Collection[str] = ()) -> None:
         """Read the per-run files back into the status.
 
         A run with a ``result.json`` is done or failed. Without one, it is running when its
-        latest attempt belongs to ``session`` (the current sitting), else pending: an attempt
-        of an earlier sitting whose driver died is not running any more.
+        latest attempt belongs to one of ``sessions`` (the current sitting, and those whose
+        jobs it adopted), else pending: an attempt of an earlier sitting whose driver died is
+        not running any more.
         """
         for run_id in list(self.runs if run_ids is None else run_ids):
             run = self.runs[run_id]
@@ -275,7 +274,7 @@ class SweepStatus:
             run.max_frames = progress.get("max_frames", run.max_frames)
             if result is not None:
                 run.update(result)
-            elif attempts and session is not None and attempts[-1].get("session") == session:
+            elif attempts and attempts[-1].get("session") in sessions:
                 run.state = "running"
                 run.elapsed_s = time.time() - attempts[-1]["start"]
                 run.finished, run.error = None, None
@@ -384,12 +383,16 @@ class DriverLock:
             got = _flock(fd, fcntl.LOCK_EX)
             previous = _read_record(fd)
             _refuse_if_live(self.path, previous, held=got is False, mine_ok=True)
-        except BaseException:
+            self._fd, self.stale = fd, previous
+            self._record = DriverRecord.mine()
+            self._write(self._record)
+        except BaseException as err:
+            self._fd = None
             os.close(fd)  # closing releases a granted flock
+            full = disk_full(self.path, "the driver's record", err)
+            if full is not None:
+                raise full from None
             raise
-        self._fd, self.stale = fd, previous
-        self._record = DriverRecord.mine()
-        self._write(self._record)
         return self
 
     def beat(self) -> None:
@@ -505,19 +508,23 @@ def _start_time(pid: int) -> int | None:
     return None if fields is None else int(fields[19])
 
 
-def format_table(status: SweepStatus) -> str:
-    """A plain-text table of every run, then the counts per state."""
+def format_table(status: SweepStatus, jobs: dict[str, str] | None = None) -> str:
+    """A plain-text table of every run, then the counts per state; with ``jobs`` (run id ->
+    its scheduler job, e.g. ``12345 RUNNING``), a column of them."""
     if not status.runs:
         raise CollabError(
             f"{status.sweep_dir} has no status.json; is it a sweep folder made by "
             "collab benchmark run?"
         )
-    header = ("run", "state", "tries", "frames", "elapsed", "resumed from")
+    header: tuple[str, ...] = ("run", "state", "tries", "frames", "elapsed", "resumed from")
+    if jobs:
+        header += ("slurm job",)
     rows = [header]
     for r in status.runs.values():
         frames = f"{r.frames}/{r.max_frames}" if r.max_frames else str(r.frames)
         resumed = "" if r.resumed_from is None else str(r.resumed_from)
-        rows.append((r.run_id, r.state, str(r.attempts), frames, _duration(r.elapsed_s), resumed))
+        row = (r.run_id, r.state, str(r.attempts), frames, _duration(r.elapsed_s), resumed)
+        rows.append(row + ((jobs.get(r.run_id, ""),) if jobs else ()))
     widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)) for row in rows]
     counts = status.counts()
@@ -536,6 +543,8 @@ def format_table(status: SweepStatus) -> str:
         if r.state == "failed" and r.error:
             last = r.error.strip().splitlines()[-1]
             lines.append(f"failed {r.run_id}: {last}  (full traceback in status.json)")
+        elif r.state == "pending" and r.error:
+            lines.append(f"stopped {r.run_id} (pending, resumes when rerun): {r.error.strip()}")
     lines += _versions_lines(status)
     return "\n".join(line.rstrip() for line in lines)
 

@@ -6,7 +6,9 @@ one bad run cannot stop the others. Only the death of its process (a crash, SIGK
 without a record; the executor then retries it, and the retry resumes from the checkpoint. A
 SIGTERM checkpoints the iteration in progress and raises
 :class:`~collabmarl.experiment.preemption.Preempted`, also without a record: the run is not
-failed, and its next attempt resumes from that checkpoint.
+failed, and its next attempt resumes from that checkpoint. A full disk is not a failure
+either: the run is recorded ``pending``, with the disk-full message, and resumes from its last
+whole checkpoint once space is freed.
 """
 
 from __future__ import annotations
@@ -26,12 +28,13 @@ from typing import Any
 
 from benchmarl.experiment.callback import Callback
 
+from collabmarl.atomic import DiskFull, atomic_write_json, find_disk_full
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import build_experiment, compose_config
 from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
-from collabmarl.runs import atomic_write_json, checkpoint_frames, checkpoints, find_runs
+from collabmarl.runs import checkpoint_frames, checkpoints, find_runs
 from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.status import RunFiles
 
@@ -64,7 +67,10 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
     Returns the ``result.json`` record: ``state`` is ``done`` or ``failed`` (with ``error``,
     the traceback), plus timings, frames and the BenchMARL run folder (relative to the sweep
     folder), and with the grid's ``evaluate_episodes`` the evaluation's mean return and seconds
-    (``eval_return``, ``eval_s``). The grid's ``keep_checkpoints`` is applied after that.
+    (``eval_return``, ``eval_s``). The grid's ``keep_checkpoints`` is applied after that. A run
+    stopped by a full disk is ``pending``, with the :class:`~collabmarl.atomic.DiskFull`
+    message under ``error`` and ``disk_full``; when even ``result.json`` cannot be written, the
+    record is only returned (the run's files then read as pending too).
 
     Raises:
         Preempted: after a SIGTERM, once the iteration in progress is checkpointed; the record
@@ -86,11 +92,20 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
             record.update(state="pending", error=None, preempted=_preempted(stop, files))
             files.write_result(record)
             raise
-        except Exception:
-            record["state"] = "failed"
-            record["error"] = traceback.format_exc()
-            print(record["error"])
-        files.write_result(record)
+        except Exception as err:
+            full = find_disk_full(err, files.folder)
+            if full is None:
+                record["state"] = "failed"
+                record["error"] = traceback.format_exc()
+            else:  # not failed: resumable from the last whole checkpoint once space is freed
+                record.update(state="pending", error=str(full), disk_full=str(full))
+            with contextlib.suppress(OSError):  # the log is on the same disk
+                print(record["error"])
+        try:
+            files.write_result(record)
+        except DiskFull as full:  # the first full-disk message is the one that says why
+            message = record.get("disk_full") or str(full)
+            record.update(state="pending", error=message, disk_full=message)
     return record
 
 
@@ -276,15 +291,19 @@ def _output_to(path: Path) -> Iterator[None]:
         for h in logging.getLogger("torchrl").handlers
         if isinstance(h, logging.StreamHandler) and not isinstance(h, logging.FileHandler)
     ]
-    with (
-        open(path, "a", buffering=1) as log,
-        contextlib.redirect_stdout(log),
-        contextlib.redirect_stderr(log),
-    ):
-        streams = [h.setStream(log) for h in handlers]
-        try:
-            yield
-        finally:
-            for handler, stream in zip(handlers, streams, strict=True):
-                if stream is not None:
-                    handler.setStream(stream)
+    log = open(path, "a", buffering=1)  # noqa: SIM115 (closed below, whatever it holds)
+    try:
+        with contextlib.redirect_stdout(log), contextlib.redirect_stderr(log):
+            streams = [h.setStream(log) for h in handlers]
+            try:
+                yield
+            finally:
+                for handler, stream in zip(handlers, streams, strict=True):
+                    if stream is not None:
+                        try:
+                            handler.setStream(stream)
+                        except OSError:  # its flush of the log, on a full disk
+                            handler.stream = stream
+    finally:
+        with contextlib.suppress(OSError):  # on a full disk, the last lines are lost
+            log.close()

@@ -1,0 +1,303 @@
+"""Runs as Slurm batch jobs: one ``sbatch`` job per run, watched with ``squeue``. This module
+holds the records and the Slurm commands (light enough for ``collab benchmark status``);
+:mod:`collabmarl.sweep.slurm_executor` holds the executor and what a job runs.
+
+**sbatch, not submitit.** submitit pickles the function it runs, and its result, into the job
+folder, and unpickles them on the node and in the driver. This package never unpickles a file
+from a run or sweep folder: on a shared file system that folder is anyone's who can write to it.
+The worker is already a plain function of a run and a few settings, so a job is a two-line shell
+script that runs it on a run folder, and everything it reads is JSON.
+
+**One job per run, not a job array.** A run is requeued, cancelled, adopted and resubmitted on
+its own. An array task can be requeued or cancelled alone too, but resubmitting only the runs
+that failed needs a new array anyway, whose indices no longer map to the old ones. Arrays pay
+off at thousands of runs (a cluster's ``MaxSubmitJobs``); grids here are tens to hundreds.
+
+Files of a run (``SWEEP/runs/<run_id>/``)::
+
+    slurm.sh            the batch script: <python> -m collabmarl.slurm_job <folder>
+    slurm.json          the run and sitting settings the script runs, the job id, when it was
+                        submitted and by which sitting, and the job state the driver saw last
+    slurm-<jobid>.out   what Slurm itself printed for the job (the run's own log is log.txt)
+
+A job's life:
+
+- **submitted** with ``--requeue`` and ``--signal=B:USR1@WARN``, asking for the run's CPUs
+  and GPUs and the partition, time limit, memory, account and QOS of :class:`SlurmOptions`;
+- **SIGTERM** (``scancel``, preemption, ``scontrol requeue``): the run checkpoints at the end
+  of its iteration and stops, recording itself as pending
+  (:func:`~collabmarl.sweep.worker.execute_run`); Slurm requeues it if it was a requeue or a
+  preemption, and the requeued job resumes from that checkpoint;
+- **USR1**, Slurm's warning ``WARN`` seconds before the time limit: the same, and then the job
+  requeues itself (``scontrol requeue``), so a run longer than the limit goes on in the next
+  allocation;
+- the **driver** polls ``squeue`` and yields each run whose job has ended: done or failed, from
+  the run's own ``result.json``. A cancelled job is reported as such and left for the next
+  driver. A job that ended without a record (killed, out of memory, a node failure) is
+  resubmitted, at most ``max_retries`` times per sitting; the new job resumes from the
+  checkpoint.
+- a **new driver** adopts the jobs that are still queued or running (from ``slurm.json``), and
+  submits only the runs that have none. A job found only by its name (a driver was killed
+  between ``sbatch`` and writing ``slurm.json``) is cancelled and its run submitted again. With
+  ``detach`` the driver exits once everything is submitted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+import shlex
+import shutil
+import subprocess
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from collabmarl.atomic import atomic_write_json
+from collabmarl.errors import CollabError, brief
+from collabmarl.sweep.grid import RunSpec
+from collabmarl.sweep.status import RunFiles, read_json
+
+if TYPE_CHECKING:
+    from collabmarl.sweep.worker import Job
+
+__all__ = [
+    "SlurmOptions",
+    "SlurmRecord",
+    "ACTIVE_STATES",
+    "parse_time",
+    "job_name",
+    "script_text",
+    "seen",
+    "job_result",
+    "slurm",
+    "queue",
+    "measured_iteration_s",
+    "job_states",
+]
+
+ACTIVE_STATES = frozenset(
+    {
+        "PENDING", "CONFIGURING", "RUNNING", "COMPLETING", "SUSPENDED", "REQUEUED",
+        "REQUEUE_FED", "REQUEUE_HOLD", "RESIZING", "SIGNALING", "STAGE_OUT", "STOPPED",
+        "RESV_DEL_HOLD", "SPECIAL_EXIT",
+    }
+)  # fmt: skip
+"""Job states (``squeue %T``) of a job that is queued, running or about to run again; every
+other state (COMPLETED, FAILED, CANCELLED, TIMEOUT, NODE_FAIL, OUT_OF_MEMORY, PREEMPTED, ...)
+is an end."""
+SCRIPT = "slurm.sh"
+RECORD = "slurm.json"
+COMMAND_TIMEOUT_S = 60.0
+"""How long a Slurm command may take before the controller counts as unreachable."""
+_TIME = re.compile(r"(?:(\d+)-)?(\d+)(?::(\d+))?(?::(\d+))?")
+
+
+@dataclass(frozen=True)
+class SlurmOptions:
+    """What a sweep asks of Slurm for each run, beside the run's own CPUs and GPUs."""
+
+    partition: str | None = None
+    """``--partition``; None: the cluster's default partition."""
+    time: str | None = None
+    """``--time``, in Slurm's forms (``MM``, ``HH:MM:SS``, ``D-HH:MM``, ...); None: the
+    partition's default. A run longer than this requeues itself (see :attr:`warn_s`)."""
+    mem: str | None = None
+    """``--mem`` per run, e.g. ``8G``; None: the partition's default."""
+    account: str | None = None
+    """``--account``."""
+    qos: str | None = None
+    """``--qos``."""
+    sbatch_args: tuple[str, ...] = ()
+    """Further ``sbatch`` arguments, as given, e.g. ``("--constraint=avx2",)``."""
+    warn_s: int = 120
+    """Seconds before the time limit at which Slurm sends USR1: the run checkpoints at the end
+    of its iteration and requeues itself. It must exceed one iteration's time."""
+
+    def __post_init__(self) -> None:
+        if self.warn_s < 1:
+            raise CollabError(f"--time-warning={self.warn_s} must be at least 1 second.")
+        if self.time is not None:
+            parse_time(self.time)
+
+
+def parse_time(text: str) -> float:
+    """Seconds in a Slurm time limit: ``MM``, ``MM:SS``, ``HH:MM:SS``, ``D-HH``, ``D-HH:MM`` or
+    ``D-HH:MM:SS``; ``UNLIMITED`` and ``INFINITE`` are ``inf`` (the forms of ``man sbatch``).
+
+    >>> parse_time("90"), parse_time("1:30"), parse_time("2:00:00"), parse_time("1-12")
+    (5400.0, 90.0, 7200.0, 129600.0)
+    """
+    if text.strip().upper() in ("UNLIMITED", "INFINITE"):
+        return math.inf
+    match = _TIME.fullmatch(text.strip())
+    if match is None:
+        raise CollabError(
+            f"--time={brief(text)} is not a Slurm time limit; use MM, MM:SS, HH:MM:SS, "
+            "D-HH, D-HH:MM or D-HH:MM:SS, e.g. 4:00:00."
+        )
+    days, a, b, c = (None if g is None else int(g) for g in match.groups())
+    if days is not None:  # D-HH, D-HH:MM, D-HH:MM:SS
+        return float(days * 86400 + (a or 0) * 3600 + (b or 0) * 60 + (c or 0))
+    if c is not None:  # HH:MM:SS
+        return float((a or 0) * 3600 + (b or 0) * 60 + c)
+    return float((a or 0) * 60 + (b or 0))  # MM, MM:SS
+
+
+@dataclass(frozen=True)
+class SlurmRecord:
+    """``runs/<run_id>/slurm.json``: what a job runs, and what the driver knows of it."""
+
+    job_id: str
+    submitted: float
+    """Unix time of the submission: attempts that started after it are this job's."""
+    session: str
+    """The sitting that submitted it (its attempts carry this session)."""
+    run: dict[str, Any]
+    """The :class:`~collabmarl.sweep.grid.RunSpec`, as data."""
+    job: dict[str, Any]
+    """The sitting's :class:`~collabmarl.sweep.worker.Job`, as data."""
+    state: str = "PENDING"
+    """The job state the driver saw last."""
+    tries: int = 1
+    """Jobs submitted for the run in the submitting sitting, this one included."""
+
+    @classmethod
+    def read(cls, folder: Path) -> SlurmRecord | None:
+        """The record in ``folder``, None when there is none or it does not parse."""
+        try:
+            data = read_json(folder / RECORD)
+            return None if data is None else cls(**data)
+        except (ValueError, TypeError):
+            return None
+
+    def write(self, folder: Path) -> None:
+        atomic_write_json(folder / RECORD, asdict(self))
+
+    def run_spec(self) -> RunSpec:
+        values = dict(self.run)
+        for key in ("overrides", "execution"):
+            values[key] = tuple(values[key])
+        return RunSpec(**values)
+
+    def job_settings(self) -> Job:
+        from collabmarl.sweep.worker import Job
+
+        values = dict(self.job)
+        if isinstance(values.get("keep_checkpoints"), list):
+            values["keep_checkpoints"] = tuple(values["keep_checkpoints"])
+        return Job(**values)
+
+
+def job_name(sweep_dir: str | Path, run_id: str) -> str:
+    """A run's Slurm job name: ``collab-<8 hex of the sweep folder>-<run id>``, so that two
+    sweep folders of the same grid do not adopt each other's jobs."""
+    digest = hashlib.sha256(str(Path(sweep_dir).resolve()).encode()).hexdigest()[:8]
+    return f"collab-{digest}-{run_id}"
+
+
+def script_text(python: str, folder: Path) -> str:
+    return (
+        "#!/bin/bash\n"
+        "# Written by collab benchmark run --executor slurm: one run of a sweep.\n"
+        f"exec {shlex.quote(python)} -m collabmarl.slurm_job "
+        f"{shlex.quote(str(folder))}\n"
+    )
+
+
+def seen(record: SlurmRecord, files: RunFiles, state: str) -> SlurmRecord:
+    """``record`` with the job state the driver saw, written back when it changed."""
+    if state == record.state:
+        return record
+    record = replace(record, state=state)
+    record.write(files.folder)
+    return record
+
+
+def job_result(record: SlurmRecord, files: RunFiles) -> dict[str, Any] | None:
+    """The result the run recorded in this job (done, failed, or pending after a SIGTERM), or
+    None when no attempt of this job wrote one."""
+    attempts = files.read_attempts()
+    if not attempts or attempts[-1]["start"] < record.submitted:
+        return None
+    return files.current_result(attempts)
+
+
+def slurm(
+    command: list[str], *, check: bool = True, input_script: str | None = None
+) -> subprocess.CompletedProcess[str]:
+    """Run a Slurm command; with ``check``, a failure is a CollabError quoting its stderr."""
+    try:
+        done = subprocess.run(
+            command, capture_output=True, text=True, timeout=COMMAND_TIMEOUT_S,
+            input=input_script,
+        )  # fmt: skip
+    except subprocess.TimeoutExpired:
+        raise CollabError(
+            f"{command[0]} took over {COMMAND_TIMEOUT_S:.0f} s: the Slurm controller does not "
+            "answer."
+        ) from None
+    if check and done.returncode != 0:
+        raise CollabError(f"{' '.join(command[:2])} failed: {done.stderr.strip()}")
+    return done
+
+
+def queue() -> dict[str, tuple[str, str]]:
+    """Every job the controller knows, queued, running or recently ended: id -> (state, name)."""
+    out = slurm(["squeue", "-h", "-t", "all", "-o", "%i|%T|%j"]).stdout
+    jobs = {}
+    for line in out.splitlines():
+        job_id, state, name = line.split("|", 2)
+        jobs[job_id.strip()] = (state.strip(), name.strip())
+    return jobs
+
+
+def measured_iteration_s(sweep_dir: str | Path, runs: Sequence[RunSpec]) -> dict[str, float]:
+    """Each run's seconds per iteration as its latest attempt measured them, start-up included
+    (``progress.json`` against ``attempts.jsonl``); a run not measured takes the slowest of the
+    measured runs of its task and algorithm. Runs with neither are left out."""
+    own: dict[str, float] = {}
+    for run in runs:
+        files = RunFiles.of(sweep_dir, run.run_id)
+        attempts, progress = files.read_attempts(), read_json(files.progress)
+        if not attempts or not progress:
+            continue
+        done = int(progress.get("iters", 0)) - int(attempts[-1].get("start_iter", 0))
+        if done > 0 and progress.get("time", 0) > attempts[-1]["start"]:
+            own[run.run_id] = (progress["time"] - attempts[-1]["start"]) / done
+    slowest: dict[tuple[str, str], float] = {}
+    for run in runs:
+        if run.run_id in own:
+            key = (run.task, run.algorithm)
+            slowest[key] = max(slowest.get(key, 0.0), own[run.run_id])
+    return {
+        run.run_id: own.get(run.run_id, slowest.get((run.task, run.algorithm), 0.0))
+        for run in runs
+        if run.run_id in own or (run.task, run.algorithm) in slowest
+    }
+
+
+def job_states(sweep_dir: str | Path, run_ids: Sequence[str]) -> dict[str, str]:
+    """Each run's Slurm job as ``collab benchmark status`` shows it: ``JOBID STATE``, live from
+    ``squeue`` when it answers, else the state the driver saw last, marked ``(last seen)``.
+    Runs never submitted to Slurm are left out."""
+    records = {
+        run_id: record
+        for run_id in run_ids
+        if (record := SlurmRecord.read(RunFiles.of(sweep_dir, run_id).folder)) is not None
+    }
+    if not records:
+        return {}
+    try:
+        live = queue() if shutil.which("squeue") else None
+    except CollabError:
+        live = None
+    shown = {}
+    for run_id, record in records.items():
+        if live is None:
+            shown[run_id] = f"{record.job_id} {record.state} (last seen)"
+        else:
+            shown[run_id] = f"{record.job_id} {live.get(record.job_id, (record.state,))[0]}"
+    return shown
