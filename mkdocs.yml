@@ -52,6 +52,7 @@ nav:
       - collab report: commands/report.md
       - collab benchmark: commands/benchmark.md
       - collab render: commands/render.md
+  - Results: results.md
   - Paper notes: paper-notes.md
   - The stack: stack.md
   - API reference:

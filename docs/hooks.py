@@ -4,8 +4,13 @@
   the same or a higher level), its headings raised so that TITLE is the page's title, and its
   links to ``docs/`` pointed at the pages here.
 - ``<!-- help: ARGS -->`` becomes what ``collab ARGS --help`` prints, in a code block.
+- ``<!-- study: FOLDER | SECTION -->`` becomes a study's summary from its committed
+  ``FOLDER/README.md``: its title as a level-2 heading, then its section headed SECTION, the
+  headings below that title lowered to fit.
+- ``<!-- figure: PATH | CAPTION -->`` becomes that committed image of the repository, copied into
+  the site, with its caption and its path.
 
-A directive that names no such section or command fails the build.
+A directive that names no such section, command or file fails the build.
 """
 
 from __future__ import annotations
@@ -19,12 +24,15 @@ from typing import Any
 from mkdocs.exceptions import PluginError
 
 ROOT = Path(__file__).resolve().parents[1]
-DIRECTIVE = re.compile(r"<!-- (readme|help): (.*?) -->")
+DIRECTIVE = re.compile(r"<!-- (readme|help|study|figure): (.*?) -->")
+# where figures of the repository go in the site
+FIGURES = "repository"
 HEADING = re.compile(r"^(#+) (.*)$")
 
 
-def readme_section(title: str, readme: str) -> str:
-    """The section of ``readme`` headed ``title``, with its headings raised to start at ``#``."""
+def readme_section(title: str, readme: str, *, top: int = 1, source: str = "README.md") -> str:
+    """The section of ``readme`` headed ``title``, its headings moved so that ``title``'s is at
+    level ``top``; ``source`` names the file in the error when there is no such section."""
     lines = readme.splitlines()
     in_code = False
     start = level = None
@@ -42,14 +50,14 @@ def readme_section(title: str, readme: str) -> str:
             end = i
             break
     if start is None or level is None:
-        raise PluginError(f"README.md has no section headed {title!r}")
+        raise PluginError(f"{source} has no section headed {title!r}")
     out, in_code = [], False
     for line in lines[start:end]:
         if line.startswith("```"):
             in_code = not in_code
         match = None if in_code else HEADING.match(line)
         if match is not None:
-            line = "#" * (len(match.group(1)) - level + 1) + " " + match.group(2)
+            line = "#" * (len(match.group(1)) - level + top) + " " + match.group(2)
         out.append(line)
     return "\n".join(out).replace("](docs/", "](")
 
@@ -69,11 +77,63 @@ def command_help(args: str) -> str:
     return f"```text\n{text}\n```"
 
 
+def _arguments(value: str, count: int) -> list[str]:
+    parts = [part.strip() for part in value.split("|")]
+    if len(parts) != count or not all(parts):
+        raise PluginError(f"a directive needs {count} arguments split by '|', got {value!r}")
+    return parts
+
+
+def _repository_file(path: str) -> Path:
+    file = ROOT / path
+    if Path(path).is_absolute() or ".." in Path(path).parts or not file.is_file():
+        raise PluginError(f"{path!r} is not a file of the repository")
+    return file
+
+
+def study_summary(folder: str, section: str) -> str:
+    """A study's title (its README's first heading) at level 2, then its section headed
+    ``section`` below it, from the committed ``folder/README.md``."""
+    readme = _repository_file(f"{folder}/README.md").read_text(encoding="utf-8")
+    title = next((m.group(2) for m in map(HEADING.match, readme.splitlines()) if m), None)
+    if title is None:
+        raise PluginError(f"{folder}/README.md has no heading")
+    body = readme_section(section, readme, top=3, source=f"{folder}/README.md")
+    return f"## {title}\n\nFrom `{folder}/README.md`.\n\n{body}"
+
+
+def figure(path: str, caption: str) -> str:
+    """The image at ``path`` of the repository, as the site holds it (see ``on_files``)."""
+    _repository_file(path)
+    return f"![{caption}]({FIGURES}/{path})\n\n*{caption}* (`{path}`)"
+
+
+def on_files(files: Any, config: Any) -> Any:
+    """Copy into the site every repository image that a page's figure directive names."""
+    from mkdocs.structure.files import File
+
+    for page in [file for file in files if file.is_documentation_page()]:
+        text = Path(page.abs_src_path).read_text(encoding="utf-8")
+        for match in DIRECTIVE.finditer(text):
+            if match.group(1) == "figure":
+                path = _arguments(match.group(2), 2)[0]
+                uri = f"{FIGURES}/{path}"
+                if files.get_file_from_path(uri) is None:
+                    files.append(
+                        File.generated(config, uri, abs_src_path=str(_repository_file(path)))
+                    )
+    return files
+
+
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
     def expand(match: re.Match[str]) -> str:
         kind, value = match.group(1), match.group(2).strip()
         if kind == "help":
             return command_help(value)
+        if kind == "study":
+            return study_summary(*_arguments(value, 2))
+        if kind == "figure":
+            return figure(*_arguments(value, 2))
         return readme_section(value, (ROOT / "README.md").read_text(encoding="utf-8"))
 
     return DIRECTIVE.sub(expand, markdown)

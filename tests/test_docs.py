@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -49,6 +50,15 @@ def test_the_site_builds_with_the_readme_tour_and_every_commands_help(tmp_path):
     entropy = (site / "reference" / "entropy" / "index.html").read_text()
     assert "greedy_tree" in entropy
     assert '<span class="gp">&gt;&gt;&gt;' in entropy  # doctests highlighted as code
+    results = (site / "results" / "index.html").read_text()
+    verdicts = (ROOT / "results" / "dynamic" / "README.md").read_text().split("## Verdict")[1]
+    assert "SE labels beat the hand-set static label on balance" in verdicts
+    assert "SE labels beat the hand-set static label on balance" in results
+    figures = re.findall(r'<img alt="[^"]*" src="\.\./(repository/[^"]+)"', results)
+    assert len(figures) >= 4
+    for figure in figures:  # each is the committed image, byte for byte
+        committed = ROOT / figure.removeprefix("repository/")
+        assert (site / figure).read_bytes() == committed.read_bytes()
 
 
 @pytest.mark.heavy
@@ -57,7 +67,8 @@ def test_a_broken_link_fails_the_build(tmp_path):
     shutil.copytree(ROOT / "docs", copy / "docs")
     for name in ("mkdocs.yml", "README.md"):
         shutil.copy(ROOT / name, copy / name)
-    (copy / "src").symlink_to(ROOT / "src")
+    for name in ("src", "results"):
+        (copy / name).symlink_to(ROOT / name)
     with (copy / "docs" / "index.md").open("a") as page:
         page.write("\nSee [the missing page](no-such-page.md).\n")
     done = _build(copy, tmp_path / "site")
@@ -97,6 +108,35 @@ def test_a_directive_naming_nothing_fails():
         hooks.readme_section("C", README)
     with pytest.raises(PluginError, match="collab nosuch --help"):
         hooks.command_help("nosuch")
+
+
+def test_a_study_summary_is_its_title_then_its_section_lowered(tmp_path, monkeypatch):
+    monkeypatch.setattr(hooks, "ROOT", tmp_path)
+    (tmp_path / "study").mkdir()
+    (tmp_path / "study" / "README.md").write_text(
+        "# The study\nintro\n## Verdict\nit holds\n### Why\ndata\n## Commands\nrun it\n"
+    )
+    assert hooks.study_summary("study", "Verdict").splitlines() == [
+        "## The study", "", "From `study/README.md`.", "",
+        "### Verdict", "it holds", "#### Why", "data",
+    ]  # fmt: skip
+    with pytest.raises(PluginError, match="study/README.md has no section headed 'Plots'"):
+        hooks.study_summary("study", "Plots")
+    with pytest.raises(PluginError, match="'other/README.md' is not a file"):
+        hooks.study_summary("other", "Verdict")
+
+
+def test_a_figure_must_be_a_file_inside_the_repository(tmp_path, monkeypatch):
+    monkeypatch.setattr(hooks, "ROOT", tmp_path / "repo")
+    (tmp_path / "repo").mkdir()
+    (tmp_path / "repo" / "a.png").write_bytes(b"png")
+    (tmp_path / "outside.png").write_bytes(b"png")
+    assert hooks.figure("a.png", "A plot") == "![A plot](repository/a.png)\n\n*A plot* (`a.png`)"
+    for path in ("b.png", "../outside.png", "/etc/hostname"):
+        with pytest.raises(PluginError, match="is not a file of the repository"):
+            hooks.figure(path, "A plot")
+    with pytest.raises(PluginError, match="needs 2 arguments"):
+        hooks._arguments("a.png", 2)
 
 
 def test_doctest_blocks_are_fenced_except_in_numpy_examples():
