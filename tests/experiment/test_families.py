@@ -173,9 +173,10 @@ def test_layout_none_equals_plain_benchmarl_on_pettingzoo(tmp_path):
                 "train_agent_loss_critic", "eval_reward_episode_reward_mean"]:  # fmt: skip
         assert key in a
     for key in a:
-        if "reward" in key:  # what the env gave: exactly the same
+        if key.startswith("collection") and "reward" in key:  # before any update: the same
             np.testing.assert_array_equal(a[key], b[key], err_msg=key)
-        else:  # losses: the same up to float rounding, which differs once a process has trained
+        else:  # losses, and the evaluation of the updated policy: the same up to float
+            # rounding, which differs once a process has trained (seen: 2e-6 on an eval return)
             np.testing.assert_allclose(a[key], b[key], rtol=1e-5, atol=1e-6, err_msg=key)
 
 

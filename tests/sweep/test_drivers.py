@@ -144,9 +144,11 @@ def test_two_real_drivers_the_second_is_refused_and_a_killed_ones_lock_is_taken_
         "algorithms": ["mappo"],
         "variants": ["none", "c"],
         "experiment": "smoke",
-        # 10 iterations: once the second run has its first checkpoint, 9 more are left to kill
-        # its driver in. With 3, a 0.1 s poll could miss the second before it finished.
-        "overrides": ["experiment.max_n_iters=10", "experiment.evaluation=false"],
+        # 30 iterations a run: the refused second driver's start (20 s and more on a loaded
+        # machine) must end before the first driver's second run does, and once that run has
+        # its first checkpoint, 29 iterations are left to kill its driver in. With 10, a
+        # loaded machine saw both runs end before the second driver was refused.
+        "overrides": ["experiment.max_n_iters=30", "experiment.evaluation=false"],
         "checkpoint_interval": 200,
     }
     grid_file = tmp_path / "grid.yaml"
@@ -217,4 +219,4 @@ def test_two_real_drivers_the_second_is_refused_and_a_killed_ones_lock_is_taken_
     for f in files:
         (folder,) = find_runs(f.folder)
         steps, _ = read_scalar(folder, "counters_total_frames")
-        assert steps.tolist() == list(range(10))  # each iteration once
+        assert steps.tolist() == list(range(30))  # each iteration once
