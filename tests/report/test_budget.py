@@ -64,6 +64,17 @@ def test_each_budget_is_scored_from_the_evaluation_of_the_checkpoint_there(sweep
     at_200 = metrics["budgets"]["200"]["metrics"]["balance"]["c-mappo"]["mean_return"]["point"]
     assert at_200 == pytest.approx(np.mean(returns))
     assert "c-mappo > mappo" in metrics["budgets"]["400"]["probability_of_improvement"]["balance"]
+    # One seed a side: the IQM difference is the difference of the two runs' scores there.
+    at_400 = metrics["budgets"]["400"]
+    cells = at_400["metrics"]["balance"]
+    difference = at_400["iqm_difference"]["balance"]["c-mappo > mappo"]
+    expected = cells["c-mappo"]["iqm"]["point"] - cells["mappo"]["iqm"]["point"]
+    assert difference["point"] == pytest.approx(expected)
+    assert difference["ci_low"] == difference["ci_high"] == pytest.approx(expected)
+    table = (out / "tables" / "budget_iqm_difference.md").read_text()
+    assert table.startswith("*IQM(variant) - IQM(baseline) of normalised final score at each")
+    assert f"{expected:.2f}" in table
+    assert ", IQM difference " in printed
     assert (out / "figures" / "probability_of_improvement_by_budget.png").is_file()
     assert (out / "tables" / "budget_improvement.md").read_text().count("frames") >= 3
     assert "at each budget (3), over all tasks:" in printed

@@ -14,6 +14,7 @@ from collabmarl.stats.metrics import (
     METRICS,
     aggregate_metrics,
     interval_estimates,
+    iqm_difference,
     key_seed,
     performance_profiles,
     probability_of_improvement,
@@ -68,6 +69,25 @@ def test_probability_of_improvement_equals_rliable(scores):
     est = ours["y > x"]
     assert (est.point, est.low, est.high) == (point["y > x"][0], *ci["y > x"][:, 0])
     assert 0.5 < est.point <= 1  # y is drawn from a higher range
+
+
+def test_iqm_difference_equals_rliables_iqms_subtracted_under_the_same_bootstrap(scores):
+    ours = iqm_difference({"y > x": (scores["y"], scores["x"])}, reps=REPS, seed=3)["y > x"]
+    np.random.seed(key_seed(3, "y > x"))
+    point, ci = rly.get_interval_estimates(
+        {"y > x": [scores["y"], scores["x"]]},
+        lambda a, b: np.array([rmetrics.aggregate_iqm(a) - rmetrics.aggregate_iqm(b)]),
+        reps=REPS,
+    )
+    assert ours.point == pytest.approx(point["y > x"][0], abs=1e-12)
+    assert (ours.low, ours.high) == pytest.approx(tuple(ci["y > x"][:, 0]), abs=1e-12)
+    assert ours.low <= ours.point <= ours.high
+    # Shifting one side's scores shifts the difference and both bounds by as much.
+    shifted = iqm_difference({"y > x": (scores["y"] + 0.25, scores["x"])}, reps=REPS, seed=3)
+    moved = shifted["y > x"]
+    assert (moved.point, moved.low, moved.high) == pytest.approx(
+        (ours.point + 0.25, ours.low + 0.25, ours.high + 0.25), abs=1e-12
+    )
 
 
 def test_probability_of_improvement_equals_rliable_with_ties_and_identical_columns():

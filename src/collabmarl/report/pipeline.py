@@ -45,6 +45,7 @@ from collabmarl.stats.metrics import (
     Estimate,
     aggregate_metrics,
     interval_estimates,
+    iqm_difference,
     performance_profiles,
     probability_of_improvement,
     sample_efficiency,
@@ -237,9 +238,10 @@ def _check_budgets(budgets: Sequence[int]) -> list[int]:
 def budget_metrics(
     results: Results, norm: Normalisation, budgets: Sequence[int], settings: dict[str, Any]
 ) -> tuple[dict[str, Any], list[Problem]]:
-    """``{frames: {n_runs, metrics, probability_of_improvement}}``: the aggregates (S1-S4 and
-    mean return) of every cell and P(C-X > X), from each run's score at ``frames``, normalised
-    as the report is; and a Problem for each run left out of a budget."""
+    """``{frames: {n_runs, metrics, probability_of_improvement, iqm_difference}}``: the
+    aggregates (S1-S4 and mean return) of every cell, P(C-X > X) and IQM(C-X) - IQM(X), from
+    each run's score at ``frames``, normalised as the report is; and a Problem for each run
+    left out of a budget."""
     out: dict[str, Any] = {}
     missing: list[Problem] = []
     boot: Bootstrap = {**settings, "tick": lambda: None}
@@ -247,7 +249,8 @@ def budget_metrics(
         runs, left_out = scores_at(results.runs, frames)
         missing += left_out
         if runs.empty:
-            out[str(frames)] = {"n_runs": 0, "metrics": {}, "probability_of_improvement": {}}
+            out[str(frames)] = {"n_runs": 0, "metrics": {}, "probability_of_improvement": {},
+                                "iqm_difference": {}}  # fmt: skip
             continue
         runs = _scored(runs, norm)
         tasks = [t for t in results.tasks if t in set(runs["task"])]
@@ -255,8 +258,11 @@ def budget_metrics(
         combined = _combined_scores(runs, tasks, algorithms, [])
         pairs = _pairs(runs, tasks, algorithms, combined)
         table, improvement = _cell_table(runs, tasks, algorithms, combined, pairs, boot)
+        difference = {where: {k: e.as_dict() for k, e in iqm_difference(p, **boot).items()}
+                      for where, p in pairs.items()}  # fmt: skip
         out[str(frames)] = {"n_runs": len(runs), "metrics": table,
-                            "probability_of_improvement": improvement}  # fmt: skip
+                            "probability_of_improvement": improvement,
+                            "iqm_difference": difference}  # fmt: skip
     return out, missing
 
 
@@ -804,16 +810,23 @@ def summary(report: Report) -> str:
 
 
 def _summary_budgets(budgets: dict[str, Any] | None) -> list[str]:
-    """P(variant > baseline) over all tasks at each budget, a line per budget and pair."""
+    """P(variant > baseline) and the IQM difference over all tasks at each budget, a line per
+    budget and pair."""
     if not budgets:
         return []
     lines = [f"at each budget ({len(budgets)}), over all tasks:"]
     for frames in sorted(budgets, key=int):
         found = budgets[frames]
         pairs = found["probability_of_improvement"].get(COMBINED, {})
-        shown = "; ".join(f"P({k}) = {e['point']:.3f} [{e['ci_low']:.3f}, {e['ci_high']:.3f}]"
-                          for k, e in pairs.items()) or "no pair on every task"  # fmt: skip
-        lines.append(f"  {int(frames):>9,} frames, {found['n_runs']} runs: {shown}")
+        differences = found["iqm_difference"].get(COMBINED, {})
+        shown = []
+        for key, e in pairs.items():
+            shown.append(f"P({key}) = {e['point']:.3f} [{e['ci_low']:.3f}, {e['ci_high']:.3f}]")
+            if (d := differences.get(key)) is not None:
+                shown[-1] += (f", IQM difference {d['point']:+.3f} "
+                              f"[{d['ci_low']:+.3f}, {d['ci_high']:+.3f}]")  # fmt: skip
+        joined = "; ".join(shown) or "no pair on every task"
+        lines.append(f"  {int(frames):>9,} frames, {found['n_runs']} runs: {joined}")
     return lines
 
 

@@ -147,20 +147,21 @@ def report_tables(report: Report) -> dict[str, Table]:
     if m.get("budgets"):
         found["budget_improvement"] = budget_table(m, "improvement", confidence=confidence)
         found["budget_iqm"] = budget_table(m, "iqm", confidence=confidence)
+        found["budget_iqm_difference"] = budget_table(m, "iqm_difference", confidence=confidence)
     return found
 
 
 def budget_table(metrics: Mapping[str, Any], kind: str, *, confidence: float) -> Table:
     """The scores at each budget (``collab report --budget``), a column per budget: with
-    ``kind`` ``improvement``, P(variant > baseline) per task and over all tasks; with ``iqm``,
+    ``kind`` ``improvement``, P(variant > baseline) per task and over all tasks; with
+    ``iqm_difference``, IQM(variant) - IQM(baseline) of normalised score there; with ``iqm``,
     each algorithm's IQM of normalised score."""
     budgets = metrics["budgets"]
     frames = sorted(budgets, key=int)
     places = [*metrics["tasks"], COMBINED]
-    header = ["Task", "Pair" if kind == "improvement" else "Algorithm"]
+    header = ["Task", "Algorithm" if kind == "iqm" else "Pair"]
     header += [f"{int(f):,} frames" for f in frames]
-    what = ("P(variant > baseline)" if kind == "improvement"
-            else "IQM of normalised final score")  # fmt: skip
+    what = BUDGET_TABLES[kind]
     table = Table(
         f"{what} at each budget, from every run's evaluation of its checkpoint there, with "
         f"{confidence:.0%} CIs; – where no run has a score at that budget.",
@@ -177,20 +178,32 @@ def budget_table(metrics: Mapping[str, Any], kind: str, *, confidence: float) ->
     return table
 
 
+BUDGET_TABLES = {
+    "improvement": "P(variant > baseline)",
+    "iqm_difference": "IQM(variant) - IQM(baseline) of normalised final score",
+    "iqm": "IQM of normalised final score",
+}
+"""What each kind of :func:`budget_table` holds, as its caption opens."""
+_BUDGET_KEYS = {"improvement": "probability_of_improvement", "iqm_difference": "iqm_difference"}
+"""Where a budget of ``metrics.json`` holds each kind that is by pair."""
+
+
 def _budget_names(metrics: Mapping[str, Any], place: str, kind: str) -> list[str]:
-    """The pairs (``improvement``) or algorithms (``iqm``) with a value at some budget."""
+    """The pairs (``improvement``, ``iqm_difference``) or algorithms (``iqm``) with a value at
+    some budget."""
     budgets = metrics["budgets"].values()
-    if kind == "improvement":
-        return sorted({k for b in budgets for k in b["probability_of_improvement"].get(place, {})})
+    if kind in _BUDGET_KEYS:
+        return sorted({k for b in budgets for k in b[_BUDGET_KEYS[kind]].get(place, {})})
     return [
         a for a in metrics["algorithms"] if any(a in b["metrics"].get(place, {}) for b in budgets)
     ]
 
 
 def _at_budget(budget: Mapping[str, Any], place: str, kind: str, name: str) -> Estimate | None:
-    """One budget's P(pair) or IQM of an algorithm at ``place``; None where it has none."""
-    if kind == "improvement":
-        found = budget["probability_of_improvement"].get(place, {}).get(name)
+    """One budget's P(pair), IQM difference of a pair or IQM of an algorithm at ``place``;
+    None where it has none."""
+    if kind in _BUDGET_KEYS:
+        found = budget[_BUDGET_KEYS[kind]].get(place, {}).get(name)
     else:
         found = budget["metrics"].get(place, {}).get(name, {}).get("iqm")
     return None if found is None else Estimate(found["point"], found["ci_low"], found["ci_high"])

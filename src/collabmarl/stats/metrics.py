@@ -37,6 +37,7 @@ __all__ = [
     "aggregate_metrics",
     "check_settings",
     "interval_estimates",
+    "iqm_difference",
     "key_seed",
     "performance_profiles",
     "probability_of_improvement",
@@ -202,6 +203,42 @@ def probability_of_improvement(
     raw = interval_estimates(
         {k: [x, y] for k, (x, y) in pairs.items()},
         lambda x, y: np.array([_probability_of_improvement(x, y)]),
+        reps=reps,
+        seed=seed,
+        confidence=confidence,
+        tick=tick,
+    )
+    return {
+        k: Estimate(float(point[0]), float(interval[0, 0]), float(interval[1, 0]))
+        for k, (point, interval) in raw.items()
+    }
+
+
+def iqm_difference(
+    pairs: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    *,
+    reps: int,
+    seed: int,
+    confidence: float = 0.95,
+    tick: Tick | None = None,
+) -> dict[str, Estimate]:
+    r"""IQM(X) - IQM(Y) of normalised scores, for ``key -> (scores_x, scores_y)``, each
+    ``(num_runs, num_tasks)``.
+
+    Each IQM pools its runs and tasks, as rliable's ``aggregate_iqm`` does (Agarwal et al.,
+    *Deep RL at the Edge of the Statistical Precipice*, NeurIPS 2021, the paper of rliable):
+    :math:`\Delta = \mathrm{IQM}(X) - \mathrm{IQM}(Y)`. The interval resamples X's and Y's runs
+    independently, within each task (rliable's stratified bootstrap of two score matrices, as
+    :func:`probability_of_improvement` does), so it needs no pairing of seeds.
+
+    >>> x, y = np.array([[0.6], [0.8], [0.7]]), np.array([[0.5], [0.4], [0.6]])
+    >>> d = iqm_difference({"x > y": (x, y)}, reps=200, seed=0)["x > y"]
+    >>> round(d.point, 3), d.low <= d.point <= d.high
+    (0.2, True)
+    """
+    raw = interval_estimates(
+        {k: [x, y] for k, (x, y) in pairs.items()},
+        lambda x, y: np.array([_iqm(x) - _iqm(y)]),
         reps=reps,
         seed=seed,
         confidence=confidence,
