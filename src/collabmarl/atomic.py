@@ -54,11 +54,14 @@ class DiskFull(CollabError):
     or absent) and no partial file is left; rerunning once space is freed goes on."""
 
 
-def disk_full(path: str | Path, what: str, err: BaseException) -> DiskFull | None:
+def disk_full(
+    path: str | Path, what: str, err: BaseException, *, atomic: bool = True
+) -> DiskFull | None:
     """The error to raise when writing ``what`` to ``path`` failed because its disk is full
     (``ENOSPC`` or ``EDQUOT``, or a C++ writer's stream error with under
     :data:`LOW_SPACE_BYTES` free), naming the file, its folder's free space and what was being
-    written; None for any other failure.
+    written; None for any other failure. ``atomic``: the write was one of ours, whole or not at
+    all (False: another library's, which may have left its file partial).
 
     >>> disk_full("/x/y.json", "a JSON file", OSError(errno.EACCES, "denied")) is None
     True
@@ -71,7 +74,9 @@ def disk_full(path: str | Path, what: str, err: BaseException) -> DiskFull | Non
     low = free is not None and free < LOW_SPACE_BYTES
     if not full and not (isinstance(err, RuntimeError) and low):
         return None
-    return DiskFull(_message(f"writing {what} to {path}", Path(path).parent, err, free))
+    return DiskFull(
+        _message(f"writing {what} to {path}", Path(path).parent, err, free, atomic=atomic)
+    )
 
 
 def find_disk_full(err: BaseException, folder: str | Path, what: str = "a file") -> DiskFull | None:
@@ -95,22 +100,36 @@ def find_disk_full(err: BaseException, folder: str | Path, what: str = "a file")
     for each in seen:
         if isinstance(each, OSError) and each.errno in _FULL:
             if each.filename:
-                return disk_full(each.filename, what, each)
+                return disk_full(each.filename, what, each, atomic=False)
             where = Path(folder)
             doing = f"writing {what} under {where}"
-            return DiskFull(_message(doing, where, each, _free_bytes(where)))
+            return DiskFull(_message(doing, where, each, _free_bytes(where), atomic=False))
     free = _free_bytes(Path(folder))
     if free is not None and free < LOW_SPACE_BYTES:  # a C++ writer's stream error
         for each in seen:
             if isinstance(each, RuntimeError):
                 doing = f"writing {what} under {folder}"
-                return DiskFull(_message(doing, Path(folder), each, free))
+                return DiskFull(_message(doing, Path(folder), each, free, atomic=False))
     return None
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _umask()
+"""The process's umask, read once at import (reading it means setting it)."""
 
 
 def atomic_write_bytes(path: str | Path, data: bytes, what: str) -> None:
     """Write ``data`` to ``path`` through a temporary sibling and :func:`os.replace`, so that a
-    reader sees the old file or the new one, whole. ``what`` names the file in an error.
+    reader sees the old file or the new one, whole. ``what`` names the file in an error. The
+    data reach the disk before the rename (``fsync``), so a crash of the machine cannot leave an
+    empty file under the name, and the file gets the mode a plain ``open`` would give it
+    (``0o666`` less the umask; a temporary file is made owner-only), so that others sharing the
+    folder can read it.
 
     Raises:
         DiskFull: when the disk is full (:func:`disk_full`); the old file is left as it was.
@@ -123,7 +142,10 @@ def atomic_write_bytes(path: str | Path, data: bytes, what: str) -> None:
         raise disk_full(path, what, err) or err from None
     try:
         with os.fdopen(fd, "wb") as f:
+            os.fchmod(f.fileno(), 0o666 & ~_UMASK)
             f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     except OSError as err:
         Path(tmp).unlink(missing_ok=True)
@@ -240,14 +262,22 @@ def _free_bytes(folder: Path) -> int | None:
         return None
 
 
-def _message(doing: str, folder: Path, err: BaseException, free: int | None) -> str:
+def _message(
+    doing: str, folder: Path, err: BaseException, free: int | None, *, atomic: bool
+) -> str:
+    """The error of a full disk; ``atomic`` says whether the failed write was one of ours
+    (whole or not at all) or another library's, which may have left its file partial."""
     text = str(err).strip()
     why = text.splitlines()[0] if text else repr(err)
     left = "an unknown number of bytes" if free is None else f"{free:,} bytes"
+    kept = (
+        "The write was atomic (a temporary file renamed into place, or one whole line "
+        "appended), so the file holds its old version, whole, and nothing half-written was left."
+        if atomic
+        else "That write was not one of collab-marl's own, so its file may be partial; the "
+        "checkpoints and records that a rerun reads are written whole."
+    )
     return (
         f"the disk is full: {doing} failed ({type(err).__name__}: {why}); {folder} has {left} "
-        "free. The write was atomic (a temporary file renamed into place, or one whole line "
-        "appended), so the file holds its old version, whole, and nothing half-written was "
-        "left. Free some space, then rerun the same command: a run resumes from its last "
-        "whole checkpoint."
+        f"free. {kept} Free some space, then rerun the same command."
     )

@@ -1,5 +1,7 @@
 """What each Slurm job of ``collab benchmark run --executor slurm`` runs:
-``python -m collabmarl.slurm_job RUN_FOLDER`` (the job's script, ``slurm.sh``).
+``python -m collabmarl.slurm_job [--trust-run] RUN_FOLDER`` (the job's script, ``slurm.sh``,
+which sbatch copies when it submits: the opt-in to trust stored configs lives there, not in the
+run folder's ``slurm.json``).
 
 It takes Slurm's USR1, the time-limit warning, before anything else is imported. Importing torch
 and BenchMARL takes seconds, Slurm may send USR1 up to a minute early, and USR1's default action
@@ -27,12 +29,16 @@ def _warned(signum: int, frame: FrameType | None) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the run in the folder ``argv[0]``; returns the job's exit status."""
+    """Run the run in the folder ``argv[-1]``, trusting its stored config only after
+    ``--trust-run``; returns the job's exit status."""
     signal.signal(signal.SIGUSR1, _warned)
+    from collabmarl.sweep.slurm import TRUST_FLAG
     from collabmarl.sweep.slurm_executor import run_job
 
-    (folder,) = sys.argv[1:] if argv is None else argv
-    return run_job(folder, WARNED)
+    args = list(sys.argv[1:] if argv is None else argv)
+    trust_run = args[:1] == [TRUST_FLAG]
+    (folder,) = args[1:] if trust_run else args
+    return run_job(folder, WARNED, trust_run=trust_run)
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from collabmarl.atomic import atomic_write_bytes
 from collabmarl.errors import CollabError
 
 __all__ = ["as_frames", "gif_bytes", "write_mp4", "write_gif", "read_video"]
@@ -48,7 +49,10 @@ def _check_fps(fps: float) -> Fraction:
 
 
 def write_mp4(frames: Any, path: str | Path, *, fps: float = 20, crf: int = 23) -> Path:
-    """Encode frames as H.264 MP4 (yuv420p, plays everywhere) with PyAV; returns the path."""
+    """Encode frames as H.264 MP4 (yuv420p, plays everywhere) with PyAV; returns the path.
+
+    The video is encoded in memory and written whole or not at all
+    (:func:`~collabmarl.atomic.atomic_write_bytes`): a full disk leaves no torn video."""
     import av
 
     arr = as_frames(frames)
@@ -58,7 +62,8 @@ def write_mp4(frames: Any, path: str | Path, *, fps: float = 20, crf: int = 23) 
         arr = np.pad(arr, ((0, 0), (0, pad_h), (0, pad_w), (0, 0)), mode="edge")
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with av.open(str(path), mode="w") as container:
+    buffer = io.BytesIO()
+    with av.open(buffer, mode="w", format="mp4") as container:
         stream: Any = container.add_stream("libx264", rate=rate)
         stream.width, stream.height = int(arr.shape[2]), int(arr.shape[1])
         stream.pix_fmt = "yuv420p"
@@ -68,14 +73,15 @@ def write_mp4(frames: Any, path: str | Path, *, fps: float = 20, crf: int = 23) 
                 container.mux(packet)
         for packet in stream.encode():
             container.mux(packet)
+    atomic_write_bytes(path, buffer.getvalue(), "a video")
     return path
 
 
 def write_gif(frames: Any, path: str | Path, *, fps: float = 20) -> Path:
-    """Write an animated GIF (looping) with Pillow; returns the path."""
+    """Write an animated GIF (looping) with Pillow, whole or not at all; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(gif_bytes(frames, fps=fps))
+    atomic_write_bytes(path, gif_bytes(frames, fps=fps), "a GIF")
     return path
 
 

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -36,7 +37,8 @@ def test_a_report_that_does_not_fit_leaves_the_old_one_intact(
         assert main([*argv, "--seed", "1"]) == 2  # another seed: other numbers, other bytes
         err = capsys.readouterr().err
         assert "error: the disk is full: writing the report's " in err, err
-        assert f"The old report in {out} is intact" in err and "bytes free" in err
+        assert f"The old report in {out} is intact" in err
+        assert re.search(r"has [\d,]+ bytes free", err), err  # measured before the clean-up
         assert "Traceback" not in err
         assert _files(out) == {**old, Path("notes.md"): b"mine"}
         filler.unlink()

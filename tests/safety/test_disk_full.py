@@ -14,6 +14,7 @@ import re
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from collabmarl.atomic import DiskFull, append_line, atomic_write_json, find_disk_full
@@ -26,6 +27,7 @@ from collabmarl.sweep.grid import GridSpec, expand
 from collabmarl.sweep.runner import run_sweep
 from collabmarl.sweep.space import space_warning
 from collabmarl.sweep.status import RunFiles, SweepStatus, format_table
+from collabmarl.video import write_mp4
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -38,6 +40,7 @@ def test_a_checkpoint_that_does_not_fit_stops_training_with_a_clear_error(small_
     assert code == 2, err
     assert "the disk is full: writing a checkpoint to" in err and "bytes free" in err
     assert "The write was atomic" in err and "rerun the same command" in err
+    assert "The run resumes from its last whole checkpoint." in err
     assert "Traceback" not in err
     (run,) = (small_disk / "runs").iterdir()
     left = sorted(p.name for p in (run / "checkpoints").iterdir())
@@ -52,6 +55,23 @@ def test_a_json_file_that_does_not_fit_keeps_its_old_version(small_disk, fill):
         atomic_write_json(path, {"new": "x" * 100_000})
     assert json.loads(path.read_text()) == {"old": True}
     assert sorted(p.name for p in small_disk.iterdir()) == ["filler", "status.json"]
+
+
+def test_an_atomic_write_is_on_disk_and_readable_by_others_as_open_would_make_it(tmp_path):
+    path = tmp_path / "grid.yaml"
+    atomic_write_json(path, {"a": 1})
+    plain = tmp_path / "plain"
+    plain.write_text("x")
+    assert path.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777
+    assert path.stat().st_mode & 0o044  # not the owner-only mode of a temporary file
+
+
+def test_a_video_that_does_not_fit_leaves_no_torn_file(small_disk, fill):
+    frames = np.random.default_rng(0).integers(0, 255, (40, 64, 64, 3), dtype=np.uint8)
+    fill(small_disk, leave=0)
+    with pytest.raises(DiskFull, match=r"writing a video to .*clip.mp4"):
+        write_mp4(frames, small_disk / "clip.mp4")
+    assert sorted(p.name for p in small_disk.iterdir()) == ["filler"]
 
 
 def test_a_line_that_does_not_fit_is_cut_back_off(small_disk, fill):
@@ -96,6 +116,9 @@ def test_an_enospc_of_a_writer_that_is_not_ours_is_found_behind_other_errors(tmp
         found = find_disk_full(err, tmp_path, "the run's log")
     assert found is not None
     assert str(found).startswith(f"the disk is full: writing the run's log under {tmp_path}")
+    # not one of our atomic writes: the message does not claim the file was kept whole
+    assert "was not one of collab-marl's own, so its file may be partial" in str(found)
+    assert "The write was atomic" not in str(found)
     assert find_disk_full(ValueError("x"), tmp_path) is None
 
 
@@ -154,13 +177,13 @@ def test_a_sweep_warns_when_its_folder_cannot_hold_the_checkpoints(small_disk, t
 
 @pytest.mark.heavy
 @pytest.mark.timeout(3000)
-def test_no_fill_point_leaves_a_torn_file(capsys, benchmark_script):
+def test_no_fill_point_leaves_a_torn_file(capsys, benchmark_script, monkeypatch):
     fuzz = benchmark_script("fuzz_disk_full")
-    sys.argv = ["fuzz_disk_full.py", "--points", "6", "--report-points", "4"]
+    monkeypatch.setattr(sys, "argv", ["fuzz_disk_full.py", "--points", "6", "--report-points", "4"])
     code = fuzz.main()  # plus a point aimed at the first write of each kind of file
     out = capsys.readouterr().out
     assert code == 0, out
     for phase, at_least in (("sweep", 6 + 6), ("report", 4)):  # aimed points may coincide
         points = int(re.search(rf"^{phase}: (\d+) fill points", out, re.M).group(1))
         assert points >= at_least, out
-    assert out.count(" 0 torn,") == 2 and "0 bad exits" in out, out
+    assert out.count(" 0 torn,") == 2 and re.search(r"\b0 bad exits", out), out

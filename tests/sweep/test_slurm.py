@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -33,6 +34,7 @@ from collabmarl.sweep.slurm import (
     job_states,
     measured_iteration_s,
     parse_time,
+    script_text,
 )
 from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
 from collabmarl.sweep.worker import Job
@@ -73,9 +75,32 @@ def test_a_record_gives_back_the_run_and_the_sitting_it_was_submitted_with(tmp_p
     back = SlurmRecord.read(tmp_path)
     assert back is not None
     assert back.run_spec() == run and back.run_spec().run_id == run.run_id
-    assert back.job_settings() == job
+    # The file says trust_run (anyone who can write the sweep folder can): it is not obeyed.
+    assert back.job["trust_run"] is True
+    assert back.job_settings(trust_run=False) == replace(job, trust_run=False)
+    assert back.job_settings(trust_run=True) == job
     (tmp_path / "slurm.json").write_text('{"job_id": "1"}')  # torn or foreign: no record
     assert SlurmRecord.read(tmp_path) is None
+
+
+def test_the_trust_opt_in_travels_in_the_jobs_script_not_in_its_record(tmp_path, monkeypatch):
+    import collabmarl.slurm_job as slurm_job
+    import collabmarl.sweep.slurm_executor as slurm_executor
+
+    folder = tmp_path / "run a"
+    job = "exec /venv/bin/python -m collabmarl.slurm_job"
+    last = [script_text("/venv/bin/python", folder, trust_run=t).splitlines()[-1] for t in (0, 1)]
+    assert last == [f"{job} '{folder}'", f"{job} --trust-run '{folder}'"]
+    seen = []
+
+    def run_job(folder, warned, *, trust_run):
+        seen.append((folder, trust_run))
+        return 0
+
+    monkeypatch.setattr(slurm_executor, "run_job", run_job)
+    assert slurm_job.main([str(tmp_path)]) == 0
+    assert slurm_job.main(["--trust-run", str(tmp_path)]) == 0
+    assert seen == [(str(tmp_path), False), (str(tmp_path), True)]
 
 
 def _attempt(files: RunFiles, start: float, start_iter: int, iters: int, at: float) -> None:

@@ -20,7 +20,7 @@ from hydra import compose, initialize_config_module
 from hydra.core.global_hydra import GlobalHydra
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from collabmarl.atomic import atomic_write_text, find_disk_full
+from collabmarl.atomic import DiskFull, atomic_write_text, find_disk_full
 from collabmarl.errors import CollabError
 from collabmarl.experiment.collab import CollabExperiment
 from collabmarl.experiment.preemption import preemptible
@@ -378,7 +378,7 @@ def train(overrides: Sequence[str], *, trust_run: bool = False) -> CollabExperim
             experiment.run()
     except Exception as err:
         full = find_disk_full(err, spec.cfg.experiment.save_folder or "outputs")
-        if full is None or full is err:
+        if full is None:
             raise
-        raise full from None
+        raise DiskFull(f"{full} The run resumes from its last whole checkpoint.") from None
     return experiment

@@ -166,8 +166,9 @@ def _write_report(report: Report) -> Report:
         what = "the report's index.html"
         html_page.write(report)
     except BaseException as err:
-        shutil.rmtree(build, ignore_errors=True)
+        # the error first: it names the file and the free space, before the removal frees some
         full = find_disk_full(err, build, what) if isinstance(err, Exception) else None
+        shutil.rmtree(build, ignore_errors=True)
         if full is None:
             raise
         raise DiskFull(
@@ -755,22 +756,17 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _write_json(path: Path, data: dict[str, Any]) -> Path:
+def _write_json(path: Path, data: dict[str, Any]) -> None:
     path.write_text(json.dumps(_jsonable(data), indent=1, allow_nan=False))
-    return path
 
 
-def _write_tables(report: Report) -> list[Path]:
-    """``tables/table1.md``, ``.tex`` and the same of table 2."""
+def _write_tables(report: Report) -> None:
+    """``tables/<name>.md`` and ``.tex`` of every table of the report."""
     folder = report.out / "tables"
     folder.mkdir(parents=True, exist_ok=True)
-    files = []
     for name, table in tables.report_tables(report).items():
         for suffix, render in ((".md", tables.to_markdown), (".tex", tables.to_latex)):
-            path = folder / f"{name}{suffix}"
-            path.write_text(render(table))
-            files.append(path)
-    return files
+            (folder / f"{name}{suffix}").write_text(render(table))
 
 
 def summary(report: Report) -> str:

@@ -1,9 +1,9 @@
-"""Executors: where the runs of a sweep run. One small interface, two implementations.
+"""Executors: where the runs of a sweep run. One small interface, three implementations.
 
 An :class:`Executor` takes a list of runs and yields each run's result as it ends, in any
 order. :class:`LocalExecutor` runs them one after another in this process (for debugging);
 :class:`~collabmarl.sweep.ray_executor.RayExecutor` sends each to a Ray task;
-:class:`~collabmarl.sweep.slurm.SlurmExecutor` submits each as a Slurm batch job.
+:class:`~collabmarl.sweep.slurm_executor.SlurmExecutor` submits each as a Slurm batch job.
 """
 
 from __future__ import annotations

@@ -34,8 +34,8 @@ A job's life:
 - the **driver** polls ``squeue`` and yields each run whose job has ended: done or failed, from
   the run's own ``result.json``. A cancelled job is reported as such and left for the next
   driver. A job that ended without a record (killed, out of memory, a node failure) is
-  resubmitted, at most ``max_retries`` times per sitting; the new job resumes from the
-  checkpoint.
+  resubmitted, at most ``max_retries`` times (a driver that adopts the job goes on counting
+  from its record's ``tries``); the new job resumes from the checkpoint.
 - a **new driver** adopts the jobs that are still queued or running (from ``slurm.json``), and
   submits only the runs that have none. A job found only by its name (a driver was killed
   between ``sbatch`` and writing ``slurm.json``) is cancelled and its run submitted again. With
@@ -158,11 +158,14 @@ class SlurmRecord:
     run: dict[str, Any]
     """The :class:`~collabmarl.sweep.grid.RunSpec`, as data."""
     job: dict[str, Any]
-    """The sitting's :class:`~collabmarl.sweep.worker.Job`, as data."""
+    """The sitting's :class:`~collabmarl.sweep.worker.Job`, as data, without ``trust_run``:
+    that opt-in travels in the job's script (:func:`script_text`), which sbatch copies when it
+    submits, never in this file, which anyone who can write to the sweep folder can edit."""
     state: str = "PENDING"
     """The job state the driver saw last."""
     tries: int = 1
-    """Jobs submitted for the run in the submitting sitting, this one included."""
+    """Jobs submitted for the run, this one included, since a sitting first submitted it
+    (a driver that adopts the job goes on counting from here)."""
 
     @classmethod
     def read(cls, folder: Path) -> SlurmRecord | None:
@@ -182,13 +185,15 @@ class SlurmRecord:
             values[key] = tuple(values[key])
         return RunSpec(**values)
 
-    def job_settings(self) -> Job:
+    def job_settings(self, *, trust_run: bool) -> Job:
+        """The sitting's Job, with ``trust_run`` as the job's script says (a ``trust_run`` in
+        the file is ignored)."""
         from collabmarl.sweep.worker import Job
 
-        values = dict(self.job)
+        values = {k: v for k, v in self.job.items() if k != "trust_run"}
         if isinstance(values.get("keep_checkpoints"), list):
             values["keep_checkpoints"] = tuple(values["keep_checkpoints"])
-        return Job(**values)
+        return Job(**values, trust_run=trust_run)
 
 
 def job_name(sweep_dir: str | Path, run_id: str) -> str:
@@ -198,11 +203,17 @@ def job_name(sweep_dir: str | Path, run_id: str) -> str:
     return f"collab-{digest}-{run_id}"
 
 
-def script_text(python: str, folder: Path) -> str:
+TRUST_FLAG = "--trust-run"
+"""The job's flag for ``collab benchmark run --trust-run`` (:mod:`collabmarl.slurm_job`)."""
+
+
+def script_text(python: str, folder: Path, *, trust_run: bool = False) -> str:
+    """A run's batch script: ``python -m collabmarl.slurm_job [--trust-run] FOLDER``."""
+    flag = f"{TRUST_FLAG} " if trust_run else ""
     return (
         "#!/bin/bash\n"
         "# Written by collab benchmark run --executor slurm: one run of a sweep.\n"
-        f"exec {shlex.quote(python)} -m collabmarl.slurm_job "
+        f"exec {shlex.quote(python)} -m collabmarl.slurm_job {flag}"
         f"{shlex.quote(str(folder))}\n"
     )
 
@@ -245,8 +256,10 @@ def slurm(
 
 
 def queue() -> dict[str, tuple[str, str]]:
-    """Every job the controller knows, queued, running or recently ended: id -> (state, name)."""
-    out = slurm(["squeue", "-h", "-t", "all", "-o", "%i|%T|%j"]).stdout
+    """The user's jobs that the controller knows, queued, running or recently ended:
+    id -> (state, name). ``--me``: on a shared cluster the whole queue is other people's too,
+    and a job of theirs must never be taken for one of this sweep's."""
+    out = slurm(["squeue", "--me", "-h", "-t", "all", "-o", "%i|%T|%j"]).stdout
     jobs = {}
     for line in out.splitlines():
         job_id, state, name = line.split("|", 2)

@@ -214,7 +214,8 @@ class SlurmExecutor(Executor):
         files = RunFiles.of(sweep_dir, run.run_id)
         files.folder.mkdir(parents=True, exist_ok=True)
         script = files.folder / SCRIPT
-        atomic_write_text(script, script_text(self.python, files.folder), "a Slurm batch script")
+        text = script_text(self.python, files.folder, trust_run=job.trust_run)
+        atomic_write_text(script, text, "a Slurm batch script")
         submitted = time.time()
         out = slurm([*self._sbatch_args(run, sweep_dir), str(script)])
         job_id = out.stdout.strip().split(";")[0]
@@ -222,7 +223,7 @@ class SlurmExecutor(Executor):
             raise CollabError(f"sbatch answered {brief(out.stdout)}, not a job id.")
         record = SlurmRecord(
             job_id=job_id, submitted=submitted, session=job.session, run=asdict(run),
-            job=asdict(job), tries=tries,
+            job={k: v for k, v in asdict(job).items() if k != "trust_run"}, tries=tries,
         )  # fmt: skip
         record.write(files.folder)
         self.submitted.append(job_id)
@@ -249,9 +250,12 @@ class SlurmExecutor(Executor):
         print(f"note: {text}", file=self.stream or sys.stderr)
 
 
-def run_job(run_folder: str | Path, warned: threading.Event | None = None) -> int:
+def run_job(
+    run_folder: str | Path, warned: threading.Event | None = None, *, trust_run: bool = False
+) -> int:
     """What a job runs (:mod:`collabmarl.slurm_job`): the run in ``run_folder``, as its
-    ``slurm.json`` says.
+    ``slurm.json`` says, trusting its stored config only when the job's script says so
+    (``trust_run``, from ``collab benchmark run --trust-run``; never from the file).
 
     USR1 (Slurm's warning before the time limit) checkpoints the iteration in progress, as
     SIGTERM does, and then requeues this job. Slurm may send it up to a minute early, even
@@ -287,7 +291,7 @@ def run_job(run_folder: str | Path, warned: threading.Event | None = None) -> in
     if warned.is_set():
         stop_once()
     try:
-        result = execute_run(run, record.job_settings())
+        result = execute_run(run, record.job_settings(trust_run=trust_run))
     except Preempted:
         job_id = os.environ.get("SLURM_JOB_ID")
         if warned.is_set() and job_id:
