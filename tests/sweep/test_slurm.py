@@ -29,6 +29,7 @@ from collabmarl.sweep.grid import RunSpec, expand, load_grid
 from collabmarl.sweep.local_cluster import wait_for
 from collabmarl.sweep.local_slurm import PROGRAMS, NamespacedSlurm
 from collabmarl.sweep.slurm import (
+    SlurmOptions,
     SlurmRecord,
     job_name,
     job_states,
@@ -62,6 +63,14 @@ def test_slurm_time_limits_parse_as_sbatch_reads_them(text, seconds):
 def test_a_time_limit_slurm_does_not_read_is_refused_with_its_forms(text):
     with pytest.raises(CollabError, match="not a Slurm time limit; use MM, MM:SS, HH:MM:SS"):
         parse_time(text)
+
+
+def test_a_time_warning_not_shorter_than_the_time_limit_is_refused():
+    assert SlurmOptions(time="3", warn_s=120).warn_s == 120  # 180 s: warned 60 s in
+    with pytest.raises(CollabError, match=r"--time-warning=120 s is not shorter than --time=2"):
+        SlurmOptions(time="2", warn_s=120)
+    with pytest.raises(CollabError, match=r"--time-warning=0 must be at least 1 second"):
+        SlurmOptions(warn_s=0)
 
 
 def test_a_record_gives_back_the_run_and_the_sitting_it_was_submitted_with(tmp_path):

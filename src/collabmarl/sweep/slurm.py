@@ -119,8 +119,12 @@ class SlurmOptions:
     def __post_init__(self) -> None:
         if self.warn_s < 1:
             raise CollabError(f"--time-warning={self.warn_s} must be at least 1 second.")
-        if self.time is not None:
-            parse_time(self.time)
+        if self.time is not None and parse_time(self.time) <= self.warn_s:
+            raise CollabError(
+                f"--time-warning={self.warn_s} s is not shorter than --time={self.time}: "
+                "Slurm would warn the job before it started. Ask for a longer --time or a "
+                "shorter --time-warning."
+            )
 
 
 def parse_time(text: str) -> float:

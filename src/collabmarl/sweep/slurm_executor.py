@@ -295,7 +295,11 @@ def run_job(
     except Preempted:
         job_id = os.environ.get("SLURM_JOB_ID")
         if warned.is_set() and job_id:
-            slurm(["scontrol", "requeue", job_id], check=False)
+            done = slurm(["scontrol", "requeue", job_id], check=False)
+            if done.returncode != 0:  # the job's output file says why its run stopped here
+                why = done.stderr.strip()
+                note = f"collab: scontrol requeue {job_id} failed: {why}; the run is checkpointed"
+                print(f"{note} and the next driver resubmits it.", file=sys.stderr)
         return PREEMPTED_EXIT_CODE
     return 0 if result["state"] == "done" else 1
 
