@@ -166,6 +166,20 @@ def test_status_shows_the_last_seen_job_state_when_squeue_is_not_there(tmp_path,
     assert job_states(tmp_path, [run.run_id, "other"]) == {run.run_id: "42 CANCELLED (last seen)"}
 
 
+def test_status_marks_a_job_that_squeue_no_longer_lists_as_last_seen(tmp_path, monkeypatch):
+    import collabmarl.sweep.slurm as slurm_module
+
+    (run,) = expand(load_grid("smoke"))[:1]
+    folder = RunFiles.of(tmp_path, run.run_id).folder
+    folder.mkdir(parents=True)
+    SlurmRecord("42", 1.0, "s", {}, {}, state="RUNNING").write(folder)
+    monkeypatch.setattr(slurm_module.shutil, "which", lambda name: f"/usr/bin/{name}")
+    monkeypatch.setattr(slurm_module, "queue", lambda: {"42": ("COMPLETING", "x")})
+    assert job_states(tmp_path, [run.run_id]) == {run.run_id: "42 COMPLETING"}
+    monkeypatch.setattr(slurm_module, "queue", lambda: {"7": ("RUNNING", "x")})  # 42 forgotten
+    assert job_states(tmp_path, [run.run_id]) == {run.run_id: "42 RUNNING (last seen)"}
+
+
 # -- a real cluster -----------------------------------------------------------------------------
 
 

@@ -298,8 +298,9 @@ def measured_iteration_s(sweep_dir: str | Path, runs: Sequence[RunSpec]) -> dict
 
 def job_states(sweep_dir: str | Path, run_ids: Sequence[str]) -> dict[str, str]:
     """Each run's Slurm job as ``collab benchmark status`` shows it: ``JOBID STATE``, live from
-    ``squeue`` when it answers, else the state the driver saw last, marked ``(last seen)``.
-    Runs never submitted to Slurm are left out."""
+    ``squeue`` when it answers and still lists the job, else the state the driver saw last,
+    marked ``(last seen)`` (Slurm forgets an ended job after its ``MinJobAge``). Runs never
+    submitted to Slurm are left out."""
     records = {
         run_id: record
         for run_id in run_ids
@@ -313,8 +314,8 @@ def job_states(sweep_dir: str | Path, run_ids: Sequence[str]) -> dict[str, str]:
         live = None
     shown = {}
     for run_id, record in records.items():
-        if live is None:
+        if live is None or record.job_id not in live:
             shown[run_id] = f"{record.job_id} {record.state} (last seen)"
         else:
-            shown[run_id] = f"{record.job_id} {live.get(record.job_id, (record.state,))[0]}"
+            shown[run_id] = f"{record.job_id} {live[record.job_id][0]}"
     return shown
