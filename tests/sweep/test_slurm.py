@@ -32,6 +32,7 @@ from collabmarl.sweep.slurm import (
     SlurmOptions,
     SlurmRecord,
     job_name,
+    job_result,
     job_states,
     measured_iteration_s,
     parse_time,
@@ -110,6 +111,17 @@ def test_the_trust_opt_in_travels_in_the_jobs_script_not_in_its_record(tmp_path,
     assert slurm_job.main([str(tmp_path)]) == 0
     assert slurm_job.main(["--trust-run", str(tmp_path)]) == 0
     assert seen == [(str(tmp_path), False), (str(tmp_path), True)]
+
+
+def test_a_jobs_result_is_the_one_its_own_attempt_wrote_whatever_the_clocks_say(tmp_path):
+    files = RunFiles.of(tmp_path, "r")
+    record = SlurmRecord("42", submitted=1000.0, session="s", run={}, job={})
+    # the node's clock is behind the driver's: its attempt starts "before" the submission
+    files.append_attempt({"session": "s", "start": 990.0, "slurm_job": "42"})
+    files.write_result({"start": 990.0, "state": "done"})
+    assert job_result(record, files)["state"] == "done"
+    files.append_attempt({"session": "s", "start": 2000.0, "slurm_job": "43"})  # another job's
+    assert job_result(record, files) is None
 
 
 def _attempt(files: RunFiles, start: float, start_iter: int, iters: int, at: float) -> None:

@@ -156,7 +156,7 @@ class SlurmRecord:
 
     job_id: str
     submitted: float
-    """Unix time of the submission: attempts that started after it are this job's."""
+    """Unix time of the submission, on the driver's clock."""
     session: str
     """The sitting that submitted it (its attempts carry this session)."""
     run: dict[str, Any]
@@ -233,9 +233,10 @@ def seen(record: SlurmRecord, files: RunFiles, state: str) -> SlurmRecord:
 
 def job_result(record: SlurmRecord, files: RunFiles) -> dict[str, Any] | None:
     """The result the run recorded in this job (done, failed, or pending after a SIGTERM), or
-    None when no attempt of this job wrote one."""
+    None when no attempt of this job wrote one. An attempt names its job (``slurm_job``, from
+    ``SLURM_JOB_ID``), so no clock of the node is compared with the driver's."""
     attempts = files.read_attempts()
-    if not attempts or attempts[-1]["start"] < record.submitted:
+    if not attempts or attempts[-1].get("slurm_job") != record.job_id:
         return None
     return files.current_result(attempts)
 

@@ -161,6 +161,7 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> tuple[dict[
             "host": socket.gethostname(),
             "resumed_from": None if resume is None else resume[1]["total_frames"],
             "start_iter": 0 if resume is None else resume[1]["n_iters_performed"],
+            **({"slurm_job": job_id} if (job_id := os.environ.get("SLURM_JOB_ID")) else {}),
         }
     )
     experiment = build_experiment(compose_config(overrides), trust_run=job.trust_run)
