@@ -423,7 +423,7 @@ def test_an_unknown_partition_or_a_time_limit_below_one_iteration_submits_nothin
     run: RunSpec = expand(load_grid("smoke"))[0]
     _attempt(RunFiles.of(sweep, run.run_id), time.time() - 40, 0, 1, time.time() - 10)
     short = _collab(slurm, "benchmark", "run", "smoke", "--out", str(sweep), "--executor",
-                    "slurm", "--time", "0:20")  # fmt: skip
+                    "slurm", "--time", "0:20", "--time-warning", "5")  # fmt: skip
     assert short.returncode == 2
     assert "--time=0:20 (20 s) is shorter than one iteration of run" in short.stderr
     assert "measured at 30 s" in short.stderr
