@@ -98,6 +98,12 @@ def test_a_run_without_a_score_at_a_budget_is_named_not_dropped(sweep, tmp_path,
     (problem,) = [p for p in metrics["problems"] if "no score at 400 frames" in p["reason"]]
     assert problem["where"] == str(run) and problem["excluded"]
     assert f"collab evaluate {run.name} --frames 400" in problem["reason"]
+    # A budget past what a run was trained to is named as such, with nothing to evaluate.
+    _report([str(copy), "--out", str(out), "--budget", "1200"], capsys)
+    metrics = json.loads((out / "metrics.json").read_text())
+    reasons = {p["reason"] for p in metrics["problems"] if "1200 frames" in p["reason"]}
+    assert reasons == {"no score at 1200 frames: the run was trained to 600 frames, short of "
+                       "this budget"}  # fmt: skip
 
 
 def test_redraw_draws_the_same_report_from_its_metrics_alone(sweep, tmp_path, capsys, monkeypatch):

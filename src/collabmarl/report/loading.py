@@ -676,6 +676,9 @@ def _evaluation_at(run: Path, frames: int) -> tuple[dict[str, Any] | None, str]:
         entry = earlier.get(str(frames)) if isinstance(earlier, dict) else None
         if entry is None and data.get("frames") == frames:
             entry = data
+        trained = data.get("frames")
+        if entry is None and isinstance(trained, int) and trained < frames:
+            return None, f"the run was trained to {trained} frames, short of this budget"
         if entry is None:
             return None, f"{EVAL_FILE} holds no evaluation at {frames} frames ({how})"
         _check_evaluation(entry)
