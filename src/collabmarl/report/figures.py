@@ -116,12 +116,27 @@ def improvement_by_budget(metrics: dict[str, Any]) -> Figure:
                     label=f"P({_plain(key)})")  # fmt: skip
         ax.axhline(0.5, color="grey", ls="--", lw=0.8)
         ax.set_ylim(-0.02, 1.02)
+        if len(frames) > 1:  # budgets grow by factors: a log axis spaces them evenly
+            ax.set_xscale("log")
+        ax.set_xticks(frames, [frames_label(f) for f in frames])
+        ax.minorticks_off()
         ax.set_title(_title(panel))
         ax.set_xlabel("frames")
         ax.set_ylabel("probability of improvement")
     axes[0].legend(loc="best", frameon=False)
     fig.tight_layout()
     return fig
+
+
+def frames_label(frames: int) -> str:
+    """A budget as a tick shows it.
+
+    >>> [frames_label(f) for f in (6000, 180000, 960000, 1980000, 3000000)]
+    ['6k', '180k', '960k', '1.98M', '3M']
+    """
+    if frames >= 1_000_000:
+        return f"{frames / 1e6:g}M"
+    return f"{frames / 1e3:g}k" if frames >= 1000 else str(frames)
 
 
 def _save(fig: Figure, folder: Path, name: str) -> list[Path]:
