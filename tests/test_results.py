@@ -1,6 +1,6 @@
-"""The reproduction's generated tables: each committed Markdown file is what its script prints
-over the committed report, and the README quotes the tables of the ones it shows verbatim, so
-that a stage which adds runs cannot leave a hand-copied number behind."""
+"""The generated tables of the reproduction and the budget study: each committed Markdown file
+is what its script prints over the committed report, and the README quotes the tables of the
+ones it shows verbatim, so that a stage which adds runs cannot leave a hand-copied number behind."""
 
 from __future__ import annotations
 
@@ -39,3 +39,12 @@ def test_readme_quotes_the_generated_tables_verbatim(output):
     assert tables, f"{output} has no table"
     for table in tables:
         assert table in readme, f"README.md does not quote this table of {output}:\n{table}"
+
+
+def test_the_budget_studys_table_1_side_by_side_is_what_its_script_prints():
+    folder = FOLDER.parent / "budget"
+    printed = subprocess.run(
+        [sys.executable, str(folder / "side_by_side.py"), str(folder / "report" / "metrics.json")],
+        capture_output=True, text=True, check=True,
+    ).stdout  # fmt: skip
+    assert printed == (folder / "table1_side_by_side.md").read_text()
