@@ -200,18 +200,9 @@ def probability_of_improvement(
     """P(X > Y) averaged over tasks, for ``key -> (scores_x, scores_y)``, each
     ``(num_runs, num_tasks)`` (rliable's ``probability_of_improvement``, Mann-Whitney U, as
     :func:`_probability_of_improvement` computes it)."""
-    raw = interval_estimates(
-        {k: [x, y] for k, (x, y) in pairs.items()},
-        lambda x, y: np.array([_probability_of_improvement(x, y)]),
-        reps=reps,
-        seed=seed,
-        confidence=confidence,
-        tick=tick,
+    return _pair_estimates(
+        pairs, _probability_of_improvement, reps=reps, seed=seed, confidence=confidence, tick=tick
     )
-    return {
-        k: Estimate(float(point[0]), float(interval[0, 0]), float(interval[1, 0]))
-        for k, (point, interval) in raw.items()
-    }
 
 
 def iqm_difference(
@@ -236,13 +227,24 @@ def iqm_difference(
     >>> round(d.point, 3), d.low <= d.point <= d.high
     (0.2, True)
     """
+    return _pair_estimates(
+        pairs, lambda x, y: _iqm(x) - _iqm(y), reps=reps, seed=seed, confidence=confidence,
+        tick=tick,
+    )  # fmt: skip
+
+
+def _pair_estimates(
+    pairs: Mapping[str, tuple[np.ndarray, np.ndarray]],
+    statistic: Callable[[np.ndarray, np.ndarray], float],
+    **boot: Any,
+) -> dict[str, Estimate]:
+    """``statistic(scores_x, scores_y)`` per key of ``pairs``, with its interval from
+    rliable's independent stratified bootstrap of the two score matrices
+    (:func:`interval_estimates`; ``boot``: its reps, seed, confidence and tick)."""
     raw = interval_estimates(
         {k: [x, y] for k, (x, y) in pairs.items()},
-        lambda x, y: np.array([_iqm(x) - _iqm(y)]),
-        reps=reps,
-        seed=seed,
-        confidence=confidence,
-        tick=tick,
+        lambda x, y: np.array([statistic(x, y)]),
+        **boot,
     )
     return {
         k: Estimate(float(point[0]), float(interval[0, 0]), float(interval[1, 0]))
