@@ -25,11 +25,12 @@ pytestmark = pytest.mark.timeout(600)
 def sweep(tmp_path_factory) -> Path:
     folder = tmp_path_factory.mktemp("budget") / "sweep"
     grid = GridSpec(
-        tasks=["vmas/balance"], algorithms=["mappo"], variants=["none", "c"], seeds=[0],
+        tasks=["vmas/balance"], algorithms=["mappo"], seeds=[0],
+        variants=["none", "c", {"coalition": "c", "encoding": "onehot", "name": "c1h-{algorithm}"}],
         experiment="smoke", overrides=["experiment.max_n_iters=3"], checkpoint_interval=200,
         keep_checkpoints=[200, 400], evaluate_episodes=2,
     )  # fmt: skip
-    assert run_sweep(grid, folder, LocalExecutor(), progress=False).counts()["done"] == 2
+    assert run_sweep(grid, folder, LocalExecutor(), progress=False).counts()["done"] == 3
     return folder
 
 
@@ -94,7 +95,7 @@ def test_a_run_without_a_score_at_a_budget_is_named_not_dropped(sweep, tmp_path,
     out = tmp_path / "report"
     _report([str(copy), "--out", str(out), "--budget", "400"], capsys)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["budgets"]["400"]["n_runs"] == 1
+    assert metrics["budgets"]["400"]["n_runs"] == 2
     (problem,) = [p for p in metrics["problems"] if "no score at 400 frames" in p["reason"]]
     assert problem["where"] == str(run) and problem["excluded"]
     assert f"collab evaluate {run.name} --frames 400" in problem["reason"]
@@ -106,10 +107,54 @@ def test_a_run_without_a_score_at_a_budget_is_named_not_dropped(sweep, tmp_path,
                        "this budget"}  # fmt: skip
 
 
+def test_versus_compares_two_variants_at_each_budget(sweep, tmp_path, capsys):
+    out = tmp_path / "report"
+    printed = _report([str(sweep), "--out", str(out), "--budget", "200,400",
+                       "--versus", "c1h-mappo:c-mappo"], capsys)  # fmt: skip
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["settings"]["versus"] == [["c1h-mappo", "c-mappo"]]
+    key = "c1h-mappo > c-mappo"
+    for frames in ("200", "400"):
+        found = metrics["budgets"][frames]
+        cells = found["metrics"]["balance"]
+        one, raw = (cells[a]["iqm"]["point"] for a in ("c1h-mappo", "c-mappo"))
+        # One seed a side: P is 1, 0 or 1/2 as one score beats, loses to or ties the other,
+        # and the IQM difference is the difference of the two scores.
+        expected = 1.0 if one > raw else 0.0 if one < raw else 0.5
+        assert found["probability_of_improvement"]["balance"][key]["point"] == expected
+        assert found["iqm_difference"]["balance"][key]["point"] == pytest.approx(one - raw)
+        assert key in found["probability_of_improvement"]["COMBINED"]
+        # beside each variant against its baseline, not in place of them
+        assert {"c-mappo > mappo", "c1h-mappo > mappo"} <= set(
+            found["probability_of_improvement"]["balance"]
+        )
+    assert f"P({key}) = " in printed
+    assert f"| {key} |" in (out / "tables" / "budget_improvement.md").read_text()
+    assert "Also compared</b> (<code>--versus</code>)" in (out / "index.html").read_text()
+
+
+@pytest.mark.parametrize(
+    ("versus", "match"),
+    [
+        ("c1h-mappo", "must be A:B"),
+        ("c1h-mappo:ippo", "no run of algorithm 'ippo'; the runs have: mappo, c-mappo"),
+        ("c-mappo:c-mappo", "compares an algorithm with itself"),
+        ("mappo:c-mappo", "compares each labeled variant with its baseline anyway"),
+    ],
+)
+def test_a_bad_versus_pair_is_refused_by_name(versus, match, sweep, tmp_path, capsys):
+    out = tmp_path / "report"
+    args = ["report", str(sweep), "--out", str(out), "--versus", versus, "--no-progress"]
+    assert main(args) == 2
+    assert match in capsys.readouterr().err
+    assert not out.exists()
+
+
 def test_redraw_draws_the_same_report_from_its_metrics_alone(sweep, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     shutil.copytree(sweep, "sweep")
-    first = _report(["sweep", "--out", "study/report", "--budget", "200,400"], capsys)
+    first = _report(["sweep", "--out", "study/report", "--budget", "200,400",
+                     "--versus", "c1h-mappo:c-mappo"], capsys)  # fmt: skip
     shutil.copytree("study/report", "kept")
     shutil.rmtree("study/report/figures")
     assert main(["report", "--redraw", "study/report", "--no-progress"]) == 0
@@ -122,6 +167,7 @@ def test_redraw_draws_the_same_report_from_its_metrics_alone(sweep, tmp_path, ca
         assert not folder.diff_files and not folder.left_only and not folder.right_only, sub
     recorded = json.loads(Path("study/report/metrics.json").read_text())["arguments"]
     assert recorded["folders"] == ["../../sweep"] and recorded["budgets"] == [200, 400]
+    assert recorded["versus"] == [["c1h-mappo", "c-mappo"]]
 
 
 def test_redraw_refuses_a_folder_without_recorded_arguments(tmp_path, capsys):

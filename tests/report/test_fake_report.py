@@ -161,6 +161,31 @@ def test_headline_gain_compares_the_c_variants_with_the_baselines_only(report, f
     assert "Best C-variant against the strongest baseline" in page
 
 
+def test_versus_compares_two_variants_as_a_count_of_seed_pairs_does(fake_root, tmp_path):
+    report = make_report([fake_root], tmp_path / "versus", reps=REPS, seed=3, progress=False,
+                         versus=[("c-mappo", "a-mappo"), ("qmix", "mappo")])  # fmt: skip
+    m = report.metrics
+    runs = m["runs"]
+    for task in TASKS:
+        x, y, q = ([r["score"] for r in runs if r["task"] == task and r["algorithm"] == a]
+                   for a in ("c-mappo", "a-mappo", "qmix"))  # fmt: skip
+        # P(X > Y) over seed pairs, ties counted half: brute force over the 3 x 3 pairs
+        wins = sum((a > b) + 0.5 * (a == b) for a in x for b in y) / (len(x) * len(y))
+        found = m["probability_of_improvement"][task]["c-mappo > a-mappo"]
+        assert found["point"] == pytest.approx(wins)
+        assert found["ci_low"] <= found["point"] <= found["ci_high"]
+        assert m["metrics"][task]["c-mappo"]["probability_of_improvement_vs_a-mappo"] == found
+        assert "qmix > mappo" in m["probability_of_improvement"][task] and len(q) == 3
+    assert "c-mappo > mappo" in m["probability_of_improvement"]["COMBINED"]
+    assert "P(c-mappo > a-mappo) = " in report.summary
+    assert plt.imread(report.out / "figures" / "probability_of_improvement.png").std() > 0.05
+    page = (report.out / "index.html").read_text()
+    assert "<code>P(c-mappo &gt; a-mappo)</code>, <code>P(qmix &gt; mappo)</code>" in page
+    with pytest.raises(CollabError, match="is given twice"):
+        make_report([fake_root], tmp_path / "o", progress=False,
+                    versus=[("c-mappo", "a-mappo"), ("c-mappo", "a-mappo")])  # fmt: skip
+
+
 def test_figures_drawn_twice_are_the_same_bytes(report, tmp_path):
     again = figures.write_all(report.metrics, tmp_path)
     for path in again:

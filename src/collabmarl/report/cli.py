@@ -9,7 +9,7 @@ from pathlib import Path
 from collabmarl.errors import CollabError
 from collabmarl.runs import add_trust_run
 
-__all__ = ["evaluate_main", "parse_pairs", "report_main"]
+__all__ = ["evaluate_main", "parse_pairs", "parse_versus", "report_main"]
 
 
 class _Parser(argparse.ArgumentParser):
@@ -78,6 +78,10 @@ def report_parser() -> argparse.ArgumentParser:
     p.add_argument("--pair", action="append", default=[], metavar="C=BASE",
                    help="compare algorithm C with BASE as a labeled variant of it, for names "
                    "without the c-/a-/ca-/id- prefixes (repeatable)")  # fmt: skip
+    p.add_argument("--versus", action="append", default=[], metavar="A:B",
+                   help="also compare two algorithms of any names, e.g. c1h-mappo:c-mappo: "
+                   "P(A > B) beside each variant's P(C-X > X), and at each --budget "
+                   "(repeatable)")  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     return p
 
@@ -96,6 +100,24 @@ def parse_pairs(values: list[str]) -> dict[str, str]:
         if variant in pairs:
             raise CollabError(f"--pair {value!r}: {variant} is paired twice")
         pairs[variant] = base
+    return pairs
+
+
+def parse_versus(values: list[str]) -> list[tuple[str, str]]:
+    """``--versus A:B`` options as ``[(A, B)]``.
+
+    >>> parse_versus(["c1h-mappo:c-mappo"])
+    [('c1h-mappo', 'c-mappo')]
+    """
+    pairs = []
+    for value in values:
+        first, sep, second = value.partition(":")
+        if not sep or not first or not second or ":" in second:
+            raise CollabError(
+                f"--versus {value!r} must be A:B, two algorithm names without ':', e.g. "
+                "--versus c1h-mappo:c-mappo"
+            )
+        pairs.append((first, second))
     return pairs
 
 
@@ -188,6 +210,7 @@ def report_main(argv: list[str]) -> int:
             pairs=parse_pairs(args.pair),
             progress=not args.no_progress,
             budgets=[f for frames in args.budget for f in frames],
+            versus=parse_versus(args.versus),
         )
     except CollabError as err:
         print(f"error: {err}", file=sys.stderr)

@@ -19,7 +19,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from collabmarl.report.loading import COMBINED, improvement_key, split_algorithm  # noqa: E402
+from collabmarl.report.loading import COMBINED, comparisons, split_algorithm  # noqa: E402
 
 __all__ = [
     "COLUMN",
@@ -87,7 +87,8 @@ BUDGET_FIGURE = "probability_of_improvement_by_budget"
 
 def improvement_by_budget(metrics: dict[str, Any]) -> Figure:
     """P(variant > baseline) against the frames of each budget, with its CI as a band, one
-    panel per task and over all tasks, one line per variant pair; 0.5 marks no difference."""
+    panel per task and over all tasks, one line per variant pair (dashed for a ``--versus``
+    pair, in the colour of its first algorithm); 0.5 marks no difference."""
     budgets = metrics["budgets"]
     frames = sorted(int(f) for f in budgets)
     by_panel: dict[str, dict[str, list[tuple[int, dict[str, float]]]]] = {}
@@ -99,10 +100,11 @@ def improvement_by_budget(metrics: dict[str, Any]) -> Figure:
     if not panels:
         return _empty("no probability of improvement at any budget: no variant has its baseline")
     colour = colours(metrics["algorithms"])
+    compared, versus = _compared(metrics)
     fig, axes = _grid(len(panels), width=PAGE, height=2.0)
     for ax, panel in zip(axes, panels, strict=True):
         for key, points in by_panel[panel].items():
-            c = colour[next(a for a in colour if key == improvement_key(a))]
+            c = colour[compared[key][0]]
             xs = [f for f, _ in points]
             ax.fill_between(
                 xs,
@@ -112,8 +114,8 @@ def improvement_by_budget(metrics: dict[str, Any]) -> Figure:
                 alpha=0.2,
                 lw=0,
             )
-            ax.plot(xs, [e["point"] for _, e in points], "o-", color=c, ms=3,
-                    label=f"P({_plain(key)})")  # fmt: skip
+            ax.plot(xs, [e["point"] for _, e in points], "o--" if key in versus else "o-",
+                    color=c, ms=3, label=f"P({_plain(key)})")  # fmt: skip
         ax.axhline(0.5, color="grey", ls="--", lw=0.8)
         ax.set_ylim(-0.02, 1.02)
         if len(frames) > 1:  # budgets grow by factors: a log axis spaces them evenly
@@ -307,10 +309,11 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     if not rows:
         return _empty("no probability of improvement: no variant has its baseline in the report")
     colour = colours(metrics["algorithms"])
+    compared, _ = _compared(metrics)
     fig, ax = plt.subplots(figsize=(COLUMN, 0.45 + 0.25 * len(rows)))
     ys = np.arange(len(rows))[::-1]
     for y, (_, key, est) in zip(ys, rows, strict=True):
-        c = colour[next(a for a in colour if key == improvement_key(a))]
+        c = colour[compared[key][0]]
         ax.plot([est["ci_low"], est["ci_high"]], [y, y], color=c, lw=5, alpha=0.45,
                 solid_capstyle="butt")  # fmt: skip
         ax.plot([est["point"]], [y], "|", color="black", ms=9)
@@ -323,6 +326,14 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     ax.grid(axis="y", visible=False)
     fig.tight_layout()
     return fig
+
+
+def _compared(metrics: dict[str, Any]) -> tuple[dict[str, tuple[str, str]], set[str]]:
+    """Every pair the report compares, by name (names may hold " > ": look a pair up, never
+    split its name), and the names of its ``--versus`` pairs."""
+    versus = metrics["settings"].get("versus", [])
+    compared = comparisons(metrics["algorithms"], versus)
+    return compared, set(compared) - set(comparisons(metrics["algorithms"]))
 
 
 LABELS_SHOWN = 10

@@ -92,9 +92,20 @@ def _protocol(report: Report) -> list[str]:
         f"<li><b>Statistics:</b> rliable, {settings['reps']} stratified-bootstrap replications, "
         f"seed {settings['seed']}, {settings['confidence']:.0%} percentile CIs. "
         f"{COMBINED} uses, per algorithm, the seeds present on every task.</li>",
+        *_versus(settings.get("versus", [])),
         *_versions(report.metrics["versions"]),
         "</ul>",
     ]
+
+
+def _versus(pairs: list[list[str]]) -> list[str]:
+    """The pairs given with ``--versus``, compared as well as each variant with its baseline."""
+    if not pairs:
+        return []
+    shown = ", ".join(f"<code>P({_esc(a)} &gt; {_esc(b)})</code>" for a, b in pairs)
+    return [f"<li><b>Also compared</b> (<code>--versus</code>): {shown}, in the tables and "
+            "figures of probability of improvement beside each variant against its baseline "
+            "(dashed in the figure against budget).</li>"]  # fmt: skip
 
 
 def _versions(groups: list[dict[str, Any]]) -> list[str]:

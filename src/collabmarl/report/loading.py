@@ -46,6 +46,7 @@ __all__ = [
     "Problem",
     "Results",
     "RunLabels",
+    "comparisons",
     "improvement_key",
     "load_results",
     "scores_at",
@@ -152,7 +153,34 @@ def improvement_key(variant: str) -> str:
     >>> improvement_key("c-mappo")
     'c-mappo > mappo'
     """
-    return f"{variant} > {split_algorithm(variant)[0]}"
+    return _pair_key(variant, split_algorithm(variant)[0])
+
+
+def _pair_key(first: str, second: str) -> str:
+    return f"{first} > {second}"
+
+
+def comparisons(
+    algorithms: Sequence[str], versus: Iterable[Sequence[str]] = ()
+) -> dict[str, tuple[str, str]]:
+    """Every pair that a report compares, by its name: ``{"A > B": (A, B)}``. Each labeled
+    variant against its baseline, where both are among ``algorithms``, then each ``versus``
+    pair (``collab report --versus A:B``) whose two sides are.
+
+    >>> comparisons(["mappo", "c-mappo", "c1h-mappo"], [("c1h-mappo", "c-mappo")])
+    {'c-mappo > mappo': ('c-mappo', 'mappo'), 'c1h-mappo > mappo': ('c1h-mappo', 'mappo'), \
+'c1h-mappo > c-mappo': ('c1h-mappo', 'c-mappo')}
+    """
+    present = set(algorithms)
+    found: dict[str, tuple[str, str]] = {}
+    for algorithm in algorithms:
+        base, variant = split_algorithm(algorithm)
+        if variant and base in present:
+            found[improvement_key(algorithm)] = (algorithm, base)
+    for first, second in versus:
+        if first in present and second in present:
+            found[_pair_key(first, second)] = (first, second)
+    return found
 
 
 def algorithm_order(names: Iterable[str]) -> list[str]:

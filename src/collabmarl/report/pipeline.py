@@ -33,7 +33,7 @@ from collabmarl.report.loading import (
     Problem,
     Results,
     algorithm_order,
-    improvement_key,
+    comparisons,
     load_results,
     scores_at,
     split_algorithm,
@@ -80,6 +80,7 @@ def make_report(
     pairs: Mapping[str, str] | None = None,
     progress: bool = True,
     budgets: Sequence[int] = (),
+    versus: Sequence[Sequence[str]] = (),
 ) -> Report:
     """Build the full report of the runs under ``folders`` into ``out``.
 
@@ -101,6 +102,9 @@ def make_report(
             the aggregates and P(C-X > X) at each budget, under ``budgets`` in
             ``metrics.json``, a table and a figure. A run without a score at a budget is left
             out of that budget and named.
+        versus: ``[(A, B)]``, pairs of algorithms of any names to compare as well as each
+            variant with its baseline (``--versus A:B``): P(A > B) beside P(C-X > X), and the
+            IQM difference at each budget, e.g. the one-hot label against the raw one.
 
     The arguments are recorded in ``metrics.json`` (``arguments``, paths relative to ``out``),
     so that :func:`redraw` draws the report again from them alone.
@@ -118,22 +122,26 @@ def make_report(
         more = len(groups) - SUMMARY_PROBLEMS
         listed += f"\n  ... and {more} more kinds of problem" if more > 0 else ""
         raise CollabError(f"no usable run among {len(results.problems)} found:{listed}")
+    versus = _check_versus(versus, results.algorithms)
     norm = (
         minmax_bounds(results.runs, results.curves)
         if normalisation == "minmax"
         else read_bounds(bounds, results.tasks)  # type: ignore[arg-type]
     )
-    metrics = compute(results, norm, reps=reps, seed=seed, confidence=confidence, progress=progress)
+    metrics = compute(results, norm, reps=reps, seed=seed, confidence=confidence,
+                      progress=progress, versus=versus)  # fmt: skip
     metrics["settings"]["fallback"] = fallback
     if pairs:
         metrics["settings"]["pairs"] = dict(pairs)
+    if versus:
+        metrics["settings"]["versus"] = versus
     if budgets:
         settings = {"reps": reps, "seed": seed, "confidence": confidence}
-        metrics["budgets"], missing = budget_metrics(results, norm, budgets, settings)
+        metrics["budgets"], missing = budget_metrics(results, norm, budgets, settings, versus)
         metrics["problems"] += [p.__dict__ for p in missing]
     metrics["arguments"] = _arguments(
         folders, out, normalisation=normalisation, bounds=bounds, reps=reps, seed=seed,
-        confidence=confidence, fallback=fallback, pairs=pairs, budgets=budgets,
+        confidence=confidence, fallback=fallback, pairs=pairs, budgets=budgets, versus=versus,
     )  # fmt: skip
     report = _write_report(Report(Path(out), results, norm, metrics))
     report.summary = summary(report)
@@ -197,6 +205,7 @@ def redraw(report_dir: str | Path, *, progress: bool = True) -> Report:
         bounds = arguments["bounds"]
         options = {k: arguments[k] for k in ("normalisation", "reps", "seed", "confidence",
                                               "fallback", "pairs", "budgets")}  # fmt: skip
+        options["versus"] = arguments.get("versus", [])  # recorded only when given
     except FileNotFoundError:
         raise CollabError(f"--redraw {folder}: no metrics.json there; is it a report?") from None
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as err:
@@ -217,16 +226,46 @@ def _near(folder: Path, relative: str) -> Path:
 
 def _arguments(
     folders: Sequence[str | Path], out: str | Path, *, bounds: str | Path | None,
-    pairs: Mapping[str, str] | None, budgets: Sequence[int], **options: Any,
+    pairs: Mapping[str, str] | None, budgets: Sequence[int], versus: list[list[str]],
+    **options: Any,
 ) -> dict[str, Any]:  # fmt: skip
-    """The ``arguments`` section of ``metrics.json``: what :func:`redraw` needs."""
+    """The ``arguments`` section of ``metrics.json``: what :func:`redraw` needs. ``versus``
+    is recorded only when given, so that the reports drawn before it existed redraw as they
+    were."""
     return {
         "folders": [os.path.relpath(f, out) for f in folders],
         "bounds": None if bounds is None else os.path.relpath(bounds, out),
         **options,
         "pairs": dict(pairs or {}),
         "budgets": list(budgets),
+        **({"versus": versus} if versus else {}),
     }
+
+
+def _check_versus(versus: Sequence[Sequence[str]], algorithms: Sequence[str]) -> list[list[str]]:
+    """``versus`` as ``[[A, B]]`` once each pair is known to name two different algorithms of
+    the runs and not to repeat a comparison that the report makes anyway."""
+    checked: list[list[str]] = []
+    for pair in versus:
+        first, second = pair
+        shown = f"--versus {first}:{second}"
+        unknown = [name for name in (first, second) if name not in algorithms]
+        if unknown:
+            raise CollabError(
+                f"{shown}: no run of algorithm {unknown[0]!r}; the runs have: "
+                f"{', '.join(algorithms)}."
+            )
+        if first == second:
+            raise CollabError(f"{shown} compares an algorithm with itself; name two.")
+        if comparisons([first, second]):  # P(B > A) is 1 - P(A > B), ties counted half
+            raise CollabError(
+                f"{shown}: the report compares each labeled variant with its baseline anyway; "
+                "drop it."
+            )
+        if [first, second] in checked:
+            raise CollabError(f"{shown} is given twice; drop one.")
+        checked.append([first, second])
+    return checked
 
 
 def _check_budgets(budgets: Sequence[int]) -> list[int]:
@@ -237,12 +276,13 @@ def _check_budgets(budgets: Sequence[int]) -> list[int]:
 
 
 def budget_metrics(
-    results: Results, norm: Normalisation, budgets: Sequence[int], settings: dict[str, Any]
-) -> tuple[dict[str, Any], list[Problem]]:
+    results: Results, norm: Normalisation, budgets: Sequence[int], settings: dict[str, Any],
+    versus: Sequence[Sequence[str]] = (),
+) -> tuple[dict[str, Any], list[Problem]]:  # fmt: skip
     """``{frames: {n_runs, metrics, probability_of_improvement, iqm_difference}}``: the
-    aggregates (S1-S4 and mean return) of every cell, P(C-X > X) and IQM(C-X) - IQM(X), from
-    each run's score at ``frames``, normalised as the report is; and a Problem for each run
-    left out of a budget."""
+    aggregates (S1-S4 and mean return) of every cell, P(C-X > X) and IQM(C-X) - IQM(X) (and
+    the same of each ``versus`` pair), from each run's score at ``frames``, normalised as the
+    report is; and a Problem for each run left out of a budget."""
     out: dict[str, Any] = {}
     missing: list[Problem] = []
     boot: Bootstrap = {**settings, "tick": lambda: None}
@@ -257,8 +297,9 @@ def budget_metrics(
         tasks = [t for t in results.tasks if t in set(runs["task"])]
         algorithms = [a for a in results.algorithms if a in set(runs["algorithm"])]
         combined = _combined_scores(runs, tasks, algorithms, [])
-        pairs = _pairs(runs, tasks, algorithms, combined)
-        table, improvement = _cell_table(runs, tasks, algorithms, combined, pairs, boot)
+        compared = comparisons(algorithms, versus)
+        pairs = _pairs(runs, tasks, compared, combined)
+        table, improvement = _cell_table(runs, tasks, combined, pairs, compared, boot)
         difference = {where: {k: e.as_dict() for k, e in iqm_difference(p, **boot).items()}
                       for where, p in pairs.items()}  # fmt: skip
         out[str(frames)] = {"n_runs": len(runs), "metrics": table,
@@ -268,15 +309,15 @@ def budget_metrics(
 
 
 def _cell_table(
-    runs: pd.DataFrame, tasks: list[str], algorithms: list[str], combined: Combined,
-    pairs: Pairs, boot: Bootstrap,
+    runs: pd.DataFrame, tasks: list[str], combined: Combined, pairs: Pairs,
+    compared: dict[str, tuple[str, str]], boot: Bootstrap,
 ) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:  # fmt: skip
-    """Every cell's aggregates (per task and COMBINED) with its P(variant > baseline), and the
-    probabilities of improvement by place: the report's and each budget's."""
+    """Every cell's aggregates (per task and COMBINED) with its P(A > B) for each compared
+    pair, and the probabilities of improvement by place: the report's and each budget's."""
     table = {task: _task_cells(runs[runs["task"] == task], boot) for task in tasks}
     table[COMBINED] = _combined_cells(combined, boot)
     improvement = _improvement(pairs, boot)
-    _add_improvement(table, improvement, algorithms)
+    _add_improvement(table, improvement, compared)
     return table, improvement
 
 
@@ -307,17 +348,20 @@ def compute(
     seed: int,
     confidence: float,
     progress: bool = False,
+    versus: Sequence[Sequence[str]] = (),
 ) -> dict[str, Any]:
-    """Every number of the report, as the dictionary that becomes ``metrics.json``."""
+    """Every number of the report, as the dictionary that becomes ``metrics.json``; ``versus``
+    as :func:`make_report` takes it."""
     runs, curves = _scored(results.runs, norm), _scored(results.curves, norm)
     tasks, algorithms = results.tasks, results.algorithms
     notes: list[Problem] = []  # the statistics' problems, after loading's
     combined = _combined_scores(runs, tasks, algorithms, notes)
-    pairs = _pairs(runs, tasks, algorithms, combined)
+    compared = comparisons(algorithms, versus)
+    pairs = _pairs(runs, tasks, compared, combined)
     settings = {"reps": reps, "seed": seed, "confidence": confidence}
     with _progress(_n_bootstraps(runs, combined, pairs), progress) as tick:
         boot: Bootstrap = {**settings, "tick": tick}
-        table, improvement = _cell_table(runs, tasks, algorithms, combined, pairs, boot)
+        table, improvement = _cell_table(runs, tasks, combined, pairs, compared, boot)
         curve = _curves(curves, runs, tasks, algorithms, notes, boot)
         profiles = _profiles(runs, combined, boot)
     computed = {
@@ -575,22 +619,19 @@ def _combined_scores(
 
 
 def _pairs(
-    runs: pd.DataFrame, tasks: list[str], algorithms: list[str], combined: Combined
+    runs: pd.DataFrame, tasks: list[str], compared: dict[str, tuple[str, str]], combined: Combined
 ) -> Pairs:
-    """Each labeled variant against its baseline (``c-mappo > mappo``), per task and combined."""
+    """The scores of each compared pair (:func:`~collabmarl.report.loading.comparisons`,
+    ``c-mappo > mappo``), per task and combined."""
     pairs: Pairs = {}
-    for algorithm in algorithms:
-        base, variant = split_algorithm(algorithm)
-        if not variant or base not in algorithms:
-            continue
-        key = improvement_key(algorithm)
+    for key, (first, second) in compared.items():
         for task in tasks:
-            x = runs[(runs["task"] == task) & (runs["algorithm"] == algorithm)]["score"]
-            y = runs[(runs["task"] == task) & (runs["algorithm"] == base)]["score"]
+            x = runs[(runs["task"] == task) & (runs["algorithm"] == first)]["score"]
+            y = runs[(runs["task"] == task) & (runs["algorithm"] == second)]["score"]
             if len(x) and len(y):
                 pairs.setdefault(task, {})[key] = (x.to_numpy()[:, None], y.to_numpy()[:, None])
-        if algorithm in combined and base in combined:
-            pairs.setdefault(COMBINED, {})[key] = (combined[algorithm][0], combined[base][0])
+        if first in combined and second in combined:
+            pairs.setdefault(COMBINED, {})[key] = (combined[first][0], combined[second][0])
     return pairs
 
 
@@ -605,15 +646,14 @@ def _improvement(pairs: Pairs, boot: Bootstrap) -> dict[str, dict[str, Any]]:
 def _add_improvement(
     table: dict[str, dict[str, dict[str, Any]]],
     improvement: dict[str, dict[str, Any]],
-    algorithms: list[str],
+    compared: dict[str, tuple[str, str]],
 ) -> None:
-    """Put each ``P(variant > baseline)`` in the variant's cell too, in place."""
+    """Put each ``P(A > B)`` in A's cell too, in place."""
     # Names may hold " > " themselves: look the pair up instead of splitting the key.
-    pair_of = {improvement_key(a): (a, split_algorithm(a)[0]) for a in algorithms}
     for where, by_key in improvement.items():
         for key, poi in by_key.items():
-            variant, baseline = pair_of[key]
-            table[where][variant][f"probability_of_improvement_vs_{baseline}"] = dict(poi)
+            first, second = compared[key]
+            table[where][first][f"probability_of_improvement_vs_{second}"] = dict(poi)
 
 
 def _headline(
