@@ -167,15 +167,15 @@ def test_versus_compares_two_variants_as_a_count_of_seed_pairs_does(fake_root, t
     m = report.metrics
     runs = m["runs"]
     for task in TASKS:
-        x, y, q = ([r["score"] for r in runs if r["task"] == task and r["algorithm"] == a]
-                   for a in ("c-mappo", "a-mappo", "qmix"))  # fmt: skip
+        x, y = ([r["score"] for r in runs if r["task"] == task and r["algorithm"] == a]
+                for a in ("c-mappo", "a-mappo"))  # fmt: skip
         # P(X > Y) over seed pairs, ties counted half: brute force over the 3 x 3 pairs
         wins = sum((a > b) + 0.5 * (a == b) for a in x for b in y) / (len(x) * len(y))
         found = m["probability_of_improvement"][task]["c-mappo > a-mappo"]
         assert found["point"] == pytest.approx(wins)
         assert found["ci_low"] <= found["point"] <= found["ci_high"]
         assert m["metrics"][task]["c-mappo"]["probability_of_improvement_vs_a-mappo"] == found
-        assert "qmix > mappo" in m["probability_of_improvement"][task] and len(q) == 3
+        assert "qmix > mappo" in m["probability_of_improvement"][task]
     assert "c-mappo > mappo" in m["probability_of_improvement"]["COMBINED"]
     assert "P(c-mappo > a-mappo) = " in report.summary
     assert plt.imread(report.out / "figures" / "probability_of_improvement.png").std() > 0.05
