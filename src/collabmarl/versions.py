@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import json
 import platform
+import re
 import subprocess
+from collections.abc import Iterable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -19,7 +21,16 @@ from typing import Any
 from collabmarl.atomic import atomic_write_json
 from collabmarl.runs import VERSIONS_FILE
 
-__all__ = ["PACKAGES", "NOT_RECORDED", "collect", "describe", "read_versions", "record_versions"]
+__all__ = [
+    "NOT_RECORDED",
+    "PACKAGES",
+    "collect",
+    "describe",
+    "differ",
+    "read_versions",
+    "record_versions",
+    "without_commit",
+]
 
 PACKAGES = ("torch", "torchrl", "tensordict", "benchmarl", "vmas", "numpy", "collab-marl")
 """The distributions whose versions a run records."""
@@ -99,7 +110,47 @@ def describe(versions: dict[str, Any] | None) -> str:
     """
     if versions is None:
         return NOT_RECORDED
-    return " then ".join(_segment(s) for s in versions["segments"])
+    return _THEN.join(_segment(s) for s in versions["segments"])
+
+
+def without_commit(description: str) -> str:
+    """A run's versions (:func:`describe`) without its git commits, equal consecutive segments
+    once: what runs share that ran the same packages on the same CPU from other commits.
+
+    >>> without_commit("python 3.11.7, git 0123456789ab, cpu X, 1 thread(s) then "
+    ...                "python 3.11.7, git 89abcdef0123 (dirty), cpu X, 1 thread(s)")
+    'python 3.11.7, cpu X, 1 thread(s)'
+    """
+    segments = [_COMMIT.sub("", s) for s in description.split(_THEN)]
+    kept = [s for i, s in enumerate(segments) if i == 0 or s != segments[i - 1]]
+    return _THEN.join(kept)
+
+
+def differ(descriptions: Iterable[str]) -> str:
+    """What it means to compare runs across these version sets (:func:`describe`), said the
+    same way by a report and a sweep's status: whether only their git commits differ.
+
+    >>> differ(["python 3.11.7, git 0123456789ab", "python 3.11.7, git 89abcdef0123"])
+    'the runs ran on 2 version sets that differ only in their git commit (the same packages, \
+CPU and threads), so a comparison across them also compares the code of those commits'
+    """
+    found = set(descriptions)
+    if len({without_commit(d) for d in found}) == 1:
+        return (
+            f"the runs ran on {len(found)} version sets that differ only in their git commit "
+            "(the same packages, CPU and threads), so a comparison across them also compares "
+            "the code of those commits"
+        )
+    return (
+        f"the runs ran on {len(found)} version sets, so a comparison across them also compares "
+        "versions"
+    )
+
+
+_THEN = " then "
+"""Between the segments of :func:`describe`."""
+_COMMIT = re.compile(r", git [^,\s]+(?: \(dirty\))?")
+"""The git part of a segment of :func:`describe`."""
 
 
 def _segment(segment: dict[str, Any]) -> str:

@@ -84,10 +84,28 @@ def test_a_report_lists_the_versions_and_names_runs_that_differ(seeds, tmp_path)
     groups = mixed.metrics["versions"]
     assert len(groups) == 3
     assert {g["versions"] for g in groups} >= {NOT_RECORDED, describe(read_versions(other))}
-    assert "ran on 3 different version sets" in mixed.summary
+    assert (
+        "versions: the runs ran on 3 version sets, so a comparison across them also "
+        "compares versions:" in mixed.summary
+    )
     page = (tmp_path / "mixed" / "index.html").read_text()
     assert "Versions differ" in page and "benchmarl 9.9.9" in page
     assert all(row["versions"] for row in mixed.metrics["runs"])
+
+
+def test_runs_that_differ_only_in_their_commit_are_said_to(seeds, tmp_path):
+    first, second = (tmp_path / "runs" / r.name for r in seeds[:2])
+    for source, folder in zip(seeds, (first, second), strict=False):
+        shutil.copytree(source, folder)
+    data = json.loads((second / VERSIONS_FILE).read_text())
+    data["segments"][0]["git"] = {"commit": "f" * 40, "dirty": True}
+    (second / VERSIONS_FILE).write_text(json.dumps(data))
+    report = make_report([first, second], tmp_path / "report", progress=False, reps=50)
+    assert len(report.metrics["versions"]) == 2
+    said = "the runs ran on 2 version sets that differ only in their git commit"
+    assert f"versions: {said} (the same packages, CPU and threads)" in report.summary
+    assert said in (tmp_path / "report" / "index.html").read_text()
+    assert "git ffffffffffff (dirty)" in report.summary
 
 
 def test_benchmark_status_names_runs_of_other_versions(run, tmp_path):
@@ -102,7 +120,7 @@ def test_benchmark_status_names_runs_of_other_versions(run, tmp_path):
     for i in range(3):
         status.runs[f"r{i}"] = RunStatus(f"r{i}", "vmas/balance", "mappo", "mappo", i)
     table = format_table(status)
-    assert "versions differ: the started runs ran on 2 version sets" in table
+    assert "versions differ among the started runs: the runs ran on 2 version sets, so" in table
     assert "1 run(s) (r2): " in table and "numpy 1.0.0" in table
 
 

@@ -10,6 +10,7 @@ from typing import Any
 from collabmarl.report import figures, tables
 from collabmarl.report.loading import COMBINED
 from collabmarl.report.model import ProblemGroup, Report
+from collabmarl.versions import differ
 
 __all__ = ["render", "write"]
 
@@ -112,10 +113,7 @@ def _versions(groups: list[dict[str, Any]]) -> list[str]:
     """What the runs ran on; when they differ, which runs ran on which, said plainly."""
     if len(groups) == 1:
         return [f"<li><b>Versions:</b> {_esc(groups[0]['versions'])}.</li>"]
-    items = [
-        f"<li><b>Versions differ:</b> the runs ran on {len(groups)} different version sets, "
-        "so a comparison across them also compares versions.<ul>"
-    ]
+    items = [f"<li><b>Versions differ:</b> {_esc(differ(g['versions'] for g in groups))}.<ul>"]
     for g in groups:
         names = ", ".join(f"<code>{_esc(n)}</code>" for n in g["runs"])
         items.append(f"<li>{len(g['runs'])} run(s): {_esc(g['versions'])}: {names}</li>")

@@ -51,6 +51,7 @@ from collabmarl.stats.metrics import (
     sample_efficiency,
 )
 from collabmarl.stats.normalise import MODES, Normalisation, minmax_bounds, read_bounds
+from collabmarl.versions import differ
 
 __all__ = ["compute", "label_history", "make_report", "summary"]
 
@@ -870,8 +871,7 @@ def _summary_versions(groups: list[dict[str, Any]]) -> list[str]:
     """What the runs ran on: one line, or a warning and a line per version set."""
     if len(groups) == 1:
         return [f"versions: {groups[0]['versions']}"]
-    lines = [f"versions: the runs ran on {len(groups)} different version sets, so comparisons "
-             "across them also compare versions:"]  # fmt: skip
+    lines = [f"versions: {differ(g['versions'] for g in groups)}:"]
     for g in groups:
         names = g["runs"]
         shown = ", ".join(names[:3]) + (f", ... {len(names) - 3} more" if len(names) > 3 else "")

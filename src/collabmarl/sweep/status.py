@@ -552,7 +552,7 @@ def format_table(status: SweepStatus, jobs: dict[str, str] | None = None) -> str
 def _versions_lines(status: SweepStatus) -> list[str]:
     """What the started runs ran on (:mod:`collabmarl.versions`): one line, or, when they
     differ, a line per version set naming its runs."""
-    from collabmarl.versions import describe, read_versions
+    from collabmarl.versions import describe, differ, read_versions
 
     groups: dict[str, list[str]] = {}
     for run_id in status.runs:
@@ -560,8 +560,7 @@ def _versions_lines(status: SweepStatus) -> list[str]:
             groups.setdefault(describe(read_versions(folder.parent)), []).append(run_id)
     if len(groups) <= 1:
         return [f"versions: {v}" for v in groups]
-    lines = [f"versions differ: the started runs ran on {len(groups)} version sets; "
-             "comparisons across them also compare versions"]  # fmt: skip
+    lines = [f"versions differ among the started runs: {differ(groups)}"]
     for versions, ids in sorted(groups.items(), key=lambda kv: -len(kv[1])):
         shown = ", ".join(ids[:3]) + (f", ... {len(ids) - 3} more" if len(ids) > 3 else "")
         lines.append(f"  {len(ids)} run(s) ({shown}): {versions}")
