@@ -138,6 +138,25 @@ def test_failed_run_is_recorded_and_the_others_finish(tmp_path):
     assert retried.runs[wheel.run_id].attempts == 2
 
 
+def test_a_run_whose_loss_turns_nan_fails_as_diverged_before_a_nan_checkpoint(tmp_path):
+    # An absurd learning rate without gradient clipping makes the losses NaN in the first
+    # iteration: the run stops there, rather than at VMAS's assert on the NaN actions next.
+    g = grid(variants=["none"], overrides=["experiment.lr=1e30", "experiment.clip_grad_norm=false",
+                                           "experiment.max_n_iters=3"])  # fmt: skip
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    (run,) = expand(g)
+    found = status.runs[run.run_id]
+    assert found.state == "failed"
+    last = found.error.strip().splitlines()[-1]
+    assert last.startswith(
+        "collabmarl.experiment.collab.Diverged: training diverged in the "
+        "iteration that reached 200 frames (step 0 of the run's scalars): "
+    )
+    assert "loss_objective" in last and "it has no checkpoint" in last
+    (folder,) = find_runs(RunFiles.of(tmp_path, run.run_id).folder)
+    assert checkpoints(folder) == []
+
+
 def test_a_grid_evaluates_each_run_and_keeps_its_final_checkpoint_after_the_evaluation(
     tmp_path, monkeypatch
 ):

@@ -25,10 +25,16 @@ from collabmarl.experiment.preemption import Preempted
 from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabTask
+from collabmarl.runs import checkpoints
 from collabmarl.scenarios.registry import extras_for
 from collabmarl.video import gif_bytes, write_mp4
 
-__all__ = ["CollabExperiment"]
+__all__ = ["CollabExperiment", "Diverged"]
+
+
+class Diverged(RuntimeError):
+    """Training stopped because a loss was NaN or infinite (see
+    :meth:`CollabExperiment._on_train_end`)."""
 
 
 class CollabExperiment(Experiment):
@@ -55,7 +61,9 @@ class CollabExperiment(Experiment):
       disk stops training with :class:`~collabmarl.atomic.DiskFull`: the checkpoint and the
       marl-eval json through a temporary file renamed into place, each csv row as one whole
       appended line (:func:`~collabmarl.atomic.append_line`), and ``config.pkl`` put back as
-      it was when its rewrite fails (:meth:`_setup_name`).
+      it was when its rewrite fails (:meth:`_setup_name`);
+    - a loss that is NaN or infinite stops training with :class:`Diverged`, before its weights
+      reach a checkpoint (:meth:`_on_train_end`).
     """
 
     def __init__(
@@ -173,6 +181,36 @@ class CollabExperiment(Experiment):
         for logger in self.logger.loggers:
             if isinstance(logger, _MLFlowLogger):
                 logger.end()
+
+    def _on_train_end(self, training_td: Any, group: str) -> None:
+        """BenchMARL's hook after a group's updates of an iteration, once every loss of them is
+        known to be finite.
+
+        A NaN or infinite loss has already made the weights NaN (the clipped gradient is NaN
+        too), so the next collection would hand NaN actions to the simulator (VMAS fails with
+        a bare ``assert not action.isnan().any()``). Training stops here instead, before those
+        weights reach a checkpoint, naming the iteration, the losses and the last checkpoint.
+
+        Raises:
+            Diverged: when a ``loss_*`` of this iteration is not finite.
+        """
+        bad = [
+            str(key)
+            for key in training_td.keys()  # noqa: SIM118 (iterating a TensorDict gives its rows)
+            if str(key).startswith("loss_") and not torch.isfinite(training_td.get(key)).all()
+        ]
+        if bad:
+            saved = checkpoints(self.folder_name)
+            last = f"its last checkpoint is {saved[0].name}" if saved else "it has no checkpoint"
+            raise Diverged(
+                f"training diverged in the iteration that reached {self.total_frames:,} frames "
+                f"(step {self.n_iters_performed} of the run's scalars): "
+                f"{', '.join(sorted(bad))} of group {group!r} "
+                f"{'is' if len(bad) == 1 else 'are'} NaN or infinite, so the weights are too. "
+                f"The run stops before they reach a checkpoint; {last}. The run's "
+                "train_*_entropy, kl_approx and grad_norm scalars show what led to it."
+            )
+        super()._on_train_end(training_td, group)
 
     def stop_after_iteration(self) -> None:
         """Checkpoint at the end of the iteration in progress, then raise
