@@ -107,6 +107,40 @@ def test_a_run_without_a_score_at_a_budget_is_named_not_dropped(sweep, tmp_path,
                        "this budget"}  # fmt: skip
 
 
+def test_a_run_stopped_short_of_its_frames_is_scored_at_the_budgets_it_reached(
+    sweep, tmp_path, capsys
+):
+    """A run that diverged, or is still training, has no final score, so the report leaves it
+    out of its final tables; at the budgets it reached it has one, and is counted."""
+    copy = tmp_path / "sweep"
+    shutil.copytree(sweep, copy)
+    (run,) = [r for r in find_runs(copy) if r.name.startswith("c1h-mappo")]
+    config = run / "collab_config.yaml"
+    asked = config.read_text().replace("max_n_iters: 3", "max_n_iters: 6")
+    assert asked != config.read_text()
+    config.write_text(asked)  # now it asks for 1200 frames and stopped at 600
+    out = tmp_path / "report"
+    _report([str(copy), "--out", str(out), "--budget", "200,400,1200"], capsys)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["algorithms"] == ["mappo", "c-mappo"]  # its final score is left out
+    (problem,) = [p for p in metrics["problems"] if p["where"] == str(run) and "partial" in
+                  p["reason"]]  # fmt: skip
+    assert problem["excluded"] and problem["reason"].endswith(
+        "; it is scored at each --budget it reached"
+    )
+    returns = json.loads((run / EVAL_FILE).read_text())["checkpoints"]["200"]["returns"]
+    cell = metrics["budgets"]["200"]["metrics"]["balance"]["c1h-mappo"]
+    assert cell["n_runs"] == 1 and cell["mean_return"]["point"] == pytest.approx(np.mean(returns))
+    assert "c1h-mappo > mappo" in metrics["budgets"]["400"]["probability_of_improvement"]["balance"]
+    assert "c1h-mappo" not in metrics["budgets"]["1200"]["metrics"].get("balance", {})
+    (short,) = [p["reason"] for p in metrics["problems"]
+                if p["where"] == str(run) and p["reason"].startswith("no score at")]  # fmt: skip
+    assert (
+        short == "no score at 1200 frames: the run was trained to 600 frames, short of this budget"
+    )
+    assert "| balance | c1h-mappo |" in (out / "tables" / "budget_iqm.md").read_text()
+
+
 def test_versus_compares_two_variants_at_each_budget(sweep, tmp_path, capsys):
     out = tmp_path / "report"
     printed = _report([str(sweep), "--out", str(out), "--budget", "200,400",

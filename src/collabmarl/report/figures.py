@@ -19,7 +19,13 @@ from matplotlib.colors import BoundaryNorm, ListedColormap  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from collabmarl.report.loading import COMBINED, comparisons, split_algorithm  # noqa: E402
+from collabmarl.report.loading import (  # noqa: E402
+    COMBINED,
+    algorithm_order,
+    budget_tasks,
+    comparisons,
+    split_algorithm,
+)
 
 __all__ = [
     "COLUMN",
@@ -96,11 +102,14 @@ def improvement_by_budget(metrics: dict[str, Any]) -> Figure:
         for where, by_key in budgets[str(f)]["probability_of_improvement"].items():
             for key, est in by_key.items():
                 by_panel.setdefault(where, {}).setdefault(key, []).append((f, est))
-    panels = _panels(metrics, by_panel)
+    panels = [t for t in [*budget_tasks(metrics), COMBINED] if by_panel.get(t)]
     if not panels:
         return _empty("no probability of improvement at any budget: no variant has its baseline")
-    colour = colours(metrics["algorithms"])
-    compared, versus = _compared(metrics)
+    # with the algorithms that only stopped runs have, which only the budgets hold
+    held = {a for b in budgets.values() for place in b["metrics"].values() for a in place}
+    algorithms = algorithm_order({*metrics["algorithms"], *held})
+    colour = colours(algorithms)
+    compared, versus = _compared(metrics, algorithms)
     fig, axes = _grid(len(panels), width=PAGE, height=2.0)
     for ax, panel in zip(axes, panels, strict=True):
         for key, points in by_panel[panel].items():
@@ -309,7 +318,7 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     if not rows:
         return _empty("no probability of improvement: no variant has its baseline in the report")
     colour = colours(metrics["algorithms"])
-    compared, _ = _compared(metrics)
+    compared, _ = _compared(metrics, metrics["algorithms"])
     fig, ax = plt.subplots(figsize=(COLUMN, 0.45 + 0.25 * len(rows)))
     ys = np.arange(len(rows))[::-1]
     for y, (_, key, est) in zip(ys, rows, strict=True):
@@ -328,12 +337,14 @@ def probability_of_improvement(metrics: dict[str, Any]) -> Figure:
     return fig
 
 
-def _compared(metrics: dict[str, Any]) -> tuple[dict[str, tuple[str, str]], set[str]]:
-    """Every pair the report compares, by name (names may hold " > ": look a pair up, never
-    split its name), and the names of its ``--versus`` pairs."""
+def _compared(
+    metrics: dict[str, Any], algorithms: list[str]
+) -> tuple[dict[str, tuple[str, str]], set[str]]:
+    """Every pair of ``algorithms`` that the report compares, by name (names may hold " > ":
+    look a pair up, never split its name), and the names of its ``--versus`` pairs."""
     versus = metrics["settings"].get("versus", [])
-    compared = comparisons(metrics["algorithms"], versus)
-    return compared, set(compared) - set(comparisons(metrics["algorithms"]))
+    compared = comparisons(algorithms, versus)
+    return compared, set(compared) - set(comparisons(algorithms))
 
 
 LABELS_SHOWN = 10

@@ -46,6 +46,7 @@ __all__ = [
     "Problem",
     "Results",
     "RunLabels",
+    "budget_tasks",
     "comparisons",
     "improvement_key",
     "load_results",
@@ -125,6 +126,11 @@ class Results:
     problems: list[Problem] = field(default_factory=list)
     labels: dict[str, RunLabels] = field(default_factory=dict)
     """The label history of each usable run that has one, by its ``run`` folder."""
+    stopped: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=_RUN_COLUMNS))
+    """Runs stopped short of the frames their config asks for (a run that diverged, or one
+    still training), with the columns of ``runs``: left out of the report's final scores, as
+    ``problems`` says, but scored at each ``--budget`` they reached (:func:`scores_at`). One
+    per task, algorithm and seed, and none that ``runs`` has."""
 
     @property
     def tasks(self) -> list[str]:
@@ -145,6 +151,13 @@ def split_algorithm(name: str) -> tuple[str, str]:
     """
     variant, sep, base = name.rpartition("-")
     return (base, variant) if sep else (name, "")
+
+
+def budget_tasks(metrics: Mapping[str, Any]) -> list[str]:
+    """The tasks with a score at some budget of a report's ``metrics.json`` (``--budget``),
+    sorted: those of its runs, and those where only stopped runs reached a budget."""
+    budgets = metrics.get("budgets") or {}
+    return sorted({t for b in budgets.values() for t in b["metrics"] if t != COMBINED})
 
 
 def improvement_key(variant: str) -> str:
@@ -253,9 +266,13 @@ def load_results(
         )
     problems: list[Problem] = []
     read: list[tuple[str, tuple[dict[str, Any], pd.DataFrame, list[str], RunLabels | None]]] = []
+    stopped: list[dict[str, Any]] = []
     for run in sorted(set(runs)):
         try:
             read.append((str(run), _read_run(run, fallback, names)))
+        except _Partial as err:
+            problems.append(Problem(str(run), str(err), excluded=True))
+            stopped.append(err.row)
         except _RunError as err:
             problems.append(Problem(str(run), str(err), excluded=True))
     for file in sorted(set(files)):
@@ -297,7 +314,20 @@ def load_results(
         table = pd.DataFrame(rows, columns=_RUN_COLUMNS)
         curve_table = pd.concat(curves, ignore_index=True)
         problems.extend(_missing_seeds(table))
-    return Results(table, curve_table, problems, labels)
+    return Results(table, curve_table, problems, labels, _stopped(stopped, rows))
+
+
+def _stopped(stopped: list[dict[str, Any]], complete: list[dict[str, Any]]) -> pd.DataFrame:
+    """The rows of :attr:`Results.stopped`: the first stopped run of each task, algorithm and
+    seed that no complete run has."""
+    seen = {(r["task"], r["algorithm"], r["seed"]) for r in complete}
+    rows = []
+    for row in stopped:
+        ident = (row["task"], row["algorithm"], row["seed"])
+        if ident not in seen:
+            seen.add(ident)
+            rows.append(row)
+    return pd.DataFrame(rows, columns=_RUN_COLUMNS)
 
 
 def _seed_named_runs(read: list[tuple[dict[str, Any], pd.DataFrame]]) -> list[Problem]:
@@ -365,7 +395,7 @@ def _check_paired(pairs: Mapping[str, str], found: set[str], names: dict[str, st
                 )
 
 
-_RUN_COLUMNS = [
+_RUN_COLUMNS: list[str] = [
     "run", "task", "algorithm", "base", "variant", "label", "aggregate", "seed", "frames",
     "return", "return_source", "n_episodes", "last_eval_return", "absolute_return",
     "n_iterations", *TIMERS, "versions",
@@ -375,6 +405,14 @@ _CURVE_COLUMNS = ["run", "task", "algorithm", "seed", "frames", "return", "n_epi
 
 class _RunError(Exception):
     """A run that cannot be used; the message is the reason."""
+
+
+class _Partial(_RunError):
+    """A run stopped short of its config's frames, with the row it would have had."""
+
+    def __init__(self, reason: str, row: dict[str, Any]):
+        super().__init__(reason)
+        self.row = row
 
 
 def _read_run(
@@ -393,7 +431,8 @@ def _read_run(
     config = _read_config(run)
     label, aggregate = _coalition_flags(config, variant)
     curve = _curve(str(run), task, algorithm, seed, steps)
-    notes.extend(_completeness_notes(config, base, steps[-1]["step_count"]))
+    complete, partial = _completeness(config, base, steps[-1]["step_count"])
+    notes.extend(complete)
     last = steps[-1]["return"]
     row = _row(str(run), task, algorithm, seed, steps, absolute, label, aggregate)
     row["run_key"] = found.seed_key
@@ -406,6 +445,8 @@ def _read_run(
     row["versions"] = describe_versions(read_versions(run))
     history, history_notes = _read_labels(run, f"{environment}/{task}")
     notes.extend(history_notes)
+    if partial is not None:
+        raise _Partial(partial, row)
     return row, curve, notes, history
 
 
@@ -465,20 +506,22 @@ def _curve(
     )
 
 
-def _completeness_notes(config: dict[str, Any] | None, base: str, last_frames: int) -> list[str]:
-    """A note when whether the run is complete cannot be checked; raises if it is partial."""
+def _completeness(
+    config: dict[str, Any] | None, base: str, last_frames: int
+) -> tuple[list[str], str | None]:
+    """A note when whether the run is complete cannot be checked, and why it is partial (None
+    when it is not)."""
     expected = _expected_last_eval(config, base)
     if expected is None:
-        return [
-            f"no readable {RUN_CONFIG} (not made by collab train?): whether the run is complete "
-            "was not checked"
-        ]
+        note = (f"no readable {RUN_CONFIG} (not made by collab train?): whether the run is "
+                "complete was not checked")  # fmt: skip
+        return [note], None
     if last_frames < expected:
-        raise _RunError(
+        return [], (
             f"partial: its last evaluation is at {last_frames} frames of the {expected} its "
             "config asks for (still running, or stopped early)"
         )
-    return []
+    return [], None
 
 
 def _final_score(

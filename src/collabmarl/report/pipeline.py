@@ -139,6 +139,11 @@ def make_report(
     if budgets:
         settings = {"reps": reps, "seed": seed, "confidence": confidence}
         metrics["budgets"], missing = budget_metrics(results, norm, budgets, settings, versus)
+        stopped = set(results.stopped["run"])
+        metrics["problems"] = [
+            {**p, "reason": p["reason"] + _AT_BUDGETS} if p["where"] in stopped else p
+            for p in metrics["problems"]
+        ]
         metrics["problems"] += [p.__dict__ for p in missing]
     metrics["arguments"] = _arguments(
         folders, out, normalisation=normalisation, bounds=bounds, reps=reps, seed=seed,
@@ -276,6 +281,11 @@ def _check_budgets(budgets: Sequence[int]) -> list[int]:
     return sorted(set(budgets))
 
 
+_AT_BUDGETS = "; it is scored at each --budget it reached"
+"""Added to the problem of a stopped run (:attr:`~collabmarl.report.loading.Results.stopped`)
+in a report with ``--budget``."""
+
+
 def budget_metrics(
     results: Results, norm: Normalisation, budgets: Sequence[int], settings: dict[str, Any],
     versus: Sequence[Sequence[str]] = (),
@@ -283,20 +293,35 @@ def budget_metrics(
     """``{frames: {n_runs, metrics, probability_of_improvement, iqm_difference}}``: the
     aggregates (S1-S4 and mean return) of every cell, P(C-X > X) and IQM(C-X) - IQM(X) (and
     the same of each ``versus`` pair), from each run's score at ``frames``, normalised as the
-    report is; and a Problem for each run left out of a budget."""
+    report is; and a Problem for each run left out of a budget. The runs stopped short of
+    their frames (a run that diverged, :attr:`~collabmarl.report.loading.Results.stopped`)
+    count at each budget they reached, beside the complete ones."""
     out: dict[str, Any] = {}
-    missing: list[Problem] = []
+    stopped = results.stopped
+    unbounded = ~stopped["task"].isin(list(norm.bounds))
+    missing = [
+        Problem(
+            str(run),
+            f"left out of every budget: the {norm.mode} normalisation has no "
+            f"bounds for {task}, whose runs all stopped early; give --normalise fixed "
+            "--bounds FILE with its bounds",
+            True,
+        )  # fmt: skip
+        for run, task in zip(stopped["run"][unbounded], stopped["task"][unbounded], strict=True)
+    ]
+    kept = stopped[~unbounded]
+    candidates = pd.concat([results.runs, kept], ignore_index=True) if len(kept) else results.runs
     boot: Bootstrap = {**settings, "tick": lambda: None}
     for frames in budgets:
-        runs, left_out = scores_at(results.runs, frames)
+        runs, left_out = scores_at(candidates, frames)
         missing += left_out
         if runs.empty:
             out[str(frames)] = {"n_runs": 0, "metrics": {}, "probability_of_improvement": {},
                                 "iqm_difference": {}}  # fmt: skip
             continue
         runs = _scored(runs, norm)
-        tasks = [t for t in results.tasks if t in set(runs["task"])]
-        algorithms = [a for a in results.algorithms if a in set(runs["algorithm"])]
+        tasks = sorted(set(runs["task"]))
+        algorithms = algorithm_order(set(runs["algorithm"]))
         combined = _combined_scores(runs, tasks, algorithms, [])
         compared = comparisons(algorithms, versus)
         pairs = _pairs(runs, tasks, compared, combined)

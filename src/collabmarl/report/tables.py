@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from collabmarl.report.loading import COMBINED, split_algorithm
+from collabmarl.report.loading import COMBINED, algorithm_order, budget_tasks, split_algorithm
 from collabmarl.stats.metrics import METRICS, Estimate
 
 if TYPE_CHECKING:
@@ -158,7 +158,7 @@ def budget_table(metrics: Mapping[str, Any], kind: str, *, confidence: float) ->
     each algorithm's IQM of normalised score."""
     budgets = metrics["budgets"]
     frames = sorted(budgets, key=int)
-    places = [*metrics["tasks"], COMBINED]
+    places = [*budget_tasks(metrics), COMBINED]
     header = ["Task", "Algorithm" if kind == "iqm" else "Pair"]
     header += [f"{int(f):,} frames" for f in frames]
     what = BUDGET_TABLES[kind]
@@ -194,9 +194,7 @@ def _budget_names(metrics: Mapping[str, Any], place: str, kind: str) -> list[str
     budgets = metrics["budgets"].values()
     if kind in _BUDGET_KEYS:
         return sorted({k for b in budgets for k in b[_BUDGET_KEYS[kind]].get(place, {})})
-    return [
-        a for a in metrics["algorithms"] if any(a in b["metrics"].get(place, {}) for b in budgets)
-    ]
+    return algorithm_order({a for b in budgets for a in b["metrics"].get(place, {})})
 
 
 def _at_budget(budget: Mapping[str, Any], place: str, kind: str, name: str) -> Estimate | None:
