@@ -157,6 +157,30 @@ def test_a_run_whose_loss_turns_nan_fails_as_diverged_before_a_nan_checkpoint(tm
     assert checkpoints(folder) == []
 
 
+def test_a_diverged_run_is_evaluated_at_the_checkpoints_it_reached(tmp_path, monkeypatch):
+    """A run that diverges after some of the grid's frames still has a score at each of them."""
+    from collabmarl.experiment.collab import CollabExperiment, Diverged
+
+    def diverge_in_the_third_iteration(experiment, training_td, group):
+        if experiment.n_iters_performed == 2:
+            raise Diverged("training diverged in the iteration that reached 600 frames")
+
+    monkeypatch.setattr(CollabExperiment, "_on_train_end", diverge_in_the_third_iteration)
+    g = grid(variants=["none"], overrides=["experiment.max_n_iters=5"], evaluate_episodes=2,
+             keep_checkpoints=[200, 800])  # fmt: skip
+    status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    (run,) = expand(g)
+    record = read_json(RunFiles.of(tmp_path, run.run_id).result)
+    assert status.runs[run.run_id].state == "failed" and record["state"] == "failed"
+    assert record["diverged"] == "training diverged in the iteration that reached 600 frames"
+    assert "evaluation_error" not in record and record["eval_return"] is not None
+    (folder,) = find_runs(RunFiles.of(tmp_path, run.run_id).folder)
+    evaluation = json.loads((folder / EVAL_FILE).read_text())
+    assert evaluation["frames"] == 400 and set(evaluation["checkpoints"]) == {"200"}
+    # the frames it reached are kept, with its last checkpoint; 800 was never reached
+    assert [p.name for p in checkpoints(folder)] == ["checkpoint_400.pt", "checkpoint_200.pt"]
+
+
 def test_a_grid_evaluates_each_run_and_keeps_its_final_checkpoint_after_the_evaluation(
     tmp_path, monkeypatch
 ):

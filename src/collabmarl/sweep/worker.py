@@ -14,6 +14,7 @@ whole checkpoint once space is freed.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import fcntl
 import logging
 import os
@@ -31,6 +32,7 @@ from benchmarl.experiment.callback import Callback
 from collabmarl.atomic import DiskFull, atomic_write_json, find_disk_full
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import build_experiment, compose_config
+from collabmarl.experiment.collab import Diverged
 from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
@@ -68,7 +70,10 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
     the traceback), plus timings, frames and the BenchMARL run folder (relative to the sweep
     folder), and with the grid's ``evaluate_episodes`` the evaluation's mean return and seconds
     (``eval_return``, ``eval_s``). The grid's ``keep_checkpoints`` is applied after that. A run
-    stopped by a full disk is ``pending``, with the :class:`~collabmarl.atomic.DiskFull`
+    that diverged (:class:`~collabmarl.experiment.collab.Diverged`) is ``failed``, with its
+    message under ``diverged``, and is evaluated and pruned the same way at the checkpoints it
+    reached, so that it still has a score at each of the grid's frames before it diverged. A
+    run stopped by a full disk is ``pending``, with the :class:`~collabmarl.atomic.DiskFull`
     message under ``error`` and ``disk_full``; when even ``result.json`` cannot be written, the
     record is only returned (the run's files then read as pending too).
 
@@ -92,6 +97,14 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
             record.update(state="pending", error=None, preempted=_preempted(stop, files))
             files.write_result(record)
             raise
+        except Diverged as err:
+            record.update(state="failed", error=traceback.format_exc(), diverged=str(err))
+            try:
+                record.update(_evaluate_reached(files.folder, job))
+            except Exception as failed:  # noqa: BLE001 - failed either way; say why it has no score
+                record["evaluation_error"] = traceback.format_exception_only(failed)[-1].strip()
+            with contextlib.suppress(OSError):  # the log is on the same disk
+                print(record["error"])
         except Exception as err:
             full = find_disk_full(err, files.folder)
             if full is None:
@@ -182,6 +195,20 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> tuple[dict[
         "iters": int(experiment.n_iters_performed),
     }
     return trained, Path(experiment.folder_name)
+
+
+def _evaluate_reached(save_folder: Path, job: Job) -> dict[str, Any]:
+    """:func:`_evaluate_and_prune` of a run that diverged, at the grid's frames that its last
+    checkpoint reached (none: no evaluation)."""
+    (folder,) = find_runs(save_folder)
+    saved = checkpoints(folder)
+    if not saved or job.evaluate_episodes is None:
+        return {}
+    reached = checkpoint_frames(saved[0])
+    kept = job.keep_checkpoints
+    if isinstance(kept, tuple):
+        kept = tuple(f for f in kept if f <= reached)
+    return _evaluate_and_prune(folder, dataclasses.replace(job, keep_checkpoints=kept))
 
 
 def _evaluate_and_prune(folder: Path, job: Job) -> dict[str, Any]:
