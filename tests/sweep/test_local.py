@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -179,6 +180,36 @@ def test_a_diverged_run_is_evaluated_at_the_checkpoints_it_reached(tmp_path, mon
     assert evaluation["frames"] == 400 and set(evaluation["checkpoints"]) == {"200"}
     # the frames it reached are kept, with its last checkpoint; 800 was never reached
     assert [p.name for p in checkpoints(folder)] == ["checkpoint_400.pt", "checkpoint_200.pt"]
+
+
+def test_a_scored_run_without_checkpoints_is_not_started_afresh_over_its_scores(
+    tmp_path, monkeypatch
+):
+    """A diverged run copied without its checkpoints (a committed study) keeps its folder."""
+    from collabmarl.experiment.collab import CollabExperiment, Diverged
+
+    def diverge_in_the_second_iteration(experiment, training_td, group):
+        if experiment.n_iters_performed == 1:
+            raise Diverged("training diverged in the iteration that reached 400 frames")
+
+    monkeypatch.setattr(CollabExperiment, "_on_train_end", diverge_in_the_second_iteration)
+    g = grid(variants=["none"], overrides=["experiment.max_n_iters=3"], evaluate_episodes=2)
+    (run,) = expand(g)
+    files = RunFiles.of(tmp_path, run.run_id)
+    run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    (folder,) = find_runs(files.folder)
+    for checkpoint in checkpoints(folder):
+        checkpoint.unlink()
+    record = read_json(files.result)
+
+    out = io.StringIO()
+    again = run_sweep(g, tmp_path, LocalExecutor(), progress=False, stream=out)
+    assert f"1 run(s) to run again are left as they are ({run.run_id})" in out.getvalue()
+    assert again.runs[run.run_id].state == "failed" and again.runs[run.run_id].attempts == 1
+    assert read_json(files.result) == record and (folder / EVAL_FILE).exists()
+    with pytest.raises(CollabError, match="holds scores .* but no checkpoint to resume from"):
+        resume_point(files.folder)
+    assert find_runs(files.folder) == [folder]
 
 
 def test_a_grid_evaluates_each_run_and_keeps_its_final_checkpoint_after_the_evaluation(

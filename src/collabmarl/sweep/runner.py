@@ -24,7 +24,7 @@ from collabmarl.sweep.executors import Executor
 from collabmarl.sweep.grid import GridSpec, RunSpec, expand
 from collabmarl.sweep.space import space_warning
 from collabmarl.sweep.status import DriverLock, RunFiles, SweepStatus
-from collabmarl.sweep.worker import Job
+from collabmarl.sweep.worker import Job, scored_without_checkpoint
 
 __all__ = ["run_sweep", "frame_budgets", "select_runs"]
 
@@ -47,7 +47,9 @@ def run_sweep(
         sweep_dir: the sweep folder; created if needed, and reused as is by later sittings.
         executor: where the runs run, already entered (``with executor: ...``).
         retry_failed: also run again the runs that failed in an earlier sitting (they resume
-            from their checkpoints); False leaves them failed.
+            from their checkpoints); False leaves them failed. A failed run that holds scores
+            but no checkpoint is left failed either way, with a warning: a fresh start would
+            delete it.
         progress: show a live display of runs and frames on ``stream`` (stderr).
         refresh_s: seconds between refreshes of the display and of the status file.
         trust_run: resume runs whose stored config selects code the package does not ship
@@ -111,7 +113,7 @@ def _sitting(
     status.sync(ids)
     for run in runs:
         status.runs[run.run_id].max_frames = budgets[run.run_id]
-    todo = select_runs(runs, status, retry_failed=retry_failed)
+    todo = _keep_scored(sweep_dir, select_runs(runs, status, retry_failed=retry_failed), stream)
     _check_stored_configs(sweep_dir, todo, trust_run=trust_run)  # before anything is written
     warning = space_warning(sweep_dir, grid, todo)
     if warning is not None:
@@ -193,6 +195,25 @@ def _check_stored_configs(sweep_dir: Path, todo: Sequence[RunSpec], *, trust_run
     for run in todo:
         for config in sorted(RunFiles.of(sweep_dir, run.run_id).folder.glob(f"*/{RUN_CONFIG}")):
             check_run_config(config.parent, trust_run=trust_run)
+
+
+def _keep_scored(sweep_dir: Path, todo: list[RunSpec], stream: IO[str] | None) -> list[RunSpec]:
+    """``todo`` without the runs that hold scores but no checkpoint to resume from
+    (:func:`~collabmarl.sweep.worker.scored_without_checkpoint`), with a warning naming them:
+    running one again would delete what it has."""
+    kept = [
+        r.run_id
+        for r in todo
+        if scored_without_checkpoint(RunFiles.of(sweep_dir, r.run_id).folder) is not None
+    ]
+    if kept:
+        print(
+            f"warning: {len(kept)} run(s) to run again are left as they are ({', '.join(kept)}): "
+            "each holds scores but no checkpoint to resume from, and a fresh start would delete "
+            "it. Move a run's folder aside to train it again from the start.",
+            file=stream or sys.stderr,
+        )
+    return [r for r in todo if r.run_id not in kept]
 
 
 def select_runs(

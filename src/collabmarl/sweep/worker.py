@@ -36,11 +36,11 @@ from collabmarl.experiment.collab import Diverged
 from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
-from collabmarl.runs import checkpoint_frames, checkpoints, find_runs
+from collabmarl.runs import EVAL_FILE, checkpoint_frames, checkpoints, find_runs
 from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.status import RunFiles
 
-__all__ = ["Job", "execute_run", "is_locked", "resume_point"]
+__all__ = ["Job", "execute_run", "is_locked", "resume_point", "scored_without_checkpoint"]
 
 
 @dataclass(frozen=True)
@@ -133,12 +133,24 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
     A run folder with no checkpoint that loads is a start that got nowhere: it is removed, so
     that the fresh start does not leave two runs in one folder. A checkpoint that does not load
     (its writer was killed mid-write) is skipped for the one before it.
+
+    Raises:
+        CollabError: if a run folder without a checkpoint that loads holds scores
+            (:func:`scored_without_checkpoint`): that is a run that got somewhere, such as one
+            that diverged and was copied without its checkpoints; nothing is removed then.
     """
     runs = find_runs(save_folder)
     newest = {run: _newest_that_loads(run) for run in runs}
     resumable = [run for run in runs if newest[run] is not None]
-    for stale in set(runs) - set(resumable):
-        shutil.rmtree(stale)
+    stale = [run for run in runs if newest[run] is None]
+    for run in stale:
+        if (run / EVAL_FILE).exists():
+            raise CollabError(
+                f"{run} holds scores ({EVAL_FILE}) but no checkpoint to resume from, and a "
+                "fresh start would delete it; move that folder aside to train the run again."
+            )
+    for run in stale:
+        shutil.rmtree(run)
     if not resumable:
         return None
     if len(resumable) > 1:
@@ -148,6 +160,20 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
             "keep the one to resume and delete the others."
         )
     return newest[resumable[0]]
+
+
+def scored_without_checkpoint(save_folder: str | Path) -> Path | None:
+    """The BenchMARL run in ``save_folder`` that holds scores (``collab_eval.json``) but no
+    checkpoint that loads, or None.
+
+    It cannot resume, and starting afresh would mean deleting it (:func:`resume_point`): a run
+    that diverged is evaluated at the checkpoints it reached, and a copy of it without its
+    checkpoints (a committed study) is all that is left of it.
+    """
+    for run in find_runs(save_folder):
+        if (run / EVAL_FILE).exists() and _newest_that_loads(run) is None:
+            return run
+    return None
 
 
 def _newest_that_loads(run: Path) -> tuple[Path, dict[str, int]] | None:
