@@ -120,9 +120,12 @@ def test_a_run_stopped_short_of_its_frames_is_scored_at_the_budgets_it_reached(
     assert asked != config.read_text()
     config.write_text(asked)  # now it asks for 1200 frames and stopped at 600
     out = tmp_path / "report"
-    _report([str(copy), "--out", str(out), "--budget", "200,400,1200"], capsys)
+    # --versus may name an algorithm whose runs only the budgets hold
+    _report([str(copy), "--out", str(out), "--budget", "200,400,1200",
+             "--versus", "c1h-mappo:c-mappo"], capsys)  # fmt: skip
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["algorithms"] == ["mappo", "c-mappo"]  # its final score is left out
+    assert "c1h-mappo > c-mappo" in metrics["budgets"]["400"]["iqm_difference"]["balance"]
     (problem,) = [p for p in metrics["problems"] if p["where"] == str(run) and "partial" in
                   p["reason"]]  # fmt: skip
     assert problem["excluded"] and problem["reason"].endswith(

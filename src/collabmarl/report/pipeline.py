@@ -123,7 +123,9 @@ def make_report(
         more = len(groups) - SUMMARY_PROBLEMS
         listed += f"\n  ... and {more} more kinds of problem" if more > 0 else ""
         raise CollabError(f"no usable run among {len(results.problems)} found:{listed}")
-    versus = _check_versus(versus, results.algorithms)
+    # with --budget, an algorithm whose runs all stopped short still has scores to compare
+    held = {*results.algorithms, *(results.stopped["algorithm"] if budgets else [])}
+    versus = _check_versus(versus, algorithm_order(held))
     norm = (
         minmax_bounds(results.runs, results.curves)
         if normalisation == "minmax"
