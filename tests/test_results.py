@@ -41,10 +41,21 @@ def test_readme_quotes_the_generated_tables_verbatim(output):
         assert table in readme, f"README.md does not quote this table of {output}:\n{table}"
 
 
+BUDGET = FOLDER.parent / "budget"
+
+
 def test_the_budget_studys_table_1_side_by_side_is_what_its_script_prints():
-    folder = FOLDER.parent / "budget"
+    reports = [str(BUDGET / name / "metrics.json") for name in ("report", "report-wheel")]
+    printed = subprocess.run([sys.executable, str(BUDGET / "side_by_side.py"), *reports],
+                             capture_output=True, text=True, check=True).stdout  # fmt: skip
+    assert printed == (BUDGET / "table1_side_by_side.md").read_text()
+
+
+def test_the_budget_studys_wheel_runs_are_what_their_script_prints_and_draws(tmp_path):
+    figure = tmp_path / "wheel_runs.png"
     printed = subprocess.run(
-        [sys.executable, str(folder / "side_by_side.py"), str(folder / "report" / "metrics.json")],
+        [sys.executable, str(BUDGET / "wheel_runs.py"), str(BUDGET / "sweep"), str(figure)],
         capture_output=True, text=True, check=True,
     ).stdout  # fmt: skip
-    assert printed == (folder / "table1_side_by_side.md").read_text()
+    assert printed == (BUDGET / "wheel_runs.md").read_text()
+    assert figure.read_bytes() == (BUDGET / "wheel_runs.png").read_bytes()

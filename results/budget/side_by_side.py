@@ -3,12 +3,14 @@
 The paper gives one min-max normalised number per task and algorithm after 3M frames
 (``results/reproduction/paper_table1.csv`` transcribes it; it has no one-hot variant and no
 C-MAPPO). Ours are the IQM of the normalised scores over seeds with 95% CIs at each budget of
-this study's report (``collab report --budget``), and the reproduction's 180k-frame runs for
-comparison. This study normalises on the reproduction's bounds (``bounds.yaml``), so the two
-of ours share a scale; the paper's bounds came from its own runs, so its numbers compare by
-order and size, not to the digit. Usage::
+this study's reports (``collab report --budget``; one row per task of each report, a column per
+budget of any), and the reproduction's 180k-frame runs for comparison. This study normalises on
+the reproduction's bounds (``bounds.yaml``), so the two of ours share a scale; the paper's
+bounds came from its own runs, so its numbers compare by order and size, not to the digit.
+Usage::
 
-    .venv/bin/python results/budget/side_by_side.py results/budget/report/metrics.json
+    .venv/bin/python results/budget/side_by_side.py results/budget/report/metrics.json \
+        results/budget/report-wheel/metrics.json
 """
 
 from __future__ import annotations
@@ -31,25 +33,26 @@ def _cell(cell: dict | None) -> str:
     return f"{est['point']:.2f} [{est['ci_low']:.2f}, {est['ci_high']:.2f}] ({cell['n_runs']})"
 
 
-def main(metrics_path: Path) -> None:
-    metrics = json.loads(metrics_path.read_text())
+def main(metrics_paths: list[Path]) -> None:
+    reports = [json.loads(path.read_text())["budgets"] for path in metrics_paths]
     reproduction = json.loads(REPRODUCTION.read_text())["metrics"]
     with PAPER.open() as f:
         paper = {row["algorithm"]: row for row in csv.DictReader(f)}
-    budgets = sorted(metrics["budgets"], key=int)
+    budgets = sorted({f for budget in reports for f in budget}, key=int)
     print("IQM of normalised score [95% CI] (runs); the paper's after 3M frames.\n")
     header = ["task", "algorithm", "paper, 3M", "reproduction, 180k"]
     header += [f"here, {int(f):,}" for f in budgets]
     print("| " + " | ".join(header) + " |")
     print("| --- | --- |" + " ---: |" * (len(header) - 2))
-    for task in metrics["tasks"]:
-        for algorithm in ALGORITHMS:
-            theirs = paper[algorithm][task] if algorithm in paper else "not in the paper"
-            ours = [_cell(reproduction.get(task, {}).get(algorithm))]
-            ours += [_cell(metrics["budgets"][f]["metrics"].get(task, {}).get(algorithm))
-                     for f in budgets]  # fmt: skip
-            print(f"| {task} | {algorithm} | {theirs} | " + " | ".join(ours) + " |")
+    for budget in reports:
+        for task in sorted({t for b in budget.values() for t in b["metrics"] if t != "COMBINED"}):
+            for algorithm in ALGORITHMS:
+                theirs = paper[algorithm][task] if algorithm in paper else "not in the paper"
+                ours = [_cell(reproduction.get(task, {}).get(algorithm))]
+                ours += [_cell(budget[f]["metrics"].get(task, {}).get(algorithm))
+                         if f in budget else "–" for f in budgets]  # fmt: skip
+                print(f"| {task} | {algorithm} | {theirs} | " + " | ".join(ours) + " |")
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1]))
+    main([Path(arg) for arg in sys.argv[1:]])

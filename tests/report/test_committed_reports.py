@@ -48,22 +48,25 @@ def test_the_drones_report_redraws_byte_for_byte(tmp_path, capsys, monkeypatch):
 
 
 @pytest.mark.heavy
-def test_the_budget_report_redraws_byte_for_byte_from_its_recorded_arguments(
-    tmp_path, capsys, monkeypatch
+@pytest.mark.parametrize(
+    ("report", "summary"), [("report", "summary.txt"), ("report-wheel", "summary-wheel.txt")]
+)
+def test_the_budget_reports_redraw_byte_for_byte_from_their_recorded_arguments(
+    report, summary, tmp_path, capsys, monkeypatch
 ):
-    """The budget study's report was drawn with --budget and fixed bounds: ``--redraw`` draws
-    it from what its metrics.json records alone, into a copy that holds only that file."""
+    """The budget study's reports were drawn with --budget and fixed bounds: ``--redraw`` draws
+    each from what its metrics.json records alone, into a copy that holds only that file."""
     folder = Path("results") / "budget"
-    (tmp_path / folder / "report").mkdir(parents=True)
+    (tmp_path / folder / report).mkdir(parents=True)
     (tmp_path / folder / "sweep").symlink_to(ROOT / folder / "sweep", target_is_directory=True)
     (tmp_path / folder / "bounds.yaml").symlink_to(ROOT / folder / "bounds.yaml")
-    metrics = ROOT / folder / "report" / "metrics.json"
-    (tmp_path / folder / "report" / "metrics.json").write_bytes(metrics.read_bytes())
+    metrics = ROOT / folder / report / "metrics.json"
+    (tmp_path / folder / report / "metrics.json").write_bytes(metrics.read_bytes())
     monkeypatch.chdir(tmp_path)
-    assert main(["report", "--redraw", str(folder / "report"), "--no-progress"]) == 0
+    assert main(["report", "--redraw", str(folder / report), "--no-progress"]) == 0
     printed = capsys.readouterr().out.splitlines()
-    assert printed == (ROOT / folder / "summary.txt").read_text().splitlines()
-    assert _same_tree(tmp_path / folder / "report", ROOT / folder / "report") == []
+    assert printed == (ROOT / folder / summary).read_text().splitlines()
+    assert _same_tree(tmp_path / folder / report, ROOT / folder / report) == []
 
 
 @pytest.mark.heavy
