@@ -59,3 +59,8 @@ def test_the_budget_studys_wheel_runs_are_what_their_script_prints_and_draws(tmp
     ).stdout  # fmt: skip
     assert printed == (BUDGET / "wheel_runs.md").read_text()
     assert figure.read_bytes() == (BUDGET / "wheel_runs.png").read_bytes()
+
+
+def test_the_budget_readme_quotes_the_wheel_runs_table_verbatim():
+    (table,) = _tables((BUDGET / "wheel_runs.md").read_text())
+    assert table in (BUDGET / "README.md").read_text()
