@@ -141,7 +141,13 @@ def test_a_run_stopped_short_of_its_frames_is_scored_at_the_budgets_it_reached(
     assert (
         short == "no score at 1200 frames: the run was trained to 600 frames, short of this budget"
     )
-    assert "| balance | c1h-mappo |" in (out / "tables" / "budget_iqm.md").read_text()
+    # its IQM at each budget, with the one run it rests on; none at 1200
+    (row,) = [line for line in (out / "tables" / "budget_iqm.md").read_text().splitlines()
+              if line.startswith("| balance | c1h-mappo |")]  # fmt: skip
+    at_200, at_400, at_1200 = row.strip(" |").split(" | ")[2:]
+    iqm = cell["iqm"]
+    assert at_200 == f"{iqm['point']:.2f} [{iqm['ci_low']:.2f}, {iqm['ci_high']:.2f}] (1)"
+    assert at_400.endswith(" (1)") and at_1200 == "–"
 
 
 def test_versus_compares_two_variants_at_each_budget(sweep, tmp_path, capsys):

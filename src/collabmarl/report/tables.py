@@ -155,16 +155,18 @@ def budget_table(metrics: Mapping[str, Any], kind: str, *, confidence: float) ->
     """The scores at each budget (``collab report --budget``), a column per budget: with
     ``kind`` ``improvement``, P(variant > baseline) per task and over all tasks; with
     ``iqm_difference``, IQM(variant) - IQM(baseline) of normalised score there; with ``iqm``,
-    each algorithm's IQM of normalised score."""
+    each algorithm's IQM of normalised score, with the number of runs it rests on (runs that
+    stopped short leave the later budgets with fewer, and one run's interval is a point)."""
     budgets = metrics["budgets"]
     frames = sorted(budgets, key=int)
     places = [*budget_tasks(metrics), COMBINED]
     header = ["Task", "Algorithm" if kind == "iqm" else "Pair"]
     header += [f"{int(f):,} frames" for f in frames]
     what = BUDGET_TABLES[kind]
+    runs = " and, in brackets, the number of runs" if kind == "iqm" else ""
     table = Table(
         f"{what} at each budget, from every run's evaluation of its checkpoint there, with "
-        f"{confidence:.0%} CIs; – where no run has a score at that budget.",
+        f"{confidence:.0%} CIs{runs}; – where no run has a score at that budget.",
         header,
     )
     for place in places:
@@ -173,7 +175,11 @@ def budget_table(metrics: Mapping[str, Any], kind: str, *, confidence: float) ->
             table.group_starts.add(len(table.rows))
         for name in names:
             cells = [Cell("all tasks" if place == COMBINED else place), Cell(name)]
-            cells += [estimate_cell(_at_budget(budgets[f], place, kind, name)) for f in frames]
+            for f in frames:
+                cell = estimate_cell(_at_budget(budgets[f], place, kind, name))
+                if kind == "iqm" and cell.ci:
+                    cell.ci += f" ({budgets[f]['metrics'][place][name]['n_runs']})"
+                cells.append(cell)
             table.rows.append(cells)
     return table
 
