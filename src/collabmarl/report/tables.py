@@ -163,7 +163,7 @@ def budget_table(metrics: Mapping[str, Any], kind: str, *, confidence: float) ->
     header = ["Task", "Algorithm" if kind == "iqm" else "Pair"]
     header += [f"{int(f):,} frames" for f in frames]
     what = BUDGET_TABLES[kind]
-    runs = " and, in brackets, the number of runs" if kind == "iqm" else ""
+    runs = " and, in parentheses, the number of runs" if kind == "iqm" else ""
     table = Table(
         f"{what} at each budget, from every run's evaluation of its checkpoint there, with "
         f"{confidence:.0%} CIs{runs}; – where no run has a score at that budget.",
