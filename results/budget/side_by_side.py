@@ -20,6 +20,8 @@ import json
 import sys
 from pathlib import Path
 
+from collabmarl.report.loading import budget_tasks
+
 HERE = Path(__file__).parent
 PAPER = HERE.parent / "reproduction" / "paper_table1.csv"
 REPRODUCTION = HERE.parent / "reproduction" / "report" / "metrics.json"
@@ -34,18 +36,19 @@ def _cell(cell: dict | None) -> str:
 
 
 def main(metrics_paths: list[Path]) -> None:
-    reports = [json.loads(path.read_text())["budgets"] for path in metrics_paths]
+    reports = [json.loads(path.read_text()) for path in metrics_paths]
     reproduction = json.loads(REPRODUCTION.read_text())["metrics"]
     with PAPER.open() as f:
         paper = {row["algorithm"]: row for row in csv.DictReader(f)}
-    budgets = sorted({f for budget in reports for f in budget}, key=int)
+    budgets = sorted({f for report in reports for f in report["budgets"]}, key=int)
     print("IQM of normalised score [95% CI] (runs); the paper's after 3M frames.\n")
     header = ["task", "algorithm", "paper, 3M", "reproduction, 180k"]
     header += [f"here, {int(f):,}" for f in budgets]
     print("| " + " | ".join(header) + " |")
     print("| --- | --- |" + " ---: |" * (len(header) - 2))
-    for budget in reports:
-        for task in sorted({t for b in budget.values() for t in b["metrics"] if t != "COMBINED"}):
+    for report in reports:
+        budget = report["budgets"]
+        for task in budget_tasks(report):
             for algorithm in ALGORITHMS:
                 theirs = paper[algorithm][task] if algorithm in paper else "not in the paper"
                 ours = [_cell(reproduction.get(task, {}).get(algorithm))]

@@ -15,7 +15,6 @@ cross where a run stopped short. Usage::
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -25,9 +24,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from collabmarl.runs import EVAL_FILE, find_runs, read_scalar  # noqa: E402
+from collabmarl.sweep.grid import expand, load_grid  # noqa: E402
+from collabmarl.sweep.status import RunFiles, read_json  # noqa: E402
 
 HERE = Path(__file__).parent
-BUDGETS = (180_000, 480_000, 960_000, 1_980_000, 3_000_000)
+GRID = load_grid(HERE / "grid-wheel.yaml")
+BUDGETS = sorted(GRID.keep_checkpoints)  # the frames the study scores
 RANDOM = -4.97  # a uniform random policy's mean return on wheel (learnability/README.md)
 STYLES = {"mappo": "tab:blue", "c-mappo": "tab:orange", "c1h-mappo": "tab:green"}
 SEEDS = ("-", "--", ":")
@@ -35,10 +37,11 @@ SEEDS = ("-", "--", ":")
 
 def _runs(sweep: Path) -> list[dict]:
     runs = []
-    for folder in sorted((sweep / "runs").glob("*_wheel_*")):
-        result = json.loads((folder / "result.json").read_text())
-        (run,) = find_runs(folder)
-        evaluation = json.loads((run / EVAL_FILE).read_text())
+    for spec in expand(GRID):
+        files = RunFiles.of(sweep, spec.run_id)
+        result = read_json(files.result)
+        (run,) = find_runs(files.folder)
+        evaluation = read_json(run / EVAL_FILE)
         scores = {int(f): e["returns"] for f, e in evaluation.get("checkpoints", {}).items()}
         scores[evaluation["frames"]] = evaluation["returns"]
         steps, frames = read_scalar(run, "counters_total_frames")
@@ -48,9 +51,8 @@ def _runs(sweep: Path) -> list[dict]:
         entropy_steps, entropy = read_scalar(run, "train_agents_entropy")
         logged = [(at[s], e) for s, e in zip(entropy_steps.tolist(), entropy.tolist(), strict=True)
                   if s in at]  # fmt: skip
-        algorithm, _, seed = folder.name.rsplit("_", 1)[0].partition("_wheel_s")
         runs.append({
-            "algorithm": algorithm, "seed": int(seed), "state": result["state"],
+            "algorithm": spec.variant, "seed": spec.seed, "state": result["state"],
             "frames": int(frames[-1]), "scores": scores,
             "eval": ([at[s] for s in eval_steps.tolist()], returns.tolist()),
             "entropy": ([f for f, _ in logged], [e for _, e in logged]),
