@@ -1,16 +1,17 @@
-"""Issue 26: MAPPO's normalised scores at each budget beside the paper's Table 1.
+"""Issue 26: each algorithm's normalised scores at each budget beside the paper's Table 1.
 
 The paper gives one min-max normalised number per task and algorithm after 3M frames
-(``results/reproduction/paper_table1.csv`` transcribes it; it has no one-hot variant and no
-C-MAPPO). Ours are the IQM of the normalised scores over seeds with 95% CIs at each budget of
-this study's reports (``collab report --budget``; one row per task of each report, a column per
-budget of any), and the reproduction's 180k-frame runs for comparison. This study normalises on
-the reproduction's bounds (``bounds.yaml``), so the two of ours share a scale; the paper's
-bounds came from its own runs, so its numbers compare by order and size, not to the digit.
+(``results/reproduction/paper_table1.csv`` transcribes it; it has no one-hot variant, no
+C-MAPPO and no C-IPPO). Ours are the IQM of the normalised scores over seeds with 95% CIs at
+each budget of this study's reports (``collab report --budget``; one row per task and algorithm
+of each report, a column per budget of any), and the reproduction's 180k-frame runs for
+comparison. This study normalises on the reproduction's bounds (``bounds.yaml``), so the two of
+ours share a scale; the paper's bounds came from its own runs, so its numbers compare by order
+and size, not to the digit.
 Usage::
 
     .venv/bin/python results/budget/side_by_side.py results/budget/report/metrics.json \
-        results/budget/report-wheel/metrics.json
+        results/budget/report-wheel/metrics.json results/budget/report-ippo-qmix/metrics.json
 """
 
 from __future__ import annotations
@@ -20,12 +21,11 @@ import json
 import sys
 from pathlib import Path
 
-from collabmarl.report.loading import budget_tasks
+from collabmarl.report.loading import algorithm_order, budget_tasks
 
 HERE = Path(__file__).parent
 PAPER = HERE.parent / "reproduction" / "paper_table1.csv"
 REPRODUCTION = HERE.parent / "reproduction" / "report" / "metrics.json"
-ALGORITHMS = ("mappo", "c-mappo", "c1h-mappo")
 
 
 def _cell(cell: dict | None) -> str:
@@ -49,7 +49,9 @@ def main(metrics_paths: list[Path]) -> None:
     for report in reports:
         budget = report["budgets"]
         for task in budget_tasks(report):
-            for algorithm in ALGORITHMS:
+            # with the algorithms whose runs all stopped short (they have scores at budgets)
+            scored = algorithm_order(a for b in budget.values() for a in b["metrics"].get(task, {}))
+            for algorithm in scored:
                 theirs = paper[algorithm][task] if algorithm in paper else "not in the paper"
                 ours = [_cell(reproduction.get(task, {}).get(algorithm))]
                 ours += [_cell(budget[f]["metrics"].get(task, {}).get(algorithm))
