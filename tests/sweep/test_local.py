@@ -12,7 +12,7 @@ import pytest
 
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import train
-from collabmarl.runs import EVAL_FILE, checkpoints, find_runs, read_scalar
+from collabmarl.runs import EVAL_FILE, checkpoint_frames, checkpoints, find_runs, read_scalar
 from collabmarl.sweep import executors, worker
 from collabmarl.sweep.executors import LocalExecutor
 from collabmarl.sweep.grid import GridSpec, expand
@@ -249,8 +249,20 @@ def test_a_grid_evaluates_each_run_and_keeps_its_final_checkpoint_after_the_eval
     assert read_scalar(folder, "counters_iter")[0].tolist() == [0, 1, 2]
 
 
-def test_a_list_of_frames_keeps_and_evaluates_those_checkpoints_and_the_final_one(tmp_path):
+def test_a_list_of_frames_keeps_and_evaluates_those_checkpoints_and_the_final_one(
+    tmp_path, monkeypatch
+):
     # BenchMARL alone keeps the newest 3 (600, 800, 1000); the list keeps 200 and 600 too.
+    from collabmarl.experiment.collab import CollabExperiment
+
+    held = []
+    save = CollabExperiment._save_experiment
+
+    def save_and_look(experiment):
+        save(experiment)
+        held.append([checkpoint_frames(p) for p in checkpoints(experiment.folder_name)])
+
+    monkeypatch.setattr(CollabExperiment, "_save_experiment", save_and_look)
     g = grid(
         variants=["none"], overrides=["experiment.max_n_iters=5"],
         evaluate_episodes=2, keep_checkpoints=[600, 200],
@@ -258,6 +270,12 @@ def test_a_list_of_frames_keeps_and_evaluates_those_checkpoints_and_the_final_on
     assert g.keep_checkpoints == [200, 600]
     status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
     assert status.counts()["done"] == 1
+    # the others go as training goes, so the run never held more than the two listed, its
+    # newest and the one just written (BenchMARL writes the last twice: at its interval and at
+    # the end)
+    assert (
+        held == [[200], [400, 200], [600, 400, 200], [800, 600, 200]] + [[1000, 800, 600, 200]] * 2
+    )
     (folder,) = find_runs(tmp_path)
     names = [p.name for p in checkpoints(folder)]
     assert names == ["checkpoint_1000.pt", "checkpoint_600.pt", "checkpoint_200.pt"]

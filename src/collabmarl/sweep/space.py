@@ -61,12 +61,14 @@ def kept_checkpoints(
     """``(peak, kept)``: checkpoints a run holds at once while it trains, and once done.
 
     ``n_checkpoints`` is how many the run writes; ``keep_num`` is BenchMARL's
-    ``keep_checkpoints_num`` (the newest it keeps while training; None keeps all).
+    ``keep_checkpoints_num`` (the newest it keeps while training; None keeps all). With a list
+    of frames the worker deletes the others as training goes, so a run holds the listed ones,
+    its newest and the one being written.
 
     >>> kept_checkpoints("all", 10, 3), kept_checkpoints("final", 10, 3)
     ((3, 3), (3, 1))
     >>> kept_checkpoints("none", 1, 3), kept_checkpoints([400, 800], 10, None)
-    ((1, 0), (10, 3))
+    ((1, 0), (4, 3))
     """
     peak = n_checkpoints if keep_num is None else min(keep_num, n_checkpoints)
     if keep == "all":
@@ -75,7 +77,7 @@ def kept_checkpoints(
         return peak, min(1, peak)
     if keep == "none":
         return peak, 0
-    return peak, min(len(keep) + 1, peak)
+    return min(len(keep) + 2, peak), min(len(keep) + 1, peak)
 
 
 def n_checkpoints(max_frames: int, interval: int, at_end: bool) -> int:

@@ -208,6 +208,10 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> tuple[dict[
     progress = _Progress(files.progress, max_frames)
     progress.experiment = experiment
     experiment.callbacks.append(progress)
+    if isinstance(job.keep_checkpoints, tuple):
+        pruner = _PruneUnkept(job.keep_checkpoints)
+        pruner.experiment = experiment
+        experiment.callbacks.append(pruner)
     start_iter = experiment.n_iters_performed
     progress.write()
     with preemptible(experiment):
@@ -273,6 +277,23 @@ def _evaluate_and_prune(folder: Path, job: Job) -> dict[str, Any]:
         for path in found[1:] if job.keep_checkpoints == "final" else found:
             path.unlink()
     return recorded
+
+
+class _PruneUnkept(Callback):  # type: ignore[misc]
+    """With a list of frames to keep, deletes each checkpoint that is neither at one of them nor
+    the newest as training goes, in place of all of them once the run ends: a run then holds at
+    most ``len(keep) + 2`` checkpoints at once (the kept ones, the newest and the one being
+    written), where an off-policy run's checkpoints, which hold the replay buffer, would
+    otherwise pile up to one per ``checkpoint_interval``. The newest stays for a resume."""
+
+    def __init__(self, keep: tuple[int, ...]):
+        super().__init__()
+        self.keep = frozenset(keep)
+
+    def on_batch_collected(self, batch: Any) -> None:
+        for path in checkpoints(self.experiment.folder_name)[1:]:
+            if checkpoint_frames(path) not in self.keep:
+                path.unlink(missing_ok=True)
 
 
 class _Progress(Callback):  # type: ignore[misc]
