@@ -223,11 +223,11 @@ class GridSpec:
     (the newest), ``none`` (after the evaluation, so it needs ``evaluate_episodes``), or a list
     of frames, e.g. ``[180000, 480000, 960000]``: those and the final one, each evaluated
     with ``evaluate_episodes``, for a study of scores against budget (``collab report
-    --budget``). A list turns off BenchMARL's rotation of checkpoints during the run
-    (``keep_checkpoints_num``), and each of its frames must be a multiple of
-    ``checkpoint_interval``. A checkpoint of an off-policy algorithm holds its replay buffer
-    (about 550 MB for QMIX on discovery under the cpu preset), so a large off-policy sweep
-    needs ``final`` or ``none``."""
+    --budget``). A list takes the place of BenchMARL's rotation of checkpoints during the run
+    (``keep_checkpoints_num``): a run deletes the others as it trains, keeping those frames and
+    its newest. Each of its frames must be a multiple of ``checkpoint_interval``. A checkpoint
+    of an off-policy algorithm holds its replay buffer (about 550 MB for QMIX on discovery
+    under the cpu preset), so a large off-policy sweep needs ``final`` or ``none``."""
     num_cpus: float = 1.0
     """CPUs each run asks Ray for; torch threads follow it."""
     num_gpus: float = 0.0
