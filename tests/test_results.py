@@ -45,7 +45,8 @@ BUDGET = FOLDER.parent / "budget"
 
 
 def test_the_budget_studys_table_1_side_by_side_is_what_its_script_prints():
-    reports = [str(BUDGET / name / "metrics.json") for name in ("report", "report-wheel")]
+    names = ("report", "report-wheel", "report-ippo-qmix")
+    reports = [str(BUDGET / name / "metrics.json") for name in names]
     printed = subprocess.run([sys.executable, str(BUDGET / "side_by_side.py"), *reports],
                              capture_output=True, text=True, check=True).stdout  # fmt: skip
     assert printed == (BUDGET / "table1_side_by_side.md").read_text()
@@ -64,3 +65,12 @@ def test_the_budget_studys_wheel_runs_are_what_their_script_prints_and_draws(tmp
 def test_the_budget_readme_quotes_the_wheel_runs_table_verbatim():
     (table,) = _tables((BUDGET / "wheel_runs.md").read_text())
     assert table in (BUDGET / "README.md").read_text()
+
+
+@pytest.mark.parametrize("table", ["budget_improvement.md", "budget_iqm_difference.md"])
+def test_the_budget_readme_quotes_the_ippo_and_qmix_budget_tables_verbatim(table):
+    tables = _tables((BUDGET / "report-ippo-qmix" / "tables" / table).read_text())
+    assert tables, f"report-ippo-qmix/tables/{table} has no table"
+    readme = (BUDGET / "README.md").read_text()
+    for block in tables:
+        assert block in readme, f"README.md does not quote this table of {table}:\n{block}"

@@ -49,7 +49,12 @@ def test_the_drones_report_redraws_byte_for_byte(tmp_path, capsys, monkeypatch):
 
 @pytest.mark.heavy
 @pytest.mark.parametrize(
-    ("report", "summary"), [("report", "summary.txt"), ("report-wheel", "summary-wheel.txt")]
+    ("report", "summary"),
+    [
+        ("report", "summary.txt"),
+        ("report-wheel", "summary-wheel.txt"),
+        ("report-ippo-qmix", "summary-ippo-qmix.txt"),
+    ],
 )
 def test_the_budget_reports_redraw_byte_for_byte_from_their_recorded_arguments(
     report, summary, tmp_path, capsys, monkeypatch
