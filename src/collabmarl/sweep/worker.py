@@ -57,7 +57,8 @@ class Job:
     """The grid's ``evaluate_episodes``: evaluate each run once it is trained (None: don't)."""
     keep_checkpoints: str | tuple[int, ...] = "all"
     """The grid's ``keep_checkpoints``: ``all``, ``final``, ``none`` or the frames to keep
-    beside the final checkpoint, applied once a run is trained (and evaluated)."""
+    beside the final checkpoint, applied once a run is trained (and evaluated); the frames are
+    also kept to as it trains (:class:`_PruneUnkept`)."""
     trust_run: bool = False
     """Load each run's stored config as it is (``--trust-run``), not only what the package
     ships (:mod:`collabmarl.experiment.trust`)."""
@@ -280,11 +281,12 @@ def _evaluate_and_prune(folder: Path, job: Job) -> dict[str, Any]:
 
 
 class _PruneUnkept(Callback):  # type: ignore[misc]
-    """With a list of frames to keep, deletes each checkpoint that is neither at one of them nor
-    the newest as training goes, in place of all of them once the run ends: a run then holds at
-    most ``len(keep) + 2`` checkpoints at once (the kept ones, the newest and the one being
-    written), where an off-policy run's checkpoints, which hold the replay buffer, would
-    otherwise pile up to one per ``checkpoint_interval``. The newest stays for a resume."""
+    """With a list of frames to keep, deletes after each collection every checkpoint that is
+    neither at one of those frames nor the newest, rather than leaving them all for the end of
+    the run to prune. A run then holds at most ``len(keep) + 2`` checkpoints at once (the kept
+    ones, the newest, which a resume needs, and the one being written), where an off-policy
+    run's checkpoints, each with its replay buffer, would pile up one per
+    ``checkpoint_interval``."""
 
     def __init__(self, keep: tuple[int, ...]):
         super().__init__()
