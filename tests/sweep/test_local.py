@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from collabmarl.atomic import DiskFull
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import train
 from collabmarl.runs import EVAL_FILE, checkpoint_frames, checkpoints, find_runs, read_scalar
@@ -270,12 +271,10 @@ def test_a_list_of_frames_keeps_and_evaluates_those_checkpoints_and_the_final_on
     assert g.keep_checkpoints == [200, 600]
     status = run_sweep(g, tmp_path, LocalExecutor(), progress=False)
     assert status.counts()["done"] == 1
-    # the others go as training goes, so the run never held more than the two listed, its
-    # newest and the one just written (BenchMARL writes the last twice: at its interval and at
-    # the end)
-    assert (
-        held == [[200], [400, 200], [600, 400, 200], [800, 600, 200]] + [[1000, 800, 600, 200]] * 2
-    )
+    # each of the others goes once a newer one is written, so that after each save the run
+    # holds the listed ones it has passed and its newest (BenchMARL writes the last twice: at
+    # its interval and at the end)
+    assert held == [[200], [400, 200], [600, 200], [800, 600, 200]] + [[1000, 600, 200]] * 2
     (folder,) = find_runs(tmp_path)
     names = [p.name for p in checkpoints(folder)]
     assert names == ["checkpoint_1000.pt", "checkpoint_600.pt", "checkpoint_200.pt"]
@@ -287,6 +286,41 @@ def test_a_list_of_frames_keeps_and_evaluates_those_checkpoints_and_the_final_on
     for frames, entry in earlier.items():
         assert entry["checkpoint"] == f"checkpoints/checkpoint_{frames}.pt"
         assert entry["frames"] == int(frames) and len(entry["returns"]) == 2
+
+
+def test_a_checkpoint_that_fails_to_write_deletes_none_of_the_older_ones(tmp_path, monkeypatch):
+    """The newest checkpoint, unlisted, goes only once a newer one is in place: a full disk on
+    the next write leaves it, and the next sitting resumes from it."""
+    import errno
+
+    import torch
+
+    written = []
+    save = torch.save
+
+    def third_checkpoint_fills_the_disk(obj, f, *args, **kwargs):
+        if Path(f).name.startswith(".checkpoint_"):
+            written.append(Path(f).name)
+            if len(written) == 3:
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return save(obj, f, *args, **kwargs)
+
+    monkeypatch.setattr(torch, "save", third_checkpoint_fills_the_disk)
+    g = grid(variants=["none"], overrides=["experiment.max_n_iters=5"], evaluate_episodes=2,
+             keep_checkpoints=[600])  # fmt: skip
+    (run,) = expand(g)
+    with pytest.raises(DiskFull, match="writing a checkpoint to .*checkpoint_600.pt failed"):
+        run_sweep(g, tmp_path, LocalExecutor(), progress=False)
+    assert read_json(RunFiles.of(tmp_path, run.run_id).result)["state"] == "pending"
+    (folder,) = find_runs(tmp_path)
+    assert [p.name for p in checkpoints(folder)] == ["checkpoint_400.pt"]
+
+    monkeypatch.undo()
+    assert run_sweep(g, tmp_path, LocalExecutor(), progress=False).counts()["done"] == 1
+    assert [p.name for p in checkpoints(folder)] == ["checkpoint_1000.pt", "checkpoint_600.pt"]
+    assert [a["resumed_from"] for a in RunFiles.of(tmp_path, run.run_id).read_attempts()] == [
+        None, 400
+    ]  # fmt: skip
 
 
 def test_a_list_of_frames_past_a_runs_budget_is_refused_before_anything_runs(tmp_path):

@@ -25,7 +25,7 @@ from collabmarl.experiment.preemption import Preempted
 from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabTask
-from collabmarl.runs import checkpoints
+from collabmarl.runs import checkpoint_frames, checkpoints
 from collabmarl.scenarios.registry import extras_for
 from collabmarl.video import gif_bytes, write_mp4
 
@@ -63,8 +63,16 @@ class CollabExperiment(Experiment):
       appended line (:func:`~collabmarl.atomic.append_line`), and ``config.pkl`` put back as
       it was when its rewrite fails (:meth:`_setup_name`);
     - a loss that is NaN or infinite stops training with :class:`Diverged`, before its weights
-      reach a checkpoint (:meth:`_on_train_end`).
+      reach a checkpoint (:meth:`_on_train_end`);
+    - with :attr:`keep_frames` set, each checkpoint that is neither at one of those frames nor
+      the newest is deleted once a newer one is written (:meth:`_save_experiment`).
     """
+
+    keep_frames: frozenset[int] | None = None
+    """Frames whose checkpoints are kept as training goes (a sweep's ``keep_checkpoints: [F,
+    ...]``), with the newest, which a resume needs; None keeps what BenchMARL's rotation keeps.
+    An off-policy checkpoint holds the replay buffer, so a long run's would otherwise pile up
+    one per ``checkpoint_interval`` until the sweep prunes them at its end."""
 
     def __init__(
         self,
@@ -225,6 +233,9 @@ class CollabExperiment(Experiment):
         BenchMARL's ``torch.save`` writes ``checkpoint_<frames>.pt`` in place, so a process
         killed mid-write leaves a truncated file under the final name, which a resume then
         takes for the newest checkpoint. Keeping ``keep_checkpoints_num`` is BenchMARL's rule.
+        With :attr:`keep_frames`, the older checkpoints at other frames go once the new one is
+        in place, so that a run holds those, its newest and, while it writes, one more; a write
+        that fails deletes nothing.
         """
         if self.config.keep_checkpoints_num is not None:
             while len(self._checkpointed_files) >= self.config.keep_checkpoints_num:
@@ -240,6 +251,10 @@ class CollabExperiment(Experiment):
             partial.unlink(missing_ok=True)
             raise disk_full(path, "a checkpoint", err) or err from None
         self._checkpointed_files.append(path)
+        if self.keep_frames is not None:
+            for old in checkpoints(folder.parent):
+                if old != path and checkpoint_frames(old) not in self.keep_frames:
+                    old.unlink(missing_ok=True)
         done = self.n_iters_performed >= self.config.get_max_n_iters(self.on_policy)
         if self._stop_requested and not done:
             raise Preempted(self._checkpointed_files[-1], self.total_frames)

@@ -57,8 +57,9 @@ class Job:
     """The grid's ``evaluate_episodes``: evaluate each run once it is trained (None: don't)."""
     keep_checkpoints: str | tuple[int, ...] = "all"
     """The grid's ``keep_checkpoints``: ``all``, ``final``, ``none`` or the frames to keep
-    beside the final checkpoint, applied once a run is trained (and evaluated); the frames are
-    also kept to as it trains (:class:`_PruneUnkept`)."""
+    beside the final checkpoint, applied once a run is trained (and evaluated); a list is
+    kept to as it trains too
+    (:attr:`~collabmarl.experiment.collab.CollabExperiment.keep_frames`)."""
     trust_run: bool = False
     """Load each run's stored config as it is (``--trust-run``), not only what the package
     ships (:mod:`collabmarl.experiment.trust`)."""
@@ -210,9 +211,7 @@ def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> tuple[dict[
     progress.experiment = experiment
     experiment.callbacks.append(progress)
     if isinstance(job.keep_checkpoints, tuple):
-        pruner = _PruneUnkept(job.keep_checkpoints)
-        pruner.experiment = experiment
-        experiment.callbacks.append(pruner)
+        experiment.keep_frames = frozenset(job.keep_checkpoints)
     start_iter = experiment.n_iters_performed
     progress.write()
     with preemptible(experiment):
@@ -278,24 +277,6 @@ def _evaluate_and_prune(folder: Path, job: Job) -> dict[str, Any]:
         for path in found[1:] if job.keep_checkpoints == "final" else found:
             path.unlink()
     return recorded
-
-
-class _PruneUnkept(Callback):  # type: ignore[misc]
-    """With a list of frames to keep, deletes after each collection every checkpoint that is
-    neither at one of those frames nor the newest, rather than leaving them all for the end of
-    the run to prune. A run then holds at most ``len(keep) + 2`` checkpoints at once (the kept
-    ones, the newest, which a resume needs, and the one being written), where an off-policy
-    run's checkpoints, each with its replay buffer, would pile up one per
-    ``checkpoint_interval``."""
-
-    def __init__(self, keep: tuple[int, ...]):
-        super().__init__()
-        self.keep = frozenset(keep)
-
-    def on_batch_collected(self, batch: Any) -> None:
-        for path in checkpoints(self.experiment.folder_name)[1:]:
-            if checkpoint_frames(path) not in self.keep:
-                path.unlink(missing_ok=True)
 
 
 class _Progress(Callback):  # type: ignore[misc]
