@@ -27,6 +27,7 @@ from pathlib import Path
 
 import torch
 
+from collabmarl.runs import checkpoint_frames
 from collabmarl.sweep.executors import LocalExecutor
 from collabmarl.sweep.grid import GridSpec
 from collabmarl.sweep.runner import run_sweep
@@ -77,7 +78,7 @@ def _train(keep: str | list[int], iters: int, root: Path) -> tuple[_Peak, list[i
     (record,) = status.runs.values()
     if record.state != "done":
         raise SystemExit(f"the {sweep.name} run ended {record.state}: {record.error}")
-    kept = sorted(int(p.stem.split("_")[1]) for p in sweep.rglob("checkpoints/checkpoint_*.pt"))
+    kept = sorted(checkpoint_frames(p) for p in sweep.rglob("checkpoints/checkpoint_*.pt"))
     return peak, kept
 
 
