@@ -192,3 +192,20 @@ def test_restore_from_an_earlier_checkpoint_logs_each_iteration_once(tmp_path):
     assert steps == [200, 400, 600, 800]  # evaluations before the checkpoint are kept
     best = max(max(v["return"]) for k, v in run_data.items() if k.startswith("step_"))
     assert run_data["absolute_metrics"]["return"] == [best]
+
+
+def test_frames_to_keep_take_the_place_of_benchmarls_rotation(tmp_path):
+    """``keep_frames`` with ``keep_checkpoints_num`` set too: the rotation stands aside (its
+    own deletes would find the files keep_frames removed gone), and what stays is the listed
+    frames and the newest."""
+    from collabmarl.experiment.build import build_experiment
+    from collabmarl.runs import checkpoint_frames, checkpoints
+
+    experiment = build_experiment(compose_config([
+        "algorithm=mappo", "task=vmas/balance", "experiment=smoke", "experiment.max_n_iters=5",
+        "experiment.checkpoint_interval=200", "experiment.keep_checkpoints_num=2",
+        f"experiment.save_folder={tmp_path}",
+    ]))  # fmt: skip
+    experiment.keep_frames = frozenset({200})
+    experiment.run()
+    assert [checkpoint_frames(p) for p in checkpoints(experiment.folder_name)] == [1000, 200]

@@ -70,7 +70,9 @@ class CollabExperiment(Experiment):
 
     keep_frames: frozenset[int] | None = None
     """Frames whose checkpoints are kept as training goes (a sweep's ``keep_checkpoints: [F,
-    ...]``), with the newest, which a resume needs; None keeps what BenchMARL's rotation keeps.
+    ...]``), with the newest, which a resume needs, in place of BenchMARL's rotation
+    (``keep_checkpoints_num``, whose own deletes would miss the files this one removed); None
+    keeps what that rotation keeps.
     An off-policy checkpoint holds the replay buffer, so a long run's would otherwise pile up
     one per ``checkpoint_interval`` until the sweep prunes them at its end."""
 
@@ -233,11 +235,11 @@ class CollabExperiment(Experiment):
         BenchMARL's ``torch.save`` writes ``checkpoint_<frames>.pt`` in place, so a process
         killed mid-write leaves a truncated file under the final name, which a resume then
         takes for the newest checkpoint. Keeping ``keep_checkpoints_num`` is BenchMARL's rule.
-        With :attr:`keep_frames`, the older checkpoints at other frames go once the new one is
-        in place, so that a run holds those, its newest and, while it writes, one more; a write
-        that fails deletes nothing.
+        :attr:`keep_frames` is the other rule, in its place: the older checkpoints at other
+        frames go once the new one is in place, so that a run holds those, its newest and,
+        while it writes, one more; a write that fails deletes nothing.
         """
-        if self.config.keep_checkpoints_num is not None:
+        if self.keep_frames is None and self.config.keep_checkpoints_num is not None:
             while len(self._checkpointed_files) >= self.config.keep_checkpoints_num:
                 self._checkpointed_files.popleft().unlink(missing_ok=False)
         folder = Path(self.folder_name) / "checkpoints"
