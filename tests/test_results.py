@@ -32,13 +32,18 @@ def test_committed_table_is_what_its_script_prints(script, output):
     assert printed == (FOLDER / output).read_text()
 
 
+def _unquoted(generated: Path, readme: Path) -> list[str]:
+    """The tables of ``generated`` (which must hold one) that ``readme`` does not quote
+    verbatim."""
+    tables = _tables(generated.read_text())
+    assert tables, f"{generated} has no table"
+    text = readme.read_text()
+    return [table for table in tables if table not in text]
+
+
 @pytest.mark.parametrize("output", QUOTED)
 def test_readme_quotes_the_generated_tables_verbatim(output):
-    readme = (FOLDER / "README.md").read_text()
-    tables = _tables((FOLDER / output).read_text())
-    assert tables, f"{output} has no table"
-    for table in tables:
-        assert table in readme, f"README.md does not quote this table of {output}:\n{table}"
+    assert _unquoted(FOLDER / output, FOLDER / "README.md") == []
 
 
 BUDGET = FOLDER.parent / "budget"
@@ -69,8 +74,5 @@ def test_the_budget_readme_quotes_the_wheel_runs_table_verbatim():
 
 @pytest.mark.parametrize("table", ["budget_improvement.md", "budget_iqm_difference.md"])
 def test_the_budget_readme_quotes_the_ippo_and_qmix_budget_tables_verbatim(table):
-    tables = _tables((BUDGET / "report-ippo-qmix" / "tables" / table).read_text())
-    assert tables, f"report-ippo-qmix/tables/{table} has no table"
-    readme = (BUDGET / "README.md").read_text()
-    for block in tables:
-        assert block in readme, f"README.md does not quote this table of {table}:\n{block}"
+    generated = BUDGET / "report-ippo-qmix" / "tables" / table
+    assert _unquoted(generated, BUDGET / "README.md") == []

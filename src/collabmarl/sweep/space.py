@@ -62,8 +62,9 @@ def kept_checkpoints(
 
     ``n_checkpoints`` is how many the run writes; ``keep_num`` is BenchMARL's
     ``keep_checkpoints_num`` (the newest it keeps while training; None keeps all). With a list
-    of frames the worker deletes the others as training goes, so a run holds the listed ones,
-    its newest and the one being written.
+    of frames a run deletes the others as it trains
+    (:attr:`~collabmarl.experiment.collab.CollabExperiment.keep_frames`), so it holds the
+    listed ones, its newest and the one being written.
 
     >>> kept_checkpoints("all", 10, 3), kept_checkpoints("final", 10, 3)
     ((3, 3), (3, 1))
