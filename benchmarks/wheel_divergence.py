@@ -64,6 +64,7 @@ class Probe:
         self.half = (spec.high - spec.low) / 2
         collected = experiment._on_batch_collected
         loss = experiment.losses[group]
+        self.log_prob_key = loss.tensor_keys.sample_log_prob
         log_weight = loss._log_weight
         forward = loss.forward
         grad_clip = experiment._grad_clip
@@ -76,10 +77,12 @@ class Probe:
         def probed_log_weight(tensordict, adv_shape):
             out = log_weight(tensordict, adv_shape)
             lw = out[0].detach()
+            finite = lw[torch.isfinite(lw)]
             update = self.iterations[-1]["updates"][-1]
-            update["log_ratio_max"] = lw[torch.isfinite(lw)].max().item() if lw.numel() else None
-            update["log_ratio_nonfinite"] = int((~torch.isfinite(lw)).sum())
-            update["ratio_inf"] = int((lw > EXP_OVERFLOW).sum())
+            update["log_ratio_max"] = finite.max().item() if finite.numel() else None
+            update["log_ratio_nan"] = int(torch.isnan(lw).sum())
+            update["log_ratio_inf"] = int(torch.isinf(lw).sum())
+            update["ratio_inf"] = int((finite > EXP_OVERFLOW).sum())
             return out
 
         def probed_forward(tensordict):
@@ -93,7 +96,9 @@ class Probe:
             return out
 
         def probed_grad_clip(optimizer):
-            grads = [p.grad for g in optimizer.param_groups for p in g["params"] if p.grad is not None]
+            grads = [
+                p.grad for g in optimizer.param_groups for p in g["params"] if p.grad is not None
+            ]
             update = self.iterations[-1]["updates"][-1]
             if not any(key.startswith("grad_before") for key in update):
                 update["grad_before_clip"] = _state(grads)
@@ -115,6 +120,8 @@ class Probe:
         u = ((batch[(group, "action")] - self.mid) / self.half).abs()
         at_clamp = u >= CLAMP - 1e-6
         past = (loc.abs() - PRE_IMAGE) / scale
+        stored = batch[self.log_prob_key].detach()
+        stored_finite = stored[torch.isfinite(stored)]
         self.iterations.append(
             {
                 "frames": self.experiment.total_frames,
@@ -122,6 +129,10 @@ class Probe:
                 "scale_min": scale.min().item(),
                 "at_clamp": at_clamp.float().mean().item(),
                 "scales_past_clamp_max": past[at_clamp].max().item() if at_clamp.any() else None,
+                "stored_log_prob_min": stored_finite.min().item()
+                if stored_finite.numel()
+                else None,
+                "stored_log_prob_nonfinite": int((~torch.isfinite(stored)).sum()),
                 "updates": [],
             }
         )
@@ -141,7 +152,8 @@ def first_fault(iteration: dict[str, Any]) -> tuple[int, dict[str, Any]] | None:
         bad = (
             not update["weights_finite"]
             or update.get("ratio_inf", 0)
-            or update.get("log_ratio_nonfinite", 0)
+            or update.get("log_ratio_nan", 0)
+            or update.get("log_ratio_inf", 0)
             or not update.get("loss_objective_finite", True)
             or update.get("grad_before_clip", "finite") != "finite"
         )
@@ -160,6 +172,8 @@ def summary(iteration: dict[str, Any]) -> dict[str, Any]:
         "scale_min": iteration["scale_min"],
         "at_clamp": iteration["at_clamp"],
         "scales_past_clamp_max": iteration["scales_past_clamp_max"],
+        "stored_log_prob_min": iteration["stored_log_prob_min"],
+        "stored_log_prob_nonfinite": iteration["stored_log_prob_nonfinite"],
         "log_ratio_max": max(ratios) if ratios else None,
         "grad_norm_max": max(norms) if norms else None,
     }
@@ -169,15 +183,20 @@ def fmt(value: Any, spec: str) -> str:
     return "-" if value is None else format(value, spec)
 
 
+def _not_finite(count: int) -> str:
+    return f" ({count} not finite)" if count else ""
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     head = (
         "| frames | max abs loc | min scale | at clamp | max scales past clamp | max log-ratio "
-        "| max grad norm |\n| ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+        "| max grad norm | min stored log-prob |\n" + "| ---: " * 8 + "|"
     )
     lines = [
         f"| {r['frames']:,} | {r['loc_abs_max']:.2f} | {r['scale_min']:.4f} | {r['at_clamp']:.1%} "
         f"| {fmt(r['scales_past_clamp_max'], '.1f')} | {fmt(r['log_ratio_max'], '.2f')} "
-        f"| {fmt(r['grad_norm_max'], '.3g')} |"
+        f"| {fmt(r['grad_norm_max'], '.3g')} | {fmt(r['stored_log_prob_min'], '.1f')}"
+        f"{_not_finite(r['stored_log_prob_nonfinite'])} |"
         for r in rows
     ]
     return "\n".join([head, *lines])
@@ -240,7 +259,9 @@ def overrides(seed: int, folder: Path, max_frames: int) -> list[str]:
     ]
 
 
-def resume_one_iteration(seed: int, folder: Path, frames: int, checkpoint: Path) -> tuple[Probe, str | None]:
+def resume_one_iteration(
+    seed: int, folder: Path, frames: int, checkpoint: Path
+) -> tuple[Probe, str | None]:
     """The run of ``checkpoint`` rebuilt and trained to ``frames`` under a new probe; the
     probe and the ``Diverged`` message, if it diverged again."""
     resumed = build_experiment(
@@ -265,7 +286,9 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
 
     with tempfile.TemporaryDirectory() as tmp:
-        experiment = build_experiment(compose_config(overrides(args.seed, Path(tmp), args.max_frames)))
+        experiment = build_experiment(
+            compose_config(overrides(args.seed, Path(tmp), args.max_frames))
+        )
         probe = Probe(experiment)
         start = time.time()
         error = None
@@ -282,8 +305,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"Diverged: {error}")
             last = checkpoints(experiment.folder_name)[0]
             print(describe("run", probe.iterations[-1]))
-            again, repeat = resume_one_iteration(args.seed, Path(tmp), experiment.total_frames, last)
-            print(f"resumed from {last.name}: {'Diverged: ' + repeat if repeat else 'no divergence'}")
+            again, repeat = resume_one_iteration(
+                args.seed, Path(tmp), experiment.total_frames, last
+            )
+            print(
+                f"resumed from {last.name}: {'Diverged: ' + repeat if repeat else 'no divergence'}"
+            )
             print(describe("resumed", again.iterations[-1]))
             result["diverged"] = str(error)
             result["first_fault"] = first_fault(probe.iterations[-1])
@@ -294,8 +321,14 @@ def main(argv: list[str] | None = None) -> int:
 
     print("\nthe last 12 iterations:\n" + table(rows[-12:]))
     print("\nevery 10th iteration:\n" + table(rows[::10]))
-    atomic_write_json(args.out / f"mappo_wheel_s{args.seed}.json", result, "the probe's record", indent=1)
-    plot(rows, args.out / f"mappo_wheel_s{args.seed}.png", f"mappo, wheel, cpu preset, seed {args.seed}")
+    atomic_write_json(
+        args.out / f"mappo_wheel_s{args.seed}.json", result, "the probe's record", indent=1
+    )
+    plot(
+        rows,
+        args.out / f"mappo_wheel_s{args.seed}.png",
+        f"mappo, wheel, cpu preset, seed {args.seed}",
+    )
     print(f"wrote {args.out}/mappo_wheel_s{args.seed}.json and .png")
     return 0
 
