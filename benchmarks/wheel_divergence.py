@@ -18,12 +18,13 @@ It prints the last iterations before the divergence, the first update with anyth
 in it, the same for the resumed iteration, and draws the batch statistics against frames.
 
 Usage: .venv/bin/python benchmarks/wheel_divergence.py [--seed 0] [--max-frames 3000000]
-           [--out results/wheel/divergence]
+           [--out results/wheel/divergence] [--redraw]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import tempfile
@@ -231,8 +232,11 @@ def plot(rows: list[dict[str, Any]], path: Path, title: str) -> None:
             ax.axhline(line, color="tab:red", ls="--", lw=0.8, label=line_label)
             ax.legend(loc="upper left", fontsize=8)
         ax.set_ylabel(name, fontsize=8)
-        if key in ("scale_min", "log_ratio_max"):
-            ax.set_yscale("symlog" if key == "log_ratio_max" else "log")
+        if key == "scale_min":
+            ax.set_yscale("log")
+        if key == "log_ratio_max":
+            ax.set_yscale("symlog", linthresh=1)
+            ax.set_ylim(bottom=0)
     axes[-1].set_xlabel("frames (thousands)")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -282,8 +286,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--max-frames", type=int, default=3_000_000)
     parser.add_argument("--out", type=Path, default=Path("results/wheel/divergence"))
+    parser.add_argument(
+        "--redraw", action="store_true", help="draw the figure again from the JSON in --out"
+    )
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    name = f"mappo_wheel_s{args.seed}"
+    title = f"mappo, wheel, cpu preset, seed {args.seed}"
+    if args.redraw:
+        rows = json.loads((args.out / f"{name}.json").read_text())["iterations"]
+        plot(rows, args.out / f"{name}.png", title)
+        return 0
 
     with tempfile.TemporaryDirectory() as tmp:
         experiment = build_experiment(
@@ -321,15 +334,9 @@ def main(argv: list[str] | None = None) -> int:
 
     print("\nthe last 12 iterations:\n" + table(rows[-12:]))
     print("\nevery 10th iteration:\n" + table(rows[::10]))
-    atomic_write_json(
-        args.out / f"mappo_wheel_s{args.seed}.json", result, "the probe's record", indent=1
-    )
-    plot(
-        rows,
-        args.out / f"mappo_wheel_s{args.seed}.png",
-        f"mappo, wheel, cpu preset, seed {args.seed}",
-    )
-    print(f"wrote {args.out}/mappo_wheel_s{args.seed}.json and .png")
+    atomic_write_json(args.out / f"{name}.json", result, "the probe's record", indent=1)
+    plot(rows, args.out / f"{name}.png", title)
+    print(f"wrote {args.out}/{name}.json and .png")
     return 0
 
 
