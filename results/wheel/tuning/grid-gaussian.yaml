@@ -6,7 +6,7 @@ experiment: cpu
 tasks: [vmas/wheel]
 algorithms: [mappo]
 variants: [{coalition: none, name: "{algorithm}-gaussian"}]
-seeds: [100]
+seeds: [100, 101, 102]
 overrides: [experiment.max_n_frames=1002000, algorithm.use_tanh_normal=false]
 checkpoint_interval: 6000
 keep_checkpoints: [480000, 960000]
