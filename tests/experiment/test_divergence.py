@@ -109,10 +109,11 @@ def test_a_saturated_action_is_stored_at_the_clamp_and_scored_far_in_the_tail():
 
 def test_a_small_shift_of_the_mean_overflows_the_ratio_and_the_gradient():
     head, actor, loss = mappo_loss("biased_softplus_1.0", use_tanh_normal=True)
-    # The mean moves by 0.05, 0.6% of itself: d log_prob / d loc = -z / scale = 7,500 per action.
+    # The mean moves by 0.05, 0.6% of itself: d log_prob / d loc = -z / scale = 7,500 per action,
+    # so the log-ratio is 727.
     log_weight, objective, grad = update(head, loss, collect(actor, [-1.0]), 0.05)
     assert torch.isfinite(log_weight).all()
-    assert log_weight.min().item() > EXP_OVERFLOW  # ~750: the ratio exp(log_weight) is inf
+    assert log_weight.min().item() > EXP_OVERFLOW  # the ratio exp(log_weight) is inf
     assert objective.item() == math.inf  # negative advantage: min() picks the inf unclipped term
     assert torch.isinf(grad).all()
     # clip_grad_norm_ scales by max_norm / inf = 0, and 0 * inf is NaN: the NaN weights.
