@@ -34,6 +34,9 @@ BenchMARL groups and keys:
 
 experiment presets:
 {presets}
+  on vmas/wheel, add algorithm.use_tanh_normal=false for mappo (and ippo, which samples the
+  same way): with BenchMARL's tanh-normal policy, mappo under cpu diverged there in 8 of 10
+  runs, between 522k and 2.19M frames (docs/stack.md, "MAPPO diverges on wheel")
 
 coalition (COLLAB) group:
   coalition=c|a|ca|id|none        variant: label (default), aggregate, both, one-hot agent ID, off
