@@ -76,3 +76,13 @@ def test_the_budget_readme_quotes_the_wheel_runs_table_verbatim():
 def test_the_budget_readme_quotes_the_ippo_and_qmix_budget_tables_verbatim(table):
     generated = BUDGET / "report-ippo-qmix" / "tables" / table
     assert _unquoted(generated, BUDGET / "README.md") == []
+
+
+WHEEL = FOLDER.parent / "wheel"
+
+
+def test_the_wheel_tuning_table_is_what_its_script_prints_and_the_readme_quotes_it():
+    printed = subprocess.run([sys.executable, str(WHEEL / "tuning_runs.py")],
+                             capture_output=True, text=True, check=True).stdout  # fmt: skip
+    assert printed == (WHEEL / "tuning_runs.md").read_text()
+    assert _unquoted(WHEEL / "tuning_runs.md", WHEEL / "README.md") == []
