@@ -50,7 +50,7 @@ slurm:
 
 lint: install
 	$(BIN)/ruff check src tests benchmarks examples docs results
-	$(BIN)/ruff format --check src tests benchmarks examples docs results
+	$(BIN)/ruff format --check src tests benchmarks examples docs results README.md
 	$(BIN)/mypy
 
 # `make test` is the suite without the tests marked heavy (other environment families'
@@ -72,7 +72,7 @@ test-latest: browser
 	  $(foreach f,$(FIND_LINKS),--find-links $(f)) -c constraints.txt -e ".[$(EXTRAS)]"
 	$(LATEST)/bin/python tests/lockfile.py drift $(LOCK)
 	$(LATEST)/bin/ruff check src tests benchmarks examples docs results
-	$(LATEST)/bin/ruff format --check src tests benchmarks examples docs results
+	$(LATEST)/bin/ruff format --check src tests benchmarks examples docs results README.md
 	$(LATEST)/bin/mypy
 	$(LATEST)/bin/pytest -m "not heavy"
 

@@ -9,7 +9,8 @@ theme:
   features:
     - navigation.sections
     - content.code.copy
-# Pages take README sections and `collab <command> --help` texts from their one home.
+# Pages take `collab <command> --help` texts, the studies' verdicts and their figures from their
+# one home.
 hooks:
   - docs/hooks.py
 exclude_docs: |
@@ -43,7 +44,17 @@ plugins:
             filters: ["!^_"]
 nav:
   - Home: index.md
-  - Tour: tour.md
+  - Set up and tests: install.md
+  - Guide:
+      - Training and the coalition group: training.md
+      - Structural entropy: entropy.md
+      - Evaluation and reports: reports.md
+      - Sweeps and clusters: sweeps.md
+      - Run folders from other people: trust.md
+      - Videos: videos.md
+      - Loggers: loggers.md
+      - Environment families: families.md
+      - Python API: python.md
   - Commands:
       - collab train: commands/train.md
       - collab demo: commands/demo.md
@@ -55,6 +66,8 @@ nav:
   - Results: results.md
   - Paper notes: paper-notes.md
   - The stack: stack.md
+  - Layout: layout.md
+  - Benchmarks: benchmarks.md
   - API reference:
       - collabmarl.entropy: reference/entropy.md
       - collabmarl.labeling: reference/labeling.md

@@ -1,6 +1,6 @@
 """Node loss on a 2-node Ray cluster on this machine (127.0.0.1 only): recovery time, frames lost.
 
-The README's cluster recipe: a head and a second node, each with 1 CPU, and
+The cluster recipe of docs/sweeps.md: a head and a second node, each with 1 CPU, and
 ``collab benchmark run GRID --out DIR --address HEAD`` as a separate driver process. One run
 (MAPPO on balance, the smoke preset with ``--iters`` iterations, a checkpoint every batch) is
 sent to the second node: a task pinned to the head holds the head's CPU until the run has

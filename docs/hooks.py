@@ -1,12 +1,9 @@
 """MkDocs hooks: pages take text from its one home instead of a copy.
 
-- ``<!-- readme: TITLE -->`` becomes the README's section headed TITLE (to the next heading of
-  the same or a higher level), its headings raised so that TITLE is the page's title, and its
-  links to ``docs/`` pointed at the pages here.
 - ``<!-- help: ARGS -->`` becomes what ``collab ARGS --help`` prints, in a code block.
 - ``<!-- study: FOLDER | SECTION -->`` becomes a study's summary from its committed
-  ``FOLDER/README.md``: its title as a level-2 heading, then its section headed SECTION, the
-  headings below that title lowered to fit.
+  ``FOLDER/README.md``: its title as a level-2 heading, then its section headed SECTION (to the
+  next heading of the same or a higher level), the headings below that title lowered to fit.
 - ``<!-- figure: PATH | CAPTION -->`` becomes that committed image of the repository, copied into
   the site, with its caption and its path.
 
@@ -24,16 +21,16 @@ from typing import Any
 from mkdocs.exceptions import PluginError
 
 ROOT = Path(__file__).resolve().parents[1]
-DIRECTIVE = re.compile(r"<!-- (readme|help|study|figure): (.*?) -->")
+DIRECTIVE = re.compile(r"<!-- (help|study|figure): (.*?) -->")
 # where figures of the repository go in the site
 FIGURES = "repository"
 HEADING = re.compile(r"^(#+) (.*)$")
 
 
-def readme_section(title: str, readme: str, *, top: int = 1, source: str = "README.md") -> str:
-    """The section of ``readme`` headed ``title``, its headings moved so that ``title``'s is at
+def section(title: str, markdown: str, *, top: int, source: str) -> str:
+    """The section of ``markdown`` headed ``title``, its headings moved so that ``title``'s is at
     level ``top``; ``source`` names the file in the error when there is no such section."""
-    lines = readme.splitlines()
+    lines = markdown.splitlines()
     in_code = False
     start = level = None
     end = len(lines)
@@ -59,7 +56,7 @@ def readme_section(title: str, readme: str, *, top: int = 1, source: str = "READ
         if match is not None:
             line = "#" * (len(match.group(1)) - level + top) + " " + match.group(2)
         out.append(line)
-    return "\n".join(out).replace("](docs/", "](")
+    return "\n".join(out)
 
 
 def command_help(args: str) -> str:
@@ -91,14 +88,14 @@ def _repository_file(path: str) -> Path:
     return file
 
 
-def study_summary(folder: str, section: str) -> str:
+def study_summary(folder: str, heading: str) -> str:
     """A study's title (its README's first heading) at level 2, then its section headed
-    ``section`` below it, from the committed ``folder/README.md``."""
+    ``heading`` below it, from the committed ``folder/README.md``."""
     readme = _repository_file(f"{folder}/README.md").read_text(encoding="utf-8")
     title = next((m.group(2) for m in map(HEADING.match, readme.splitlines()) if m), None)
     if title is None:
         raise PluginError(f"{folder}/README.md has no heading")
-    body = readme_section(section, readme, top=3, source=f"{folder}/README.md")
+    body = section(heading, readme, top=3, source=f"{folder}/README.md")
     return f"## {title}\n\nFrom `{folder}/README.md`.\n\n{body}"
 
 
@@ -132,8 +129,6 @@ def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
             return command_help(value)
         if kind == "study":
             return study_summary(*_arguments(value, 2))
-        if kind == "figure":
-            return figure(*_arguments(value, 2))
-        return readme_section(value, (ROOT / "README.md").read_text(encoding="utf-8"))
+        return figure(*_arguments(value, 2))
 
     return DIRECTIVE.sub(expand, markdown)

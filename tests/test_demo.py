@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from PIL import Image
 
-from collabmarl.demo import RETURN, main, summarise
+from collabmarl.demo import RETURN, VERDICT, build_parser, main, summarise
 from collabmarl.errors import CollabError
 from collabmarl.experiment.sources import random_return
 from collabmarl.runs import find_runs, read_scalar
@@ -15,7 +17,9 @@ from collabmarl.runs import find_runs, read_scalar
 def test_summary_table_and_figure_come_from_the_runs(balance_runs, tmp_path):
     runs = {"mappo": balance_runs["base"], "c-mappo": balance_runs["c"]}
     summary = summarise(runs, tmp_path, seed=3, episodes=4)
-    assert summary.title == "vmas/balance, cpu preset, seed 3"
+    first, second = summary.title.splitlines()
+    assert first == "vmas/balance, cpu preset, seed 3"
+    assert "one seed is no evidence" in second and "docs/results.md" in second
     rows = {line.split("|")[1].strip(): line for line in summary.table.splitlines()[2:]}
     assert list(rows) == ["random", "mappo", "c-mappo"]
     assert f"| {random_return('vmas/balance', episodes=4, seed=3):.2f} |" in rows["random"]
@@ -25,6 +29,15 @@ def test_summary_table_and_figure_come_from_the_runs(balance_runs, tmp_path):
         assert cells[:2] == [f"{returns[0]:.2f}", f"{returns[-3:].mean():.2f}"]
     image = np.asarray(Image.open(summary.png).convert("L"))
     assert image.shape[0] > 400 and image.std() > 10  # drawn, not blank
+
+
+def test_the_demo_says_one_seed_is_no_evidence_and_where_the_verdicts_are():
+    root = Path(__file__).resolve().parents[1]
+    assert "no evidence" in VERDICT
+    for path in ("docs/results.md", "results/budget/README.md", "results/reproduction/README.md"):
+        assert (root / path).is_file()
+    assert "docs/results.md" in VERDICT and "results/*/README.md" in VERDICT
+    assert VERDICT in build_parser().description  # so `collab demo --help` says it too
 
 
 def test_random_return_changes_with_the_seed():

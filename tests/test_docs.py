@@ -1,5 +1,6 @@
-"""The documentation site: `make docs` builds it strictly, its pages take the README's sections
-and the commands' --help texts, and a broken reference fails the build."""
+"""The documentation site: `make docs` builds it strictly, its pages take the commands' --help
+texts and the studies' verdicts, and a broken reference fails the build. The root README is a
+landing page: short, its links resolve, and its Python runs as it stands."""
 
 from __future__ import annotations
 
@@ -37,12 +38,12 @@ def _build(cwd: Path, site: Path) -> subprocess.CompletedProcess[str]:
     )  # fmt: skip
 
 
-def test_the_site_builds_with_the_readme_tour_and_every_commands_help(tmp_path):
+def test_the_site_builds_with_the_manual_and_every_commands_help(tmp_path):
     done = _build(ROOT, tmp_path / "site")
     assert done.returncode == 0, done.stderr[-3000:]
     site = tmp_path / "site"
-    tour = (site / "tour" / "index.html").read_text()
-    assert 'id="train-collab-train"' in tour and 'href="../paper-notes/"' in tour
+    training = (site / "training" / "index.html").read_text()
+    assert 'id="the-coalition-group"' in training and 'href="../paper-notes/"' in training
     train = (site / "commands" / "train" / "index.html").read_text()
     assert "coalition.dynamic.&lt;key&gt;=" in train  # from cli.TRAIN_HELP
     runs = (site / "commands" / "benchmark" / "index.html").read_text()
@@ -65,8 +66,7 @@ def test_the_site_builds_with_the_readme_tour_and_every_commands_help(tmp_path):
 def test_a_broken_link_fails_the_build(tmp_path):
     copy = tmp_path / "repo"
     shutil.copytree(ROOT / "docs", copy / "docs")
-    for name in ("mkdocs.yml", "README.md"):
-        shutil.copy(ROOT / name, copy / name)
+    shutil.copy(ROOT / "mkdocs.yml", copy / "mkdocs.yml")
     for name in ("src", "results"):
         (copy / name).symlink_to(ROOT / name)
     with (copy / "docs" / "index.md").open("a") as page:
@@ -79,7 +79,7 @@ def test_a_broken_link_fails_the_build(tmp_path):
 README = """# title
 intro
 ## A
-text [notes](docs/paper-notes.md)
+text [notes](paper-notes.md)
 ```bash
 # a comment, not a heading
 ```
@@ -90,8 +90,8 @@ other
 """
 
 
-def test_a_readme_section_runs_to_the_next_heading_of_its_level_with_headings_raised():
-    assert hooks.readme_section("A", README).splitlines() == [
+def test_a_section_runs_to_the_next_heading_of_its_level_with_headings_raised():
+    assert hooks.section("A", README, top=1, source="R.md").splitlines() == [
         "# A",
         "text [notes](paper-notes.md)",
         "```bash",
@@ -100,12 +100,12 @@ def test_a_readme_section_runs_to_the_next_heading_of_its_level_with_headings_ra
         "## A.1",
         "more",
     ]
-    assert hooks.readme_section("B", README) == "# B\nother"
+    assert hooks.section("B", README, top=1, source="R.md") == "# B\nother"
 
 
 def test_a_directive_naming_nothing_fails():
-    with pytest.raises(PluginError, match="no section headed 'C'"):
-        hooks.readme_section("C", README)
+    with pytest.raises(PluginError, match="R.md has no section headed 'C'"):
+        hooks.section("C", README, top=1, source="R.md")
     with pytest.raises(PluginError, match="collab nosuch --help"):
         hooks.command_help("nosuch")
 
@@ -145,3 +145,38 @@ def test_doctest_blocks_are_fenced_except_in_numpy_examples():
         "Intro.\n\n    ```pycon\n    >>> f([1])[0]\n    [2][0]\n    ```\n\nAfter.\n\n"
         "Examples\n--------\n>>> g()\n1"
     )
+
+
+LANDING = (ROOT / "README.md").read_text()
+PYTHON_BLOCK = re.compile(r"^```python\n(.*?)^```$", re.MULTILINE | re.DOTALL)
+
+
+def test_the_readme_is_a_landing_page_whose_links_resolve():
+    assert len(LANDING.splitlines()) <= 150, "the manual's home is docs/; keep the README short"
+    links = re.findall(r"\]\(([^)#]+)(?:#[^)]*)?\)", LANDING)
+    assert len(links) > 20
+    missing = [link for link in links if "://" not in link and not (ROOT / link).exists()]
+    assert missing == []
+
+
+def test_the_readme_python_runs_as_it_stands_and_prints_what_it_says(tmp_path):
+    """Each ```python block of the README, run as a script from an empty folder."""
+    blocks = PYTHON_BLOCK.findall(LANDING)
+    assert len(blocks) == 2
+    printed = []
+    for i, block in enumerate(blocks):
+        assert len(block.splitlines()) <= 12, "a README example is about ten lines"
+        (tmp_path / f"block{i}.py").write_text(block)
+        done = subprocess.run(
+            [sys.executable, f"block{i}.py"], cwd=tmp_path, capture_output=True, text=True,
+            timeout=600, env={**os.environ, "OMP_NUM_THREADS": "1"},
+        )  # fmt: skip
+        assert done.returncode == 0, done.stderr[-3000:]
+        printed.append(done.stdout.splitlines())
+    (folder,) = printed[0][-1:]  # the label: the run folder it trained, with its config
+    assert Path(folder).is_relative_to(tmp_path) and "c-mappo_balance" in Path(folder).name
+    assert (Path(folder) / "collab_config.yaml").is_file()
+    # structural entropy: what its comments say the prints print
+    assert printed[1] == ["H1 2.000 >= H2 1.000 >= Hinf 1.000", "[0 0 1 1]"]
+    for line in printed[1]:
+        assert f"# {line}" in blocks[1] or f": {line}" in blocks[1]

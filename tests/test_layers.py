@@ -1,7 +1,7 @@
 """The house's layers: every import of a collabmarl module points down (or stays in its package),
 and the maths packages import no simulator, plotting, training stack or CLI.
 
-The order is the README's Layout section, bottom up.
+The order is that of docs/layout.md, bottom up.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def violations(module: str, source: str) -> list[str]:
     """The upward, sideways and maths-breaking imports of one module, as sentences."""
     here = unit(module)
     if here not in LAYER_OF:
-        return [f"{module}: package {here!r} has no layer; add it to LAYERS and the README"]
+        return [f"{module}: package {here!r} has no layer; add it to LAYERS and docs/layout.md"]
     found = []
     for name in imported(source, module):
         top = name.split(".")[0]

@@ -1,9 +1,11 @@
-"""The generated tables of the reproduction and the budget study: each committed Markdown file
-is what its script prints over the committed report, and the README quotes the tables of the
-ones it shows verbatim, so that a stage which adds runs cannot leave a hand-copied number behind."""
+"""The generated tables of the studies: each committed Markdown file is what its script prints
+over the committed reports, and the READMEs (the studies', the root one) and the Results page
+quote the tables of the ones they show verbatim, so that a stage which adds runs cannot leave a
+hand-copied number behind."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -76,3 +78,35 @@ def test_the_budget_readme_quotes_the_wheel_runs_table_verbatim():
 def test_the_budget_readme_quotes_the_ippo_and_qmix_budget_tables_verbatim(table):
     generated = BUDGET / "report-ippo-qmix" / "tables" / table
     assert _unquoted(generated, BUDGET / "README.md") == []
+
+
+RESULTS = FOLDER.parent
+ROOT = RESULTS.parent
+FINDINGS = RESULTS / "findings.md"
+NUMBER = re.compile(r"\d+(?:\.\d+)?[kM]?")
+
+
+def test_the_findings_are_what_their_script_prints():
+    printed = subprocess.run([sys.executable, str(RESULTS / "findings.py")],
+                             capture_output=True, text=True, check=True).stdout  # fmt: skip
+    assert printed == FINDINGS.read_text()
+
+
+@pytest.mark.parametrize("page", ["README.md", "docs/results.md"])
+def test_the_readme_and_the_results_page_quote_the_findings_verbatim(page):
+    assert _unquoted(FINDINGS, ROOT / page) == []
+
+
+def _section(text: str, heading: str) -> str:
+    """The text under ``heading`` (a level-2 heading) to the next level-2 heading."""
+    return text.split(f"\n## {heading}\n", 1)[1].split("\n## ", 1)[0]
+
+
+def test_every_number_the_readme_findings_give_is_one_of_the_findings_table():
+    """The prose around the quoted table may only repeat the table's numbers (its seeds, frames,
+    run counts and intervals), so that it too is the committed reports' and cannot drift."""
+    prose = _section((ROOT / "README.md").read_text(), "What the studies found")
+    prose = "\n".join(line for line in prose.splitlines() if not line.startswith(("|", "![")))
+    table = "\n".join(_tables(FINDINGS.read_text()))
+    assert len(NUMBER.findall(prose)) > 10
+    assert sorted(set(NUMBER.findall(prose)) - set(NUMBER.findall(table))) == []

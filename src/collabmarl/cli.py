@@ -2,26 +2,33 @@
 
 from __future__ import annotations
 
+import argparse
+import importlib
 import sys
 from collections.abc import Sequence
 
 from collabmarl.errors import CollabError
 
-USAGE = """usage: collab <command> [args]
+COMMANDS: dict[str, tuple[str, str, str]] = {
+    "demo": ("collabmarl.demo", "build_parser", "main"),
+    "entropy": ("collabmarl.analysis.cli", "build_parser", "main"),
+    "evaluate": ("collabmarl.report.cli", "evaluate_parser", "evaluate_main"),
+    "report": ("collabmarl.report.cli", "report_parser", "report_main"),
+    "benchmark": ("collabmarl.sweep.cli", "build_parser", "main"),
+    "render": ("collabmarl.render.cli", "build_parser", "main"),
+}
+"""Each command but ``train`` (whose help is :data:`TRAIN_HELP`): the module that holds it, the
+function there that builds its argument parser, and its entry point, in the order ``collab``
+lists them."""
 
-commands:
-  train     train one BenchMARL experiment with COLLAB (Hydra overrides; --help for options)
-  demo      train MAPPO and C-MAPPO on balance with the cpu preset and plot both
-  entropy   structural entropy of a run, a random policy or a trajectory file
-  evaluate  re-evaluate a run's final checkpoint with many deterministic episodes
-  report    tables, figures and statistics (rliable) from many runs
-  benchmark sweep tasks x algorithms x variants x seeds, locally or on Ray (resumable)
-  render    GIF/MP4 of a run's policy or a random one; --compare for side-by-side panels
-"""
+TRAIN_DESCRIPTION = (
+    "Train one BenchMARL experiment with a coalition label, another COLLAB variant or none. "
+    "Overrides use BenchMARL's Hydra syntax and config groups."
+)
 
 TRAIN_HELP = """usage: collab train algorithm=ALGO task={families} [override ...]
 
-Trains one BenchMARL experiment. Overrides use BenchMARL's Hydra syntax and config groups.
+{description}
 
 BenchMARL groups and keys:
   algorithm=   {algorithms}
@@ -62,6 +69,42 @@ example:
 """
 
 
+def first_sentence(text: str) -> str:
+    """The first sentence of ``text``, without its full stop, on one line.
+
+    >>> first_sentence("Sweeps of runs, resumable. One driver at a time.")
+    'Sweeps of runs, resumable'
+    """
+    return " ".join(text.split()).split(". ")[0].rstrip(".")
+
+
+def command_parser(command: str) -> argparse.ArgumentParser:
+    """The argument parser of a command of :data:`COMMANDS`, as its ``--help`` prints it."""
+    module, builder, _ = COMMANDS[command]
+    parser: argparse.ArgumentParser = getattr(importlib.import_module(module), builder)()
+    return parser
+
+
+def usage() -> str:
+    """What ``collab`` alone prints: each command with the first sentence of its description,
+    which is drawn from its parser (``train``'s from :data:`TRAIN_DESCRIPTION`), so the list
+    says what each command's ``--help`` says."""
+    import textwrap
+
+    descriptions = {"train": TRAIN_DESCRIPTION}
+    descriptions |= {name: command_parser(name).description or "" for name in COMMANDS}
+    width = max(map(len, descriptions)) + 2
+    rows = [
+        textwrap.fill(first_sentence(text), 98, initial_indent=f"  {name:<{width}}",
+                      subsequent_indent=" " * (width + 2))
+        for name, text in descriptions.items()
+    ]  # fmt: skip
+    return "\n".join(
+        ["usage: collab <command> [args]", "", "commands:", *rows, "",
+         "collab <command> --help prints a command's options."]
+    )  # fmt: skip
+
+
 def train_help() -> str:
     """:data:`TRAIN_HELP` filled from what the package has: the algorithms BenchMARL
     registers, the environment families collab-marl builds and their tasks, and the experiment
@@ -85,8 +128,7 @@ def train_help() -> str:
         if path.name.endswith(".yaml"):
             lines = path.read_text().splitlines()
             comment = " ".join(line.lstrip("# ") for line in lines if line.startswith("#"))
-            first = comment.split(". ")[0].rstrip(".")  # the comment's first sentence
-            presets.append((path.name.removesuffix(".yaml"), first))
+            presets.append((path.name.removesuffix(".yaml"), first_sentence(comment)))
     presets.append(("base_experiment", "BenchMARL's own defaults"))
     width = max(len(name) for name, _ in presets) + 2
     rows = [
@@ -95,6 +137,7 @@ def train_help() -> str:
         for name, text in presets
     ]  # fmt: skip
     return TRAIN_HELP.format(
+        description=textwrap.fill(TRAIN_DESCRIPTION, 98),
         families="|".join(f"{f}/TASK" for f in families),
         algorithms=" ".join(algorithm_config_registry),
         tasks=textwrap.fill(f"  task=        {task_text}", 98, subsequent_indent=" " * 15),
@@ -105,7 +148,7 @@ def train_help() -> str:
 def main(argv: Sequence[str] | None = None) -> int:
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help"):
-        print(USAGE)
+        print(usage())
         return 0 if args else 2
     command, rest = args[0], args[1:]
     try:
@@ -130,34 +173,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return PREEMPTED_EXIT_CODE
             print(f"run folder: {experiment.folder_name}")
             return 0
-        if command == "demo":
-            from collabmarl.demo import main as demo_main
-
-            return demo_main(rest)
-        if command == "entropy":
-            from collabmarl.analysis.cli import main as entropy_main
-
-            return entropy_main(rest)
-        if command == "evaluate":
-            from collabmarl.report.cli import evaluate_main
-
-            return evaluate_main(rest)
-        if command == "report":
-            from collabmarl.report.cli import report_main
-
-            return report_main(rest)
-        if command == "render":
-            from collabmarl.render.cli import main as render_main
-
-            return render_main(rest)
-        if command == "benchmark":
-            from collabmarl.sweep.cli import main as benchmark_main
-
-            return benchmark_main(rest)
+        if command in COMMANDS:
+            module, _, entry = COMMANDS[command]
+            code: int = getattr(importlib.import_module(module), entry)(rest)
+            return code
     except CollabError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    print(f"error: unknown command {command!r}\n\n{USAGE}", file=sys.stderr)
+    print(f"error: unknown command {command!r}\n\n{usage()}", file=sys.stderr)
     return 2
 
 

@@ -21,16 +21,31 @@ from collabmarl.experiment.sources import random_return
 from collabmarl.runs import find_runs, read_scalar
 
 VARIANTS = {"mappo": "coalition=none", "c-mappo": "coalition=c"}
+VERDICT = (
+    "One seed of each is no evidence either way. The studies' verdicts, over 3 to 5 seeds a "
+    "variant, are on the Results page (docs/results.md) and in results/*/README.md."
+)
+"""What the demo prints beside its table: its two runs are one seed each, which a reader must
+not take for a verdict."""
+DESCRIPTION = (
+    "Train MAPPO and C-MAPPO on vmas/balance with the cpu preset, one seed each, two at a time, "
+    f"and plot both learning curves. {VERDICT}"
+)
 RETURN = "collection_reward_episode_reward_mean"
 EVAL_RETURN = "eval_reward_episode_reward_mean"
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="collab demo", description=__doc__)
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``collab demo``."""
+    parser = argparse.ArgumentParser(prog="collab demo", description=DESCRIPTION)
     parser.add_argument("--out", default="demo", help="output folder (default: demo)")
     parser.add_argument("--frames", type=int, default=180_000, help="frames per run")
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     if args.frames < 6000 or args.frames % 6000:
         raise CollabError(f"--frames={args.frames} must be a positive multiple of 6000.")
 
@@ -75,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarise({name: runs_dir / name for name in procs}, out, seed=args.seed)
     print()
     print(summary.table)
+    print(f"\n{VERDICT}")
     print(f"\nlearning curves: {summary.png}")
     for name in procs:
         print(f"{name} run folder: {find_runs(runs_dir / name)[0]}")
@@ -94,7 +110,10 @@ def summarise(runs: dict[str, Path], out: Path, *, seed: int, episodes: int = 60
     the return of uniform random actions over ``episodes`` episodes as the floor."""
     curves = {name: _curve(folder) for name, folder in runs.items()}
     floor = random_return("vmas/balance", episodes=episodes, seed=seed)
-    title = f"vmas/balance, cpu preset, seed {seed}"
+    title = (
+        f"vmas/balance, cpu preset, seed {seed}\n"
+        "one seed is no evidence: the verdicts are in docs/results.md"
+    )
     png = out / "learning_curves.png"
     _plot(curves, floor, png, title=title)
     return Summary(_table(curves, floor), png, title)

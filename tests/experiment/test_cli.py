@@ -1,3 +1,5 @@
+import re
+
 import pytest
 
 from collabmarl.cli import main
@@ -102,3 +104,38 @@ def test_unknown_algorithm_lists_options(capsys):
 def test_unknown_command(capsys):
     assert main(["fly"]) == 2
     assert "unknown command 'fly'" in capsys.readouterr().err
+
+
+def _help(command: str) -> int | str | None:
+    """The exit status of ``collab COMMAND --help`` (argparse's help exits)."""
+    try:
+        return main([command, "--help"])
+    except SystemExit as stop:
+        return stop.code
+
+
+def test_collab_alone_lists_every_command_with_what_its_help_says(capsys):
+    """The list is drawn from each command's parser (train's from its help text), so it cannot
+    fall behind a command's --help, as a hand-written table once did (benchmark said "locally or
+    on Ray" with Slurm there; evaluate said "final checkpoint" though --frames scores others)."""
+    from collabmarl.cli import COMMANDS, TRAIN_DESCRIPTION, command_parser, first_sentence
+
+    assert main([]) == 2
+    listing = capsys.readouterr().out
+    rows = " ".join(listing.split("commands:")[1].split())
+    names = ["train", *COMMANDS]
+    firsts = [line.split()[0] for line in listing.splitlines() if re.match(r"  \S", line)]
+    assert firsts == names
+    for name in names:
+        text = TRAIN_DESCRIPTION if name == "train" else command_parser(name).description
+        assert f"{name} {first_sentence(text)}" in rows, name
+        assert _help(name) in (0, None)  # each listed command dispatches
+        assert first_sentence(text) in " ".join(capsys.readouterr().out.split()), name
+    assert "Slurm" in rows and "with --frames the checkpoints at those frames" in rows
+    assert main(["--help"]) == 0 and capsys.readouterr().out == listing
+
+
+def test_an_unknown_command_is_named_beside_the_list(capsys):
+    assert main(["trian"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown command 'trian'" in err and "  benchmark " in err

@@ -1,4 +1,4 @@
-"""The README's cluster recipe, tested: a head and a second node on 127.0.0.1, a
+"""The cluster recipe of docs/sweeps.md, tested: a head and a second node on 127.0.0.1, a
 ``collab benchmark run --address`` driver, and the second node's raylet SIGKILLed while it runs
 a job. The scenario is ``benchmarks/cluster_node_loss.py``'s; this test checks its outcome."""
 

@@ -26,7 +26,8 @@ def build_parser() -> argparse.ArgumentParser:
     defaults = GraphConfig()
     p = argparse.ArgumentParser(
         prog="collab entropy",
-        description="Structural entropy and communities over time (paper section 3.3, Fig. 5).",
+        description="Structural entropy and communities over time of a run's trained policy, a "
+        "random policy or a trajectory file (paper section 3.3, Figure 5).",
     )
     p.add_argument("source", nargs="?", help="trajectory .npz/.csv, or a collab train run folder")
     p.add_argument("--random", action="store_true", help="roll out a uniform random policy")

@@ -133,7 +133,7 @@ class CollabExperiment(Experiment):
         self.name = self.folder_name.name
 
     def _setup_logger(self) -> None:
-        """BenchMARL's loggers, with these changes (README, "Loggers"):
+        """BenchMARL's loggers, with these changes (docs/loggers.md):
 
         - each logger's hyper-parameters hold the coalition settings too
           (:meth:`~collabmarl.labeling.CoalitionConfig.hparams`), beside BenchMARL's own, and

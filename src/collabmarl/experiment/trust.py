@@ -110,7 +110,7 @@ ALLOWED_CLASSES: frozenset[str] = _torch_nn_paths() | frozenset(_NAMED_ON_PURPOS
 BenchMARL's defaults. One list, for every ``*class`` key of every model and critic model."""
 
 ALLOWED_LOGGERS = frozenset({"csv", "tensorboard", "wandb", "mlflow"})
-"""The loggers a stored ``experiment.loggers`` may name (README, "Loggers")."""
+"""The loggers a stored ``experiment.loggers`` may name (docs/loggers.md)."""
 ALLOWED_WANDB_KWARGS = frozenset({"entity", "group", "job_type", "name", "notes", "tags", "mode"})
 """Keys a stored ``experiment.wandb_extra_kwargs`` may set: labels of the run, never where it
 is sent (``base_url``, ``settings``, ``host``) or what runs."""

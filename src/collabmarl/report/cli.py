@@ -22,10 +22,10 @@ class _Parser(argparse.ArgumentParser):
 def evaluate_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="collab evaluate",
-        description="Re-evaluate a run's final checkpoint with many deterministic episodes and "
-        "store them in RUN/collab_eval.json, which collab report then prefers over BenchMARL's "
-        "best-episode-ever absolute_metrics. Reuses a stored result of the same checkpoint, "
-        "episodes and seed.",
+        description="Re-evaluate a run's final checkpoint, and with --frames the checkpoints at "
+        "those frames, with many deterministic episodes. Stores them in RUN/collab_eval.json, "
+        "which collab report then prefers over BenchMARL's best-episode-ever absolute_metrics, "
+        "and reuses a stored result of the same checkpoint, episodes and seed.",
     )
     p.add_argument(
         "run", type=Path, help="a run folder (holding collab_config.yaml and checkpoints/)"
@@ -49,7 +49,8 @@ def report_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="collab report",
         description="Tables 1-2, Figures 4 and 6, performance profiles, probability of "
-        "improvement, index.html and metrics.json from many runs (rliable statistics).",
+        "improvement, index.html and metrics.json (rliable statistics) from many runs: run "
+        "folders, sweeps, or marl-eval json files of any framework.",
     )
     p.add_argument("folders", nargs="*", type=Path,
                    help="run folders, sweep folders, or marl-eval json files (Mava, BenchMARL, "

@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="collab benchmark",
         description="Sweeps of tasks x algorithms x variants x seeds, resumable, on Ray, on "
-        "Slurm or local.",
+        "Slurm or one run after another in-process.",
     )
     sub = p.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="run a grid (rerun the same command to resume)")

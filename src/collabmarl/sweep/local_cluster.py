@@ -1,6 +1,6 @@
-"""A multi-node Ray cluster on this one machine, listening on 127.0.0.1 only: the README's
-cluster recipe (a head, nodes joining it, drivers with ``--address``) without a second machine,
-for the tests and benchmarks of node loss.
+"""A multi-node Ray cluster on this one machine, listening on 127.0.0.1 only: the cluster
+recipe of docs/sweeps.md (a head, nodes joining it, drivers with ``--address``) without a
+second machine, for the tests and benchmarks of node loss.
 
 Each node is Ray's own test node (:class:`ray.cluster_utils.Cluster`): a raylet and its
 helpers, children of this process, sharing one temp folder. Hygiene as for

@@ -1,4 +1,4 @@
-# Learns in minutes on 2 CPU cores, one thread a run (tuned on balance, see README).
+# Learns in minutes on 2 CPU cores, one thread a run (tuned on balance, see docs/training.md).
 defaults:
   - base_experiment
   - _self_

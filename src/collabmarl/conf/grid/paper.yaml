@@ -1,7 +1,7 @@
 # The paper's grid at BenchMARL's defaults (3M frames a run): 4 tasks x 7 algorithms x
 # {baseline, COLLAB} x 3 seeds = 168 runs. At 2 to 7.5 hours a run on a 2-core machine, that is
-# 340 to 1,260 machine-hours: a cluster job; see the README for running it on Ray. The paper does
-# not say how many seeds it used; 3 is a choice.
+# 340 to 1,260 machine-hours: a cluster job; see docs/sweeps.md for running it on Ray. The paper
+# does not say how many seeds it used; 3 is a choice.
 name: paper
 experiment: paper
 tasks: [vmas/balance, vmas/discovery, vmas/passage, vmas/wheel]
