@@ -1,36 +1,49 @@
 """Reading what BenchMARL writes into a run folder (csv scalars, marl-eval json), and writing
 JSON lines beside it whole (:mod:`collabmarl.atomic` holds every such write); the names of the
-files collab-marl adds."""
+files collab-marl adds; each checkpoint's record (its size and sha256) and the check of a
+checkpoint against it."""
 
 from __future__ import annotations
 
 import argparse
 import hashlib
 import json
+import os
+import re
 import tempfile
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from collabmarl.atomic import append_line, atomic_write_text, whole_lines
-from collabmarl.errors import CollabError
+from collabmarl.atomic import append_line, atomic_write_json, atomic_write_text, whole_lines
+from collabmarl.errors import CollabError, brief
 
 __all__ = [
     "COALITIONS_FILE",
+    "DAMAGED_SUFFIX",
     "EVAL_FILE",
     "RUN_CONFIG",
     "TRUST_ALIASES",
     "TRUST_FLAG",
     "VERSIONS_FILE",
+    "DamagedCheckpoint",
+    "UncheckedCheckpoint",
     "add_trust_run",
     "append_jsonl",
     "MarlEval",
     "check_writable",
     "checkpoint_fingerprint",
     "checkpoint_frames",
+    "checkpoint_record",
     "checkpoints",
+    "record_checkpoint",
+    "remove_checkpoint",
+    "set_aside",
+    "set_aside_checkpoints",
+    "verify_checkpoint",
     "describe_json_error",
     "find_runs",
     "marl_eval_entries",
@@ -68,15 +81,6 @@ changed (:mod:`collabmarl.experiment.relabel`). Read it with
 :func:`collabmarl.labeling.history.read_history`, which checks every value."""
 
 
-def checkpoint_fingerprint(path: str | Path) -> str:
-    """sha256 of a checkpoint file, so that a stored evaluation is reused only for that file."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def add_trust_run(parser: argparse.ArgumentParser) -> None:
     """The ``--trust-run`` flag (alias ``--trust-pickles``) of every command that loads a run
     from its folder (:mod:`collabmarl.experiment.trust`)."""
@@ -102,13 +106,191 @@ def checkpoint_frames(path: str | Path) -> int:
 
 
 def checkpoints(run: str | Path) -> list[Path]:
-    """A run's ``checkpoints/checkpoint_<frames>.pt`` files, newest (most frames) first.
+    """A run's ``checkpoints/checkpoint_<frames>.pt`` files, newest (most frames) first: a
+    listing, which reads none of them (:func:`verify_checkpoint` checks one before it is
+    loaded).
 
     >>> checkpoints("no/such/run")
     []
     """
     found = [(checkpoint_frames(p), p) for p in (Path(run) / "checkpoints").glob("checkpoint_*.pt")]
     return [path for frames, path in sorted(found, reverse=True) if frames >= 0]
+
+
+DAMAGED_SUFFIX = ".damaged"
+"""What a checkpoint that fails its check is renamed to, beside the others:
+``checkpoint_<frames>.pt.damaged`` (``.damaged-2``, ... if taken), which ``checkpoint_*.pt``
+does not match (:func:`set_aside`)."""
+
+
+class DamagedCheckpoint(CollabError):
+    """A checkpoint that is not the file training wrote: it fails its check against its record
+    (:func:`verify_checkpoint`), or does not load. Nothing was loaded from it."""
+
+    def __init__(self, path: str | Path, why: str):
+        self.path = Path(path)
+        self.why = why
+        """What is wrong with it, e.g. ``it has 1,000 bytes, its record says 4,096``."""
+        super().__init__(
+            f"checkpoint {path} fails its check: {why}. It is not the file training wrote, so "
+            "nothing was loaded from it; use an earlier checkpoint_<frames>.pt of the run "
+            "(resuming a sweep's run does so by itself, and moves this one aside)."
+        )
+
+
+class UncheckedCheckpoint(UserWarning):
+    """A checkpoint used unchecked: its run was written before checkpoints had records."""
+
+
+def checkpoint_fingerprint(path: str | Path) -> str:
+    """sha256 of a checkpoint file: what its record holds (:func:`record_checkpoint`), what
+    :func:`verify_checkpoint` compares with it, and what an evaluation stores, so that it is
+    reused only for that file."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def checkpoint_record(path: str | Path) -> Path:
+    """The record of checkpoint ``path``, beside it: its name and ``.json``, holding the
+    ``file`` name, its size in ``bytes`` and its ``sha256``.
+
+    >>> checkpoint_record("run/checkpoints/checkpoint_400.pt").name
+    'checkpoint_400.pt.json'
+    """
+    path = Path(path)
+    return path.with_name(path.name + ".json")
+
+
+def record_checkpoint(written: str | Path, path: str | Path) -> None:
+    """Write the record of checkpoint ``path`` (:func:`checkpoint_record`) from the whole file
+    ``written``, atomically. The checkpoint's writer calls it before it renames ``written`` to
+    ``path``, so that no checkpoint is ever in place without its record; a writer killed
+    between the two leaves a record of no file, which the next checkpoint at those frames
+    replaces.
+
+    Raises:
+        DiskFull: when the disk is full; no record is written.
+    """
+    written, path = Path(written), Path(path)
+    record = {
+        "file": path.name,
+        "bytes": written.stat().st_size,
+        "sha256": checkpoint_fingerprint(written),
+    }
+    atomic_write_json(checkpoint_record(path), record, "a checkpoint's record")
+
+
+def verify_checkpoint(path: str | Path) -> str:
+    """The sha256 of checkpoint ``path`` (:func:`checkpoint_fingerprint`), once the file has
+    been checked against its record: its size first, then its sha256.
+
+    A checkpoint without a record is one whose record is missing when its run recorded an
+    earlier checkpoint; otherwise it was written before collab-marl recorded checkpoints, and
+    is used unchecked, with an :class:`UncheckedCheckpoint` warning (once per run).
+
+    Raises:
+        DamagedCheckpoint: naming the file and what is wrong: it cannot be read, it is empty,
+            cut short or longer than recorded, its sha256 differs from its record's (a changed
+            byte), or its record is missing or unreadable.
+    """
+    path = Path(path)
+    record_path = checkpoint_record(path)
+    try:
+        size = path.stat().st_size
+        record = _read_record(record_path)
+    except OSError as err:
+        raise DamagedCheckpoint(path, f"it cannot be read ({err.strerror or err})") from None
+    if record is None:
+        frames = checkpoint_frames(path)
+        earlier = [
+            checkpoint_frames(p.with_suffix(""))
+            for p in path.parent.glob("checkpoint_*.pt.json")
+            if p != record_path
+        ]
+        if any(0 <= f < frames for f in earlier):
+            raise DamagedCheckpoint(path, f"its record {record_path.name} is missing")
+        warnings.warn(
+            f"run {path.parent.parent} has checkpoints without records ({record_path.name}: it "
+            "was written before collab-marl recorded each checkpoint's size and sha256), so "
+            "they could not be checked; they are used as they load.",
+            UncheckedCheckpoint,
+            stacklevel=1,  # one place, so that Python shows it once per run
+        )
+    elif isinstance(record, str):
+        raise DamagedCheckpoint(path, f"its record {record_path.name} is unreadable ({record})")
+    elif size != record["bytes"]:
+        expected = record["bytes"]
+        why = "empty" if size == 0 else "cut short" if size < expected else "longer"
+        raise DamagedCheckpoint(
+            path, f"it is {why}: {size:,} bytes, where its record says {expected:,}"
+        )
+    try:
+        sha256 = checkpoint_fingerprint(path)
+    except OSError as err:
+        raise DamagedCheckpoint(path, f"it cannot be read ({err.strerror or err})") from None
+    if record is not None and sha256 != record["sha256"]:
+        raise DamagedCheckpoint(
+            path, "its sha256 differs from its record's: a byte changed after it was written"
+        )
+    return sha256
+
+
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+
+
+def _read_record(path: Path) -> dict[str, Any] | str | None:
+    """A checkpoint's record, checked; None when there is none, and what is wrong with it
+    when it is unreadable. An OSError other than a missing file goes to the caller."""
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        return None
+    except (UnicodeDecodeError, ValueError, RecursionError) as err:
+        return describe_json_error(err)
+    if not isinstance(data, dict):
+        return f"a {type(data).__name__}, not a mapping"
+    size, sha256 = data.get("bytes"), data.get("sha256")
+    if isinstance(size, bool) or not isinstance(size, int) or size < 0:
+        return f"bytes={brief(size)} is not a size"
+    if not isinstance(sha256, str) or not _SHA256.fullmatch(sha256):
+        return f"sha256={brief(sha256)} is not a sha256"
+    return data
+
+
+def set_aside(path: str | Path) -> Path:
+    """Move a checkpoint that failed its check, and its record, aside: renamed to
+    ``checkpoint_<frames>.pt.damaged`` (:data:`DAMAGED_SUFFIX`; ``.damaged-2``, ... when taken)
+    beside it, so that no command takes it for a checkpoint and nothing is deleted. Returns the
+    new path."""
+    path = Path(path)
+    target, n = path.with_name(path.name + DAMAGED_SUFFIX), 2
+    while target.exists() or checkpoint_record(target).exists():
+        target, n = path.with_name(f"{path.name}{DAMAGED_SUFFIX}-{n}"), n + 1
+    os.replace(path, target)
+    if checkpoint_record(path).exists():
+        os.replace(checkpoint_record(path), checkpoint_record(target))
+    return target
+
+
+def set_aside_checkpoints(run: str | Path) -> list[Path]:
+    """A run's checkpoints moved aside by :func:`set_aside`, by name.
+
+    >>> set_aside_checkpoints("no/such/run")
+    []
+    """
+    folder = Path(run) / "checkpoints"
+    found = folder.glob(f"checkpoint_*.pt{DAMAGED_SUFFIX}*")
+    return sorted(p for p in found if not p.name.endswith(".json"))
+
+
+def remove_checkpoint(path: str | Path, *, missing_ok: bool = True) -> None:
+    """Delete a checkpoint, then its record (a record left by a process killed in between
+    names no file, and is replaced when a checkpoint at its frames is written again)."""
+    Path(path).unlink(missing_ok=missing_ok)
+    checkpoint_record(path).unlink(missing_ok=True)
 
 
 def find_runs(folder: str | Path) -> list[Path]:

@@ -25,6 +25,7 @@ from collabmarl.errors import CollabError
 from collabmarl.experiment.collab import CollabExperiment
 from collabmarl.experiment.preemption import preemptible
 from collabmarl.experiment.resume import (
+    load_checkpoint,
     read_json_history,
     restore_json_history,
     truncate_coalitions,
@@ -242,9 +243,11 @@ def load_run(
     """Rebuild a run from a checkpoint of it, to go on training it or to run its policy.
 
     The config comes from ``RUN/collab_config.yaml`` (:func:`stored_spec`), never from
-    BenchMARL's ``config.pkl``, and the checkpoint is loaded with ``weights_only=True``: a run
-    folder someone hands you cannot run code. BenchMARL's own ``Experiment.reload_from_file``
-    does the same job by unpickling ``config.pkl``, which is why it is not used here.
+    BenchMARL's ``config.pkl``, and the checkpoint, checked against its record first, is
+    loaded with ``weights_only=True`` (:func:`~collabmarl.experiment.resume.load_checkpoint`),
+    before anything is built: a run folder someone hands you cannot run code. BenchMARL's own
+    ``Experiment.reload_from_file`` does the same job by unpickling ``config.pkl``, which is
+    why it is not used here.
 
     Args:
         restore_file: a ``RUN/checkpoints/checkpoint_*.pt`` file.
@@ -256,6 +259,8 @@ def load_run(
             :class:`~collabmarl.experiment.collab.CollabExperiment`).
 
     Raises:
+        DamagedCheckpoint: if the checkpoint fails its check, or does not load
+            (:class:`~collabmarl.runs.DamagedCheckpoint`); nothing is written then.
         CollabError: if the checkpoint or the run's config is missing or unreadable, the run
             has only pickles or its config selects code the package does not ship (and
             ``trust_run`` is False), or a patch key is unknown.
@@ -291,7 +296,11 @@ def load_run(
         if not hasattr(experiment_config, key):
             raise CollabError(f"experiment.{key} is not a BenchMARL experiment setting.")
         setattr(experiment_config, key, value)
-    return CollabExperiment(**parts, trust_run=trusted, read_only=read_only)
+    # Checked and loaded before anything is built, so that a damaged checkpoint writes nothing.
+    restored = load_checkpoint(
+        restore, map_location=experiment_config.restore_map_location, trust_run=trusted
+    )
+    return CollabExperiment(**parts, trust_run=trusted, read_only=read_only, restored=restored)
 
 
 def _unpickle_components(config_file: Path) -> dict[str, Any]:

@@ -25,7 +25,7 @@ from collabmarl.experiment.preemption import Preempted
 from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabTask
-from collabmarl.runs import checkpoint_frames, checkpoints
+from collabmarl.runs import checkpoint_frames, checkpoints, record_checkpoint, remove_checkpoint
 from collabmarl.scenarios.registry import extras_for
 from collabmarl.video import gif_bytes, write_mp4
 
@@ -43,8 +43,10 @@ class CollabExperiment(Experiment):
 
     - ``algorithm_name`` comes from the task's coalition config (``c-mappo``, ``id-qmix``...),
       so that every output of a variant (folder, csv and json, logger metadata) has its own name;
-    - checkpoints are restored weights-only (``trust_run`` lifts that, for runs the user
-      trusts), see :func:`~collabmarl.experiment.resume.load_checkpoint`;
+    - each checkpoint is written with its record (its size and sha256,
+      :func:`~collabmarl.runs.record_checkpoint`), and is restored only once it matches it,
+      weights-only (``trust_run`` lifts that, for runs the user trusts), see
+      :func:`~collabmarl.experiment.resume.load_checkpoint`;
     - :meth:`stop_after_iteration` checkpoints and stops at the end of the current iteration
       (what SIGTERM asks for, see :mod:`collabmarl.experiment.preemption`);
     - the loggers' hyper-parameters hold the coalition settings, MLflow's store is
@@ -82,9 +84,14 @@ class CollabExperiment(Experiment):
         callbacks: list[Callback] | None = None,
         trust_run: bool = False,
         read_only: bool = False,
+        restored: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
+        """BenchMARL's arguments, and: ``trust_run`` (see above); ``read_only`` (see above);
+        ``restored``: the checkpoint at ``config.restore_file``, already loaded
+        (:func:`~collabmarl.experiment.build.load_run` loads it before anything is built)."""
         self._trust_run = trust_run  # read by _load_experiment, inside BenchMARL's init
+        self._restored = restored  # idem
         self._read_only = read_only  # read by _setup_name, inside BenchMARL's init
         self._stop_requested = False
         callbacks = list(callbacks or [])
@@ -230,47 +237,56 @@ class CollabExperiment(Experiment):
         self.config.checkpoint_interval = self.config.collected_frames_per_batch(self.on_policy)
 
     def _save_experiment(self) -> None:
-        """BenchMARL's checkpoint, but written to a temporary file and renamed into place.
+        """BenchMARL's checkpoint, but written to a temporary file, recorded, and renamed into
+        place.
 
         BenchMARL's ``torch.save`` writes ``checkpoint_<frames>.pt`` in place, so a process
         killed mid-write leaves a truncated file under the final name, which a resume then
-        takes for the newest checkpoint. Keeping ``keep_checkpoints_num`` is BenchMARL's rule.
+        takes for the newest checkpoint. The whole file's size and sha256 are recorded
+        (:func:`~collabmarl.runs.record_checkpoint`) before the rename, so that every
+        checkpoint in place has its record, and a pruned checkpoint's record goes with it
+        (:func:`~collabmarl.runs.remove_checkpoint`). Keeping ``keep_checkpoints_num`` is
+        BenchMARL's rule.
         :attr:`keep_frames` is the other rule, in its place: the older checkpoints at other
         frames go once the new one is in place, so that a run holds those, its newest and,
         while it writes, one more; a write that fails deletes nothing.
         """
         if self.keep_frames is None and self.config.keep_checkpoints_num is not None:
             while len(self._checkpointed_files) >= self.config.keep_checkpoints_num:
-                self._checkpointed_files.popleft().unlink(missing_ok=False)
+                remove_checkpoint(self._checkpointed_files.popleft(), missing_ok=False)
         folder = Path(self.folder_name) / "checkpoints"
         folder.mkdir(parents=False, exist_ok=True)
         path = folder / f"checkpoint_{self.total_frames}.pt"
         partial = folder / f".{path.name}.partial"  # not matched by checkpoint_*.pt
         try:
             torch.save(self.state_dict(), partial)
+            record_checkpoint(partial, path)
             os.replace(partial, path)
         except (OSError, RuntimeError) as err:
-            partial.unlink(missing_ok=True)
             raise disk_full(path, "a checkpoint", err) or err from None
+        finally:
+            partial.unlink(missing_ok=True)  # gone once renamed
         self._checkpointed_files.append(path)
         if self.keep_frames is not None:
             for old in checkpoints(folder.parent):
                 if old != path and checkpoint_frames(old) not in self.keep_frames:
-                    old.unlink(missing_ok=True)
+                    remove_checkpoint(old)
         done = self.n_iters_performed >= self.config.get_max_n_iters(self.on_policy)
         if self._stop_requested and not done:
             raise Preempted(self._checkpointed_files[-1], self.total_frames)
 
     def _load_experiment(self) -> CollabExperiment:
-        """BenchMARL's restore, with the checkpoint loaded weights-only (see
+        """BenchMARL's restore, from the checkpoint given as ``restored``, or else loaded here:
+        checked against its record, weights-only (see
         :func:`~collabmarl.experiment.resume.load_checkpoint`)."""
-        self.load_state_dict(
-            load_checkpoint(
+        state, self._restored = self._restored, None
+        if state is None:
+            state = load_checkpoint(
                 self.config.restore_file,
                 map_location=self.config.restore_map_location,
                 trust_run=self._trust_run,
             )
-        )
+        self.load_state_dict(state)
         return self
 
     @property

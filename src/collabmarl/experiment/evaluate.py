@@ -15,12 +15,7 @@ from typing import Any
 from collabmarl.atomic import atomic_write_json
 from collabmarl.errors import CollabError
 from collabmarl.experiment.sources import episode_returns, latest_checkpoint
-from collabmarl.runs import (
-    EVAL_FILE,
-    checkpoint_fingerprint,
-    checkpoint_frames,
-    checkpoints,
-)
+from collabmarl.runs import EVAL_FILE, checkpoint_frames, checkpoints, verify_checkpoint
 
 __all__ = ["evaluate_run"]
 
@@ -45,7 +40,9 @@ def evaluate_run(
     checkpoint's evaluation is the file's top level; an earlier checkpoint's goes under
     ``checkpoints`` keyed by its frames (``"180000"``), beside it, for scores against budget.
     When the file already holds the same checkpoint (same sha256), episodes and seed, that
-    evaluation is returned as is.
+    evaluation is returned as is. The checkpoint is checked against its record first
+    (:func:`~collabmarl.runs.verify_checkpoint`, whose sha256 is the one stored), so that a
+    damaged one is refused before anything is computed or written.
 
     Args:
         run: a run folder (or a folder holding exactly one run).
@@ -60,6 +57,7 @@ def evaluate_run(
         ``(evaluation, computed)``: the stored dictionary, and whether it was computed now.
 
     Raises:
+        DamagedCheckpoint: if the checkpoint fails its check; nothing is written.
         CollabError: if ``episodes`` < 1, the folder holds no run or no checkpoint, or no
             checkpoint at ``frames``.
     """
@@ -76,7 +74,7 @@ def evaluate_run(
     if checkpoint == newest:
         frames = None  # the newest checkpoint's evaluation is the file's top level
     target = folder / EVAL_FILE
-    fingerprint = checkpoint_fingerprint(checkpoint)
+    fingerprint = verify_checkpoint(checkpoint)  # the sha256 its record holds
     relative = str(checkpoint.relative_to(folder))
     stored = _read(target)
     found = stored.get("checkpoints")

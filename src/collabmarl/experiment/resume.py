@@ -27,8 +27,10 @@ from collabmarl.atomic import atomic_write_json, atomic_write_text, whole_lines
 from collabmarl.errors import CollabError
 from collabmarl.runs import (
     COALITIONS_FILE,
+    DamagedCheckpoint,
     read_jsonl,
     read_marl_eval,
+    verify_checkpoint,
     write_jsonl,
 )
 
@@ -45,16 +47,23 @@ __all__ = [
 def load_checkpoint(
     checkpoint: str | Path, map_location: Any = None, *, trust_run: bool = False
 ) -> dict[str, Any]:
-    """A BenchMARL checkpoint, loaded with ``torch.load(weights_only=True)``.
+    """A BenchMARL checkpoint, checked against its record, then loaded with
+    ``torch.load(weights_only=True)``.
 
-    A BenchMARL checkpoint (losses, replay buffers, collector, counters) holds only tensors and
-    plain containers, which the weights-only unpickler reads without running code; anything
-    else in the file is refused. ``trust_run`` loads it as a full pickle instead.
+    Every command that uses a checkpoint (a resume, ``collab evaluate``, ``collab render``, a
+    dynamic layout's labels) loads it here, so each gets the check
+    (:func:`~collabmarl.runs.verify_checkpoint`: its size and sha256 against the record written
+    with it; a run written before records is loaded unchecked, with a warning). A BenchMARL
+    checkpoint (losses, replay buffers, collector, counters) holds only tensors and plain
+    containers, which the weights-only unpickler reads without running code; anything else in
+    the file is refused. ``trust_run`` loads it as a full pickle instead.
 
     Raises:
-        CollabError: if the file does not load: truncated (its writer was killed mid-write), or
-            holding objects that the weights-only unpickler refuses.
+        DamagedCheckpoint: if the file fails its check, or does not load (a run written before
+            records: truncated, its writer killed mid-write).
+        CollabError: if it holds objects that the weights-only unpickler refuses.
     """
+    verify_checkpoint(checkpoint)
     try:
         data = torch.load(checkpoint, map_location=map_location, weights_only=not trust_run)
     except pickle.UnpicklingError as err:
@@ -64,26 +73,32 @@ def load_checkpoint(
             "it could run code. Pass --trust-run only if you trust whoever made it."
         ) from None
     except Exception as err:
-        raise CollabError(
-            f"checkpoint {checkpoint} does not load ({type(err).__name__}: {err}); restore "
-            "from an earlier checkpoint_<frames>.pt of the same run."
+        first = (str(err).strip().splitlines() or [""])[0][:200]
+        raise DamagedCheckpoint(
+            checkpoint, f"it does not load ({type(err).__name__}: {first})"
         ) from err
     if not isinstance(data, dict) or not isinstance(data.get("state"), dict):
-        raise CollabError(f"checkpoint {checkpoint} is not a BenchMARL checkpoint (no 'state').")
+        raise DamagedCheckpoint(checkpoint, "it is not a BenchMARL checkpoint (no 'state')")
     return data
 
 
-def checkpoint_counters(checkpoint: str | Path) -> dict[str, int]:
+def checkpoint_counters(checkpoint: str | Path, *, trust_run: bool = False) -> dict[str, int]:
     """``total_frames`` and ``n_iters_performed`` saved in a BenchMARL checkpoint.
 
     Raises:
-        CollabError: if the file does not load (see :func:`load_checkpoint`).
+        CollabError: if the file fails its check or does not load (see
+            :func:`load_checkpoint`).
     """
-    state = load_checkpoint(checkpoint, map_location="cpu")["state"]
-    return {
-        "total_frames": int(state["total_frames"]),
-        "n_iters_performed": int(state["n_iters_performed"]),
-    }
+    state = load_checkpoint(checkpoint, map_location="cpu", trust_run=trust_run)["state"]
+    try:
+        return {
+            "total_frames": int(state["total_frames"]),
+            "n_iters_performed": int(state["n_iters_performed"]),
+        }
+    except (KeyError, TypeError, ValueError, RuntimeError) as err:
+        raise DamagedCheckpoint(
+            checkpoint, f"its counters are unreadable ({type(err).__name__}: {err})"
+        ) from None
 
 
 def truncate_scalars(run_folder: str | Path, n_iters: int) -> None:

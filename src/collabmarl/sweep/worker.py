@@ -25,7 +25,7 @@ import traceback
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 from benchmarl.experiment.callback import Callback
 
@@ -36,11 +36,27 @@ from collabmarl.experiment.collab import Diverged
 from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
-from collabmarl.runs import EVAL_FILE, checkpoint_frames, checkpoints, find_runs
+from collabmarl.runs import (
+    EVAL_FILE,
+    DamagedCheckpoint,
+    checkpoint_frames,
+    checkpoints,
+    find_runs,
+    remove_checkpoint,
+    set_aside,
+    set_aside_checkpoints,
+)
 from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.status import RunFiles
 
-__all__ = ["Job", "execute_run", "is_locked", "resume_point", "scored_without_checkpoint"]
+__all__ = [
+    "Job",
+    "ResumePoint",
+    "execute_run",
+    "is_locked",
+    "resume_point",
+    "scored_without_checkpoint",
+]
 
 
 @dataclass(frozen=True)
@@ -89,7 +105,7 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
     record: dict[str, Any] = {"start": start, "run_folder": None}
     with _exclusive(files.lock, job.lock_timeout_s), _output_to(files.log):
         try:
-            trained, folder = _train(run, job, files, start)
+            trained, folder = _train(run, job, files, record)
             record.update(trained)
             record.update(_evaluate_and_prune(folder, job))
             record["state"] = "done"
@@ -128,23 +144,65 @@ def _preempted(stop: Preempted, files: RunFiles) -> dict[str, Any]:
     return {"checkpoint": files.record_path(stop.checkpoint), "frames": stop.frames}
 
 
-def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
-    """The newest checkpoint of the one BenchMARL run in ``save_folder`` that loads, with its
+class ResumePoint(NamedTuple):
+    """Where a run goes on from (:func:`resume_point`)."""
+
+    checkpoint: Path
+    """The newest checkpoint that passes its check and loads."""
+    counters: dict[str, int]
+    """Its ``total_frames`` and ``n_iters_performed``."""
+    set_aside: tuple[tuple[DamagedCheckpoint, Path], ...] = ()
+    """The newer checkpoints that failed, newest first, each with where it was renamed to
+    (:func:`~collabmarl.runs.set_aside`); the error names the file and why."""
+
+    def damage(self, files: RunFiles) -> dict[str, Any] | None:
+        """What the failed checkpoints cost, for the run's records; None when none failed:
+        each file (relative to the sweep folder), where it went, why it failed, and the frames
+        trained again."""
+        if not self.set_aside:
+            return None
+        newest = checkpoint_frames(self.set_aside[0][0].path)
+        return {
+            "set_aside": [
+                {
+                    "checkpoint": files.record_path(bad.path),
+                    "moved_to": files.record_path(moved),
+                    "why": bad.why,
+                }
+                for bad, moved in self.set_aside
+            ],
+            "resumed_from": self.counters["total_frames"],
+            "frames_trained_again": max(newest - self.counters["total_frames"], 0),
+        }
+
+
+def resume_point(save_folder: str | Path, *, trust_run: bool = False) -> ResumePoint | None:
+    """The newest checkpoint of the one BenchMARL run in ``save_folder`` that passes its check
+    and loads (:func:`~collabmarl.experiment.resume.checkpoint_counters`), with its
     ``total_frames`` and ``n_iters_performed``; None when there is none.
 
-    A run folder with no checkpoint that loads is a start that got nowhere: it is removed, so
-    that the fresh start does not leave two runs in one folder. A checkpoint that does not load
-    (its writer was killed mid-write) is skipped for the one before it.
+    Each newer checkpoint that fails (a changed byte, cut short, empty, its record missing;
+    :class:`~collabmarl.runs.DamagedCheckpoint`) is renamed aside, not deleted
+    (:func:`~collabmarl.runs.set_aside`), and listed in :attr:`ResumePoint.set_aside`. A run
+    folder without any checkpoint is a start that got nowhere: it is removed, so that the fresh
+    start does not leave two runs in one folder. ``trust_run``: load the checkpoints as full
+    pickles (``--trust-run``).
 
     Raises:
-        CollabError: if a run folder without a checkpoint that loads holds scores
-            (:func:`scored_without_checkpoint`): that is a run that got somewhere, such as one
-            that diverged and was copied without its checkpoints; nothing is removed then.
+        CollabError: if a run folder has checkpoints and none passes: nothing is moved or
+            deleted, and the run does not start again from frame 0 (the error names the files,
+            why each failed, and the opt-in: moving the run's folder aside); if a run folder
+            without a checkpoint holds scores (:func:`scored_without_checkpoint`): that is a
+            run that got somewhere, such as one that diverged and was copied without its
+            checkpoints; nothing is removed then.
     """
     runs = find_runs(save_folder)
-    newest = {run: _newest_that_loads(run) for run in runs}
-    resumable = [run for run in runs if newest[run] is not None]
-    stale = [run for run in runs if newest[run] is None]
+    newest = {run: _newest_that_passes(run, trust_run=trust_run) for run in runs}
+    for run, (found, failed) in newest.items():
+        if found is None and (failed or set_aside_checkpoints(run)):
+            raise CollabError(_none_passes(run, failed, Path(save_folder)))
+    resumable = [run for run in runs if newest[run][0] is not None]
+    stale = [run for run in runs if newest[run][0] is None]
     for run in stale:
         if (run / EVAL_FILE).exists():
             raise CollabError(
@@ -161,47 +219,81 @@ def resume_point(save_folder: str | Path) -> tuple[Path, dict[str, int]] | None:
             f"{save_folder} holds {len(resumable)} runs with checkpoints ({names}); "
             "keep the one to resume and delete the others."
         )
-    return newest[resumable[0]]
+    found, failed = newest[resumable[0]]
+    assert found is not None
+    return ResumePoint(*found, tuple((bad, set_aside(bad.path)) for bad in failed))
 
 
 def scored_without_checkpoint(save_folder: str | Path) -> Path | None:
     """The BenchMARL run in ``save_folder`` that holds scores (``collab_eval.json``) but no
-    checkpoint that loads, or None.
+    checkpoint that passes its check and loads, or None; nothing is moved.
 
     It cannot resume, and starting afresh would mean deleting it (:func:`resume_point`): a run
     that diverged is evaluated at the checkpoints it reached, and a copy of it without its
     checkpoints (a committed study) is all that is left of it.
     """
     for run in find_runs(save_folder):
-        if (run / EVAL_FILE).exists() and _newest_that_loads(run) is None:
+        if (run / EVAL_FILE).exists() and _newest_that_passes(run)[0] is None:
             return run
     return None
 
 
-def _newest_that_loads(run: Path) -> tuple[Path, dict[str, int]] | None:
+def _newest_that_passes(
+    run: Path, *, trust_run: bool = False
+) -> tuple[tuple[Path, dict[str, int]] | None, list[DamagedCheckpoint]]:
+    """The newest checkpoint of ``run`` that passes its check and loads, with its counters
+    (None: none does), and the newer ones that failed, newest first."""
+    failed: list[DamagedCheckpoint] = []
     for checkpoint in checkpoints(run):
         try:
-            return checkpoint, checkpoint_counters(checkpoint)
-        except CollabError:
-            continue
-    return None
+            return (checkpoint, checkpoint_counters(checkpoint, trust_run=trust_run)), failed
+        except DamagedCheckpoint as err:
+            failed.append(err)
+    return None, failed
 
 
-def _train(run: RunSpec, job: Job, files: RunFiles, start: float) -> tuple[dict[str, Any], Path]:
+def _none_passes(run: Path, failed: list[DamagedCheckpoint], save_folder: Path) -> str:
+    """The error of a run none of whose checkpoints passes its check."""
+    listed = "; ".join(f"{bad.path.name}: {bad.why}" for bad in failed) or "none is left"
+    aside = [p.name for p in set_aside_checkpoints(run)]
+    earlier = f" (set aside earlier: {', '.join(aside)})" if aside else ""
+    return (
+        f"no checkpoint of run {run} passes its check, so it cannot resume: {listed}"
+        f"{earlier}. Nothing was moved or deleted, and the run does not start again from "
+        f"frame 0 by itself: to train it again from the start, move {run} out of "
+        f"{save_folder} (the folder it would resume from) and rerun."
+    )
+
+
+def _train(
+    run: RunSpec, job: Job, files: RunFiles, record: dict[str, Any]
+) -> tuple[dict[str, Any], Path]:
     """Train ``run`` to its end: its record (folder, frames, iterations) and its BenchMARL run
-    folder."""
+    folder. Checkpoints that failed their check on the way to the resume point go into
+    ``record`` (and the attempt's line) under ``damaged_checkpoints`` at once, and into the
+    run's log (:meth:`ResumePoint.damage`)."""
     overrides = run.train_overrides(files.folder)
-    resume = resume_point(files.folder)
+    resume = resume_point(files.folder, trust_run=job.trust_run)
+    damage = None if resume is None else resume.damage(files)
     if resume is not None:
-        overrides.append(f"experiment.restore_file={resume[0]}")
+        overrides.append(f"experiment.restore_file={resume.checkpoint}")
+    if resume is not None and damage is not None:
+        record["damaged_checkpoints"] = damage
+        for bad, moved in resume.set_aside:
+            print(f"checkpoint {bad.path} fails its check: {bad.why}; moved aside to {moved.name}")
+        print(
+            f"resuming from {resume.checkpoint.name}, {resume.counters['total_frames']:,} "
+            f"frames: {damage['frames_trained_again']:,} frames are trained again"
+        )
     files.append_attempt(
         {
             "session": job.session,
-            "start": start,
+            "start": record["start"],
             "pid": os.getpid(),
             "host": socket.gethostname(),
-            "resumed_from": None if resume is None else resume[1]["total_frames"],
-            "start_iter": 0 if resume is None else resume[1]["n_iters_performed"],
+            "resumed_from": None if resume is None else resume.counters["total_frames"],
+            "start_iter": 0 if resume is None else resume.counters["n_iters_performed"],
+            **({"damaged_checkpoints": damage} if damage else {}),
             **({"slurm_job": job_id} if (job_id := os.environ.get("SLURM_JOB_ID")) else {}),
         }
     )
@@ -272,10 +364,10 @@ def _evaluate_and_prune(folder: Path, job: Job) -> dict[str, Any]:
             )
         for path in found[1:]:
             if checkpoint_frames(path) not in kept:
-                path.unlink()
+                remove_checkpoint(path, missing_ok=False)
     elif job.keep_checkpoints != "all":
         for path in found[1:] if job.keep_checkpoints == "final" else found:
-            path.unlink()
+            remove_checkpoint(path, missing_ok=False)
     return recorded
 
 
