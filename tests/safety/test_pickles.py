@@ -17,7 +17,7 @@ from collabmarl.experiment.build import train
 from collabmarl.experiment.evaluate import evaluate_run
 from collabmarl.experiment.sources import latest_checkpoint, policy_rollout, run_source
 from collabmarl.report.loading import load_results
-from collabmarl.runs import RUN_CONFIG
+from collabmarl.runs import RUN_CONFIG, DamagedCheckpoint, record_checkpoint
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -120,6 +120,9 @@ def test_payload_in_a_checkpoint_is_refused(planted):
     state["extra"] = Payload(marker)
     newest = checkpoint.with_name("checkpoint_400.pt")
     torch.save(state, newest)
+    with pytest.raises(DamagedCheckpoint, match="checkpoint_400.pt.json is missing"):
+        evaluate_run(run, episodes=2)
+    record_checkpoint(newest, newest)  # a record is no proof of who made the file
     with pytest.raises(CollabError, match="more than tensors and plain data.*--trust-run"):
         evaluate_run(run, episodes=2)
     with pytest.raises(CollabError, match="--trust-run"):

@@ -94,7 +94,7 @@ def test_unfinished_run_resumes_and_keeps_its_history_once(tmp_path):
     assert frames == [200, 400, 600, 800]  # evaluations before the checkpoint are kept
 
 
-def test_resume_point_drops_starts_without_checkpoints_and_bad_checkpoints(tmp_path):
+def test_resume_point_drops_starts_without_checkpoints_and_sets_bad_checkpoints_aside(tmp_path):
     (run,) = expand(grid(variants=["none"], overrides=["experiment.max_n_iters=2"]))
     folder = RunFiles.of(tmp_path, run.run_id).folder
     assert resume_point(folder) is None
@@ -103,21 +103,24 @@ def test_resume_point_drops_starts_without_checkpoints_and_bad_checkpoints(tmp_p
     stale = folder / "mappo_wheel_mlp__dead_00"
     stale.mkdir()
     (stale / "config.pkl").write_bytes(b"")
-    checkpoint, state = resume_point(folder)
-    assert not stale.exists()
+    checkpoint, state, aside = resume_point(folder)
+    assert not stale.exists() and aside == ()
     assert checkpoint == done / "checkpoints" / "checkpoint_400.pt"
     assert state == {"total_frames": 400, "n_iters_performed": 2}
     checkpoint.write_bytes(b"cut off mid-write")
-    checkpoint, state = resume_point(folder)
+    checkpoint, state, ((bad, moved),) = resume_point(folder)
     assert checkpoint.name == "checkpoint_200.pt" and state["n_iters_performed"] == 1
+    assert bad.path.name == "checkpoint_400.pt" and moved.name == "checkpoint_400.pt.damaged"
     assert not list(done.glob("checkpoints/.*"))  # checkpoints are renamed into place
-    # A start killed while writing its only checkpoint is a start that got nowhere.
+    # A folder whose only checkpoint does not load is not a start that got nowhere: it is
+    # refused, kept as it is, and not started again from frame 0.
     killed = folder / "mappo_wheel_mlp__dead_01"
     (killed / "checkpoints").mkdir(parents=True)
     (killed / "config.pkl").write_bytes(b"")
     (killed / "checkpoints" / "checkpoint_200.pt").write_bytes(b"cut off")
-    assert resume_point(folder)[0].name == "checkpoint_200.pt"
-    assert not killed.exists()
+    with pytest.raises(CollabError, match=r"no checkpoint of run .*dead_01 passes its check"):
+        resume_point(folder)
+    assert (killed / "checkpoints" / "checkpoint_200.pt").read_bytes() == b"cut off"
 
 
 def test_failed_run_is_recorded_and_the_others_finish(tmp_path):

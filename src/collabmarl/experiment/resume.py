@@ -28,6 +28,7 @@ from collabmarl.errors import CollabError
 from collabmarl.runs import (
     COALITIONS_FILE,
     DamagedCheckpoint,
+    checkpoint_record,
     read_jsonl,
     read_marl_eval,
     verify_checkpoint,
@@ -59,27 +60,40 @@ def load_checkpoint(
     the file is refused. ``trust_run`` loads it as a full pickle instead.
 
     Raises:
-        DamagedCheckpoint: if the file fails its check, or does not load (a run written before
-            records: truncated, its writer killed mid-write).
-        CollabError: if it holds objects that the weights-only unpickler refuses.
+        DamagedCheckpoint: if the file fails its check, or does not load. A file of a run
+            written before records that the weights-only unpickler refuses is taken for
+            damaged too (a cut or changed byte reads as an unknown class).
+        CollabError: if a file that passes its check holds objects that the weights-only
+            unpickler refuses.
     """
     verify_checkpoint(checkpoint)
     try:
         data = torch.load(checkpoint, map_location=map_location, weights_only=not trust_run)
     except pickle.UnpicklingError as err:
-        first = str(err).strip().splitlines()[0]
-        raise CollabError(
-            f"checkpoint {checkpoint} holds more than tensors and plain data ({first}); loading "
-            "it could run code. Pass --trust-run only if you trust whoever made it."
+        why = _first_line(err.__context__ or err)  # torch's own message is about the option
+        if checkpoint_record(checkpoint).is_file():  # the file as written: refused for what it is
+            raise CollabError(
+                f"checkpoint {checkpoint} holds more than tensors and plain data ({why}); "
+                "loading it could run code. Pass --trust-run only if you trust whoever made it."
+            ) from None
+        raise DamagedCheckpoint(
+            checkpoint,
+            f"it does not load weights-only ({why}): it was cut short or changed, or it holds "
+            "more than tensors and plain data (then pass --trust-run only if you trust whoever "
+            "made it)",
         ) from None
     except Exception as err:
-        first = (str(err).strip().splitlines() or [""])[0][:200]
         raise DamagedCheckpoint(
-            checkpoint, f"it does not load ({type(err).__name__}: {first})"
+            checkpoint, f"it does not load ({type(err).__name__}: {_first_line(err)})"
         ) from err
     if not isinstance(data, dict) or not isinstance(data.get("state"), dict):
         raise DamagedCheckpoint(checkpoint, "it is not a BenchMARL checkpoint (no 'state')")
     return data
+
+
+def _first_line(err: BaseException) -> str:
+    lines = str(err).strip().splitlines()
+    return lines[0][:200] if lines else type(err).__name__
 
 
 def checkpoint_counters(checkpoint: str | Path, *, trust_run: bool = False) -> dict[str, int]:
