@@ -13,9 +13,9 @@ then checks:
   written and the free space, and no traceback (or exits 0 when everything fit);
 - every file reads whole as its reader reads it: JSON parses, JSON lines parse (a torn last line
   is counted apart: the reader skips it), csv rows are ``step,value`` (a torn last row likewise),
-  checkpoints load with ``torch.load(weights_only=True)``, YAML parses, ``config.pkl`` is whole
-  pickles (checked opcode by opcode with :mod:`pickletools`, nothing unpickled); no temporary or
-  partial file is left;
+  checkpoints pass the check against their records and load weights-only, YAML parses,
+  ``config.pkl`` is whole pickles (checked opcode by opcode with :mod:`pickletools`, nothing
+  unpickled); no temporary or partial file is left;
 - the run is pending, not done or failed; once the filler is removed, the next driver finishes
   it, resuming from the newest checkpoint that was on disk.
 
@@ -226,7 +226,7 @@ def _kind_of(path: Path) -> str | None:
     if name.endswith(".txt") or name == "filler" or name.startswith(".report-new"):
         return None
     if name.startswith("checkpoint_"):
-        return "checkpoint"
+        return "checkpoint record" if name.endswith(".json") else "checkpoint"
     if name.endswith(".csv"):
         return "csv row"
     if name.endswith(".json") and name.startswith(("se-mappo", "mappo")):
@@ -294,9 +294,9 @@ def _check_exit(code: int, err: str, leave: int, tally: Tally) -> str:
 
 def _check_files(folder: Path, tally: Tally, where: str) -> None:
     """Read every file under ``folder`` as its reader does; tally the torn ones."""
-    import torch
     import yaml
 
+    from collabmarl.experiment.resume import load_checkpoint
     from collabmarl.runs import read_jsonl
 
     for path in sorted(p for p in folder.rglob("*") if p.is_file()):
@@ -314,8 +314,8 @@ def _check_files(folder: Path, tally: Tally, where: str) -> None:
             elif name.endswith(".csv"):
                 _check_csv(data)
                 tally.torn_tails += bool(data) and not data.endswith(b"\n")
-            elif name.endswith(".pt"):
-                torch.load(path, weights_only=True)
+            elif name.endswith(".pt"):  # checked against its record, then weights-only
+                load_checkpoint(path)
             elif name.endswith(".yaml"):
                 yaml.safe_load(data)
             elif name == "config.pkl":

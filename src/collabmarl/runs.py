@@ -213,9 +213,10 @@ def verify_checkpoint(path: str | Path) -> str:
         if any(0 <= f < frames for f in earlier):
             raise DamagedCheckpoint(path, f"its record {record_path.name} is missing")
         warnings.warn(
-            f"run {path.parent.parent} has checkpoints without records ({record_path.name}: it "
-            "was written before collab-marl recorded each checkpoint's size and sha256), so "
-            "they could not be checked; they are used as they load.",
+            f"run {path.resolve().parent.parent} has checkpoints without records "
+            "(checkpoint_<frames>.pt.json: it was written before collab-marl recorded each "
+            "checkpoint's size and sha256), so they could not be checked; they are used as "
+            "they load.",
             UncheckedCheckpoint,
             stacklevel=1,  # one place, so that Python shows it once per run
         )

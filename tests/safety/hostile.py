@@ -11,13 +11,18 @@ exception, and no file left behind.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import functools
+import hashlib
 import io
 import json
 import math
 import re
+import shutil
 import sys
 import tempfile
+import warnings
 import zipfile
 from collections import Counter
 from collections.abc import Callable
@@ -39,7 +44,8 @@ class Case:
     """One hostile input."""
 
     reader: str
-    """Which reader it is for: npz, csv, grid, layout, marl-eval, run-files, entropy-cli."""
+    """Which reader it is for: npz, csv, grid, layout, marl-eval, run-files, entropy-cli,
+    stored-config, checkpoint."""
     what: str
     """What is hostile about it, in a few words."""
     data: Any
@@ -327,6 +333,109 @@ def probe_stored_config(case: Case, work: Path | None = None) -> Outcome:
         return _judge(case, out)
 
 
+CHECKPOINT_DAMAGE = {
+    "flipped byte": r"its sha256 differs from its record's",
+    "cut short": r"it is (cut short|empty): [\d,]+ bytes, where its record says",
+    "empty": r"it is empty: 0 bytes",
+    "bytes inserted": r"it is longer: [\d,]+ bytes",
+    "record missing": r"its record checkpoint_400\.pt\.json is missing",
+    "record replaced": r"its record checkpoint_400\.pt\.json is unreadable",
+    "record values": r"is unreadable|it is (cut short|empty|longer)|its sha256 differs",
+}
+"""What a damaged checkpoint of a run with records is refused for, by kind of damage."""
+
+
+@functools.cache
+def trained_save() -> Path:
+    """A save folder holding one real smoke run (MAPPO on balance) with checkpoints at 200 and
+    400 frames, trained once per process (seconds) and damaged only in copies."""
+    from collabmarl.experiment.build import train
+
+    save = Path(tempfile.mkdtemp(prefix="collab-fuzz-run-")) / "save"
+    atexit.register(shutil.rmtree, save.parent, ignore_errors=True)
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+        train(["algorithm=mappo", "task=vmas/balance", "experiment=smoke",
+               "experiment.max_n_iters=2", "experiment.checkpoint_interval=200",
+               "experiment.checkpoint_at_end=false", f"experiment.save_folder={save}"])  # fmt: skip
+    return save
+
+
+def damage_checkpoint(path: Path, damage: dict[str, Any]) -> None:
+    """Damage the checkpoint ``path`` (or its record) as ``damage`` says: ``kind`` (a key of
+    :data:`CHECKPOINT_DAMAGE`), ``offset`` (taken modulo the size), ``byte`` (xor, nonzero),
+    ``junk`` (bytes, not empty), ``record`` (a record's bytes)."""
+    from collabmarl.runs import checkpoint_record
+
+    data = bytearray(path.read_bytes())
+    at = damage["offset"] % len(data)
+    kind = damage["kind"]
+    if kind == "flipped byte":
+        data[at] ^= damage["byte"]
+    elif kind == "cut short":
+        del data[at:]
+    elif kind == "empty":
+        data = bytearray()
+    elif kind == "bytes inserted":
+        data[at:at] = damage["junk"]
+    elif kind == "record missing":
+        checkpoint_record(path).unlink()
+    else:
+        checkpoint_record(path).write_bytes(damage["record"])
+    path.write_bytes(bytes(data))
+
+
+def _files(folder: Path) -> Counter[str]:
+    """The sha256 of every file under ``folder``, as a multiset: what is kept, whatever its
+    name."""
+    return Counter(hashlib.sha256(p.read_bytes()).hexdigest() for p in folder.rglob("*")
+                   if p.is_file())  # fmt: skip
+
+
+def probe_checkpoint(case: Case, work: Path | None = None) -> Outcome:
+    """A copy of a real run whose newest checkpoint (``target: newest``) or every checkpoint
+    (``all``) is damaged, in a run with records or (``legacy``) in one written before them:
+    ``load_checkpoint`` of the newest must refuse it naming the file (a legacy run's may load:
+    it could not be checked); ``resume_point`` must go on from a checkpoint that loads and is
+    not damaged (legacy: that loads), or refuse naming every damaged file; and no file may be
+    lost or changed on the way, only renamed."""
+    from collabmarl.experiment.resume import load_checkpoint
+    from collabmarl.runs import checkpoint_record, checkpoints, find_runs
+    from collabmarl.sweep.worker import resume_point
+
+    damage = case.data
+    with _fresh(work) as folder, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a legacy run's note that it could not be checked
+        save = Path(folder) / "save"
+        shutil.rmtree(save, ignore_errors=True)
+        shutil.copytree(trained_save(), save)
+        (run,) = find_runs(save)
+        found = checkpoints(run)
+        if damage["legacy"]:
+            for checkpoint in found:
+                checkpoint_record(checkpoint).unlink()
+        damaged = found if damage["target"] == "all" else found[:1]
+        for checkpoint in damaged:
+            damage_checkpoint(checkpoint, damage)
+        kept = _files(run)
+        out, _ = _attempt(lambda: load_checkpoint(found[0]))
+        resumed, point = _attempt(lambda: resume_point(save))
+        if resumed.status == "other":
+            out.broken = f"resume escaped as {resumed.message}"
+        elif resumed.status == "refused":
+            missed = [p.name for p in damaged if f"{p.name}: " not in resumed.message]
+            if not re.search(r"no checkpoint of run .* passes its check", resumed.message):
+                out.broken = f"resume refused with {resumed.message[:200]!r}"
+            elif missed or len(damaged) < len(found):
+                out.broken = f"resume refused, naming {missed} among the damaged ones"
+        elif point is None or (point.checkpoint in damaged and not damage["legacy"]):
+            out.broken = f"resumed from {point and point.checkpoint.name}, which is damaged"
+        elif _attempt(lambda: load_checkpoint(point.checkpoint))[0].status != "accepted":
+            out.broken = f"resumed from {point.checkpoint.name}, which does not load"
+        if out.broken is None and _files(run) != kept:
+            out.broken = "a file was lost or changed, not only renamed"
+        return _judge(case, out, name=found[0].name)
+
+
 PROBES: dict[str, Callable[..., Outcome]] = {
     "npz": probe_trajectory,
     "csv": probe_trajectory,
@@ -337,6 +446,7 @@ PROBES: dict[str, Callable[..., Outcome]] = {
     "entropy-cli-npz": probe_entropy_cli,
     "entropy-cli-csv": probe_entropy_cli,
     "stored-config": probe_stored_config,
+    "checkpoint": probe_checkpoint,
 }
 
 
@@ -1083,6 +1193,42 @@ def stored_config_cases(draw: st.DrawFn) -> Case:
     return Case("stored-config", f"name ({'.'.join(where)})", data, refusal)
 
 
+_RECORD_VALUES = st.one_of(
+    st.none(), st.booleans(), st.integers(-(2**70), 2**70), st.floats(allow_nan=True),
+    st.text(max_size=70), st.just("0" * 64), st.just("A" * 64), st.lists(st.integers(), max_size=2),
+)  # fmt: skip
+
+
+@st.composite
+def checkpoint_cases(draw: st.DrawFn) -> Case:
+    """A checkpoint damaged at a random offset (a flipped byte, cut short there, bytes inserted
+    there), emptied, or its record gone, replaced by random bytes, or holding hostile values;
+    the newest checkpoint or every one; in a run with records or one written before them."""
+    kind = draw(st.sampled_from(sorted(CHECKPOINT_DAMAGE)))
+    legacy = (
+        kind not in ("record missing", "record replaced", "record values")
+        and draw(st.integers(0, 3)) == 0
+    )
+    target = "newest" if kind == "record missing" else draw(st.sampled_from(["newest", "all"]))
+    record = draw(st.binary(max_size=80))
+    if kind == "record values":
+        fields = {"file": draw(_RECORD_VALUES), "bytes": draw(_RECORD_VALUES),
+                  "sha256": draw(_RECORD_VALUES)}  # fmt: skip
+        dropped = draw(st.sampled_from([None, "bytes", "sha256"]))
+        record = json.dumps({k: v for k, v in fields.items() if k != dropped}).encode()
+    damage = {
+        "kind": kind,
+        "offset": draw(st.one_of(st.integers(0, 4096), st.integers(0, 2**40))),
+        "byte": draw(st.integers(1, 255)),
+        "junk": draw(st.binary(min_size=1, max_size=64)),
+        "record": record,
+        "target": target,
+        "legacy": legacy,
+    }
+    what = f"{kind} ({target}{', run without records' if legacy else ''})"
+    return Case("checkpoint", what, damage, None if legacy else CHECKPOINT_DAMAGE[kind])
+
+
 def _get(value: Any, path: tuple[Any, ...]) -> Any:
     for key in path:
         value = value[key]
@@ -1103,5 +1249,6 @@ STRATEGIES: dict[str, st.SearchStrategy[Case]] = {
     .filter(lambda c: c.expect is not None)
     .map(lambda c: Case("entropy-cli-csv", c.what, c.data, c.expect)),
     "stored-config": stored_config_cases(),
+    "checkpoint": checkpoint_cases(),
 }
 """Every strategy, by reader."""

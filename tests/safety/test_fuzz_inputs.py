@@ -104,6 +104,12 @@ def test_stored_configs_select_only_what_the_package_ships(case):
     _keeps_contract(case)
 
 
+@settings(FUZZ, max_examples=25)
+@given(hostile.STRATEGIES["checkpoint"])
+def test_damaged_checkpoints_are_refused_by_name_or_resumed_before(case):
+    _keeps_contract(case)
+
+
 def test_a_declared_ten_million_agents_is_refused_without_reading(tmp_path):
     from collabmarl.entropy.trajectory import load_trajectory
 
