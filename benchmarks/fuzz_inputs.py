@@ -3,12 +3,14 @@ input). The strategies and probes are those of ``tests/safety/hostile.py``.
 
 Each reader gets ``--examples`` inputs drawn by hypothesis (derandomized: the same inputs every
 run): NaN and inf, wrong shapes and dtypes, ragged rows, empty and truncated files, huge agent
-counts, non-UTF-8 bytes, JSON and YAML of the wrong structure, ``!!python`` tags, random text.
-A reader keeps its contract when it refuses bad input with a CollabError that names the problem
-(the report loader: a listed Problem, with the good run beside it still read), accepts only
-valid input, and leaves no file behind.
+counts, non-UTF-8 bytes, JSON and YAML of the wrong structure, ``!!python`` tags, random text,
+checkpoints of a real run damaged at random offsets (flipped, cut short, bytes inserted, their
+records gone or hostile). A reader keeps its contract when it refuses bad input with a
+CollabError that names the problem (the report loader: a listed Problem, with the good run beside
+it still read; a resume: goes on from an earlier checkpoint, renaming the damaged ones, never
+losing a file), accepts only valid input, and leaves no file behind.
 
-Usage: .venv/bin/python benchmarks/fuzz_inputs.py [--examples 200] [--show 3]
+Usage: .venv/bin/python benchmarks/fuzz_inputs.py [--examples 200] [--show 3] [--reader NAME]
 """
 
 from __future__ import annotations
@@ -32,13 +34,20 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--examples", type=int, default=200, help="inputs per reader (200)")
     parser.add_argument("--show", type=int, default=3, help="broken cases to print per reader")
+    parser.add_argument("--reader", action="append", default=None, metavar="NAME",
+                        help="fuzz only this reader, e.g. checkpoint (repeatable)")  # fmt: skip
     args = parser.parse_args()
     hostile = _load(ROOT / "tests" / "safety" / "hostile.py")
+    unknown = sorted(set(args.reader or ()) - set(hostile.STRATEGIES))
+    if unknown:
+        parser.error(f"--reader {unknown[0]} is not one of {', '.join(hostile.STRATEGIES)}")
     warnings.simplefilter("ignore")
     broken: dict[str, list[tuple[object, object]]] = {}
     start = time.perf_counter()
     per_reader: dict[str, float] = {}
     for reader, strategy in hostile.STRATEGIES.items():
+        if args.reader and reader not in args.reader:
+            continue
         begin = time.perf_counter()
         _fuzz(hostile, strategy, args.examples, broken.setdefault(reader, []))
         per_reader[reader] = time.perf_counter() - begin

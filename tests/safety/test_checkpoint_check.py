@@ -313,7 +313,7 @@ def test_pruning_removes_each_pruned_checkpoints_record(tmp_path):
     experiment = build_experiment(compose_config([
         "algorithm=mappo", "task=vmas/balance", "experiment=smoke", "experiment.max_n_iters=4",
         "experiment.checkpoint_interval=200", "experiment.keep_checkpoints_num=2",
-        f"experiment.save_folder={tmp_path / 'rotation'}",
+        "experiment.checkpoint_at_end=false", f"experiment.save_folder={tmp_path / 'rotation'}",
     ]))  # fmt: skip
     experiment.run()
     names = sorted(p.name for p in (Path(experiment.folder_name) / "checkpoints").iterdir())

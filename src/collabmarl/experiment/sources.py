@@ -129,7 +129,9 @@ def random_source(
 
 def latest_checkpoint(source: str | Path) -> Path:
     """The newest checkpoint of a run: ``source`` is a checkpoint, a run folder, or a folder
-    holding exactly one run (such as an ``experiment.save_folder``)."""
+    holding exactly one run (such as an ``experiment.save_folder``). The file is checked against
+    its record where it is loaded (:func:`~collabmarl.experiment.resume.load_checkpoint`), so a
+    damaged newest checkpoint is refused by name, not passed over for an older one."""
     source = Path(source)
     if source.is_file():
         return source

@@ -87,7 +87,9 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
     Returns the ``result.json`` record: ``state`` is ``done`` or ``failed`` (with ``error``,
     the traceback), plus timings, frames and the BenchMARL run folder (relative to the sweep
     folder), and with the grid's ``evaluate_episodes`` the evaluation's mean return and seconds
-    (``eval_return``, ``eval_s``). The grid's ``keep_checkpoints`` is applied after that. A run
+    (``eval_return``, ``eval_s``). A resume that passed checkpoints failing their check records
+    them under ``damaged_checkpoints`` (:meth:`ResumePoint.damage`). The grid's
+    ``keep_checkpoints`` is applied after that. A run
     that diverged (:class:`~collabmarl.experiment.collab.Diverged`) is ``failed``, with its
     message under ``diverged``, and is evaluated and pruned the same way at the checkpoints it
     reached, so that it still has a score at each of the grid's frames before it diverged. A
@@ -233,8 +235,13 @@ def scored_without_checkpoint(save_folder: str | Path) -> Path | None:
     checkpoints (a committed study) is all that is left of it.
     """
     for run in find_runs(save_folder):
-        if (run / EVAL_FILE).exists() and _newest_that_passes(run)[0] is None:
-            return run
+        if not (run / EVAL_FILE).exists():
+            continue
+        try:
+            if _newest_that_passes(run)[0] is None:
+                return run
+        except CollabError:  # a whole checkpoint that needs --trust-run: its resume says so
+            continue
     return None
 
 
