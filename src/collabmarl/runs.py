@@ -130,7 +130,8 @@ class DamagedCheckpoint(CollabError):
     def __init__(self, path: str | Path, why: str):
         self.path = Path(path)
         self.why = why
-        """What is wrong with it, e.g. ``it has 1,000 bytes, its record says 4,096``."""
+        """What is wrong with it, e.g. ``it is cut short: 1,000 bytes, where its record says
+        4,096``."""
         super().__init__(
             f"checkpoint {path} fails its check: {why}. It is not the file training wrote, so "
             "nothing was loaded from it; use an earlier checkpoint_<frames>.pt of the run "
