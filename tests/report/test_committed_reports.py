@@ -3,11 +3,13 @@ file of ``report/`` (metrics, tables, figures, the HTML page) and ``summary.txt`
 summary, but for its last line, which names the output folder. The sweep and the output are
 named as the results' READMEs name them, relative to the repository, since the report records
 run paths as given and its arguments relative to itself: the test draws into a scratch folder
-laid out as the repository, whose ``results/NAME/sweep`` is a link to the committed one."""
+laid out as the repository, whose ``results/NAME/sweep`` is a link to the committed one. These
+reports were drawn with ``--normalise minmax``, the default before marl-eval's rule was."""
 
 from __future__ import annotations
 
 import filecmp
+import json
 from pathlib import Path
 
 import pytest
@@ -36,7 +38,10 @@ def _redraw(
     (tmp_path / folder / "sweep").symlink_to(ROOT / folder / "sweep", target_is_directory=True)
     monkeypatch.chdir(tmp_path)
     out = folder / "report"
-    assert main(["report", str(folder / "sweep"), "--out", str(out), "--no-progress"]) == 0
+    recorded = json.loads((ROOT / out / "metrics.json").read_text())["arguments"]
+    assert recorded["normalisation"] == "minmax"  # drawn before marl-eval's was the default
+    argv = ["report", str(folder / "sweep"), "--out", str(out), "--normalise", "minmax"]
+    assert main([*argv, "--no-progress"]) == 0
     printed = capsys.readouterr().out.splitlines()
     committed = (ROOT / folder / "summary.txt").read_text().splitlines()
     assert printed == committed

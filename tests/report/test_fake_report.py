@@ -76,8 +76,10 @@ def test_report_numbers_equal_rliable_on_the_same_scores(report, fake_root):
     raw = _raw(fake_root)
     m = report.metrics
     for task in TASKS:
+        # marl-eval's min-max, the default: over every episode of the task (the absolute block
+        # holds the best of them)
         values = [r for (t, _, _), steps in raw.items() if t == task for s in steps
-                  for r in [np.mean(s["return"])]]  # fmt: skip
+                  for r in s["return"]]  # fmt: skip
         low, high = min(values), max(values)
         assert m["settings"]["normalisation"]["bounds"][task] == pytest.approx([low, high])
         scores = np.array([(np.mean(raw[(task, "c-mappo", s)][-1]["return"]) - low) / (high - low)
@@ -132,7 +134,7 @@ def test_report_writes_every_table_figure_and_page(report):
     assert page.count("data:image/png;base64,") == len(FIGURES)
     assert "Label history" not in page and "label history" not in report.summary
     assert not report.results.labels and not list((out / "figures").glob("label_history*"))
-    assert "minmax" in page and "3 runs (seeds 0,1,2)" in page
+    assert "marl-eval (per task over every episode" in page and "3 runs (seeds 0,1,2)" in page
     assert "<script" not in page and "src='http" not in page
     data = json.loads((out / "metrics.json").read_text())
     assert data["metrics"]["balance"]["ca-mappo"]["iteration_time"]["point"] > 0

@@ -5,6 +5,7 @@ several runs per file, ``run_N`` or ``seed_N`` keys, and variants named by prefi
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -183,9 +184,10 @@ def test_marl_evals_own_file_shape_is_read_and_its_iqm_equals_rliables(tmp_path)
     last = {(a, int(k)): np.mean(raw[a][k]["STEP_3"]["return"]) for a in raw for k in raw[a]}
     for key, value in last.items():
         assert runs[key]["return"] == pytest.approx(value) and runs[key]["frames"] == 30018
-    every = [np.mean(s["return"]) for a in raw for k in raw[a] for n, s in raw[a][k].items()
-             if n.startswith("STEP")]  # fmt: skip
+    # the default normalisation, marl-eval's: over every episode of every block of the task
+    every = [r for a in raw for k in raw[a] for s in raw[a][k].values() for r in s["return"]]
     low, high = min(every), max(every)
+    assert metrics["settings"]["normalisation"]["bounds"] == {"task_1": [low, high]}
     order = (43289, 42, 7)  # the file's order, which the report keeps
     scores = np.array([(last[("c-algo_1", s)] - low) / (high - low) for s in order])
     fs = (rmetrics.aggregate_median, rmetrics.aggregate_iqm, rmetrics.aggregate_mean,
@@ -224,3 +226,67 @@ def test_a_file_whose_runs_are_all_refused_says_why_once_per_reason(tmp_path, ca
     assert message.count("must be a list of finite numbers") == 1
     assert "38 runs (" in message and "... 35 more" in message
     assert len(message) < 1000 and len(message.splitlines()) <= 12
+
+
+def _one_run(absolute: object, last: object = None) -> dict:
+    """A marl-eval file of one run whose absolute block and last step (``[1.0, 2.0]`` when
+    None) hold these returns."""
+    entry = {"step_1": {"step_count": 100, "return": [0.0, 4.0]},
+             "step_2": {"step_count": 200, "return": [1.0, 2.0] if last is None else last},
+             "absolute_metrics": {"return": absolute}}  # fmt: skip
+    return {"env": {"task": {"algo": {"seed_0": entry}}}}
+
+
+def test_absolute_scores_a_run_by_the_mean_of_the_whole_list(tmp_path):
+    (tmp_path / "one.json").write_text(json.dumps(_one_run([5.0, 8.0, 4.0, 1.0])))
+    results = load_results([tmp_path / "one.json"], fallback="absolute")
+    row = results.runs.iloc[0]
+    assert row["return"] == row["absolute_return"] == 4.5 and row["n_episodes"] == 4
+    assert results.ranges[["low", "high"]].values.tolist() == [[0.0, 8.0]]
+
+
+@pytest.mark.parametrize(
+    ("absolute", "score"),
+    [([True, False, True, True], 0.75),  # a win flag per episode
+     ([[1.0, 3.0], [5.0, 7.0]], 4.0),  # a list per episode of one per agent, as np.mean reads it
+     ([1, 2], 1.5)],
+)  # fmt: skip
+def test_lists_that_marl_eval_averages_are_averaged(tmp_path, absolute, score):
+    (tmp_path / "one.json").write_text(json.dumps(_one_run(absolute)))
+    row = load_results([tmp_path / "one.json"], fallback="absolute").runs.iloc[0]
+    assert row["return"] == pytest.approx(score) and row["n_episodes"] == len(absolute)
+
+
+@pytest.mark.parametrize(
+    ("returns", "why"),
+    [([[1.0, 2.0], [3.0]], r"is ragged \(its lists are not all of one length\)"),
+     ([[1.0], 2.0], r"is ragged \(it holds both lists and single values\)"),
+     (["1.0", 2.0], r"holds str, not numbers"),
+     ([None], r"holds NoneType, not numbers"),
+     ([{"a": 1}], r"holds dict, not numbers"),
+     ([[]], r"holds no value"),
+     ([[[[[1.0]]]]], r"is nested deeper than 4 lists"),
+     ([10**400], r"holds a number too large for a float"),
+     ([1e308, 1e308], r"holds a value that is not finite, or a sum that is not"),
+     ("abc", r"is a str, not a list")],
+)  # fmt: skip
+def test_a_list_that_cannot_be_averaged_refuses_the_run_naming_it_and_the_metric(
+    tmp_path, returns, why
+):
+    (tmp_path / "one.json").write_text(json.dumps(_one_run(returns)))
+    results = load_results([tmp_path / "one.json"], fallback="absolute")
+    assert results.runs.empty
+    (problem,) = [p for p in results.problems if p.excluded]
+    assert problem.where.endswith("one.json:env/task/algo/seed_0")
+    assert "'absolute_metrics' has return=" in problem.reason
+    assert re.search(why, problem.reason) and "must be a list of finite numbers" in problem.reason
+    # scored by its last step, the run is kept, and the damaged block is a note
+    kept = load_results([tmp_path / "one.json"], fallback="last")
+    assert len(kept.runs) == 1 and kept.runs.iloc[0]["absolute_return"] is None
+    assert any(re.search(why, p.reason) and "left out (absolute_return)" in p.reason
+               for p in kept.problems)  # fmt: skip
+    # the same list in an evaluation step refuses the run whatever the fallback
+    (tmp_path / "one.json").write_text(json.dumps(_one_run([1.0], last=returns)))
+    results = load_results([tmp_path / "one.json"], fallback="last")
+    (problem,) = [p for p in results.problems if p.excluded]
+    assert "'step_2' has return=" in problem.reason and re.search(why, problem.reason)

@@ -863,8 +863,10 @@ def marl_eval_cases(draw: st.DrawFn) -> Case:
         }[field_]))  # fmt: skip
         step = draw(st.sampled_from(["step_1", "step_2"]))
         path = ("vmas", "balance", "mappo", "seed_0", step, field_)
+        # a list per episode of lists of one length, or of flags: marl-eval's mean reads both
+        averaged = field_ == "return" and new in ([[1.0, 2.0]], [True])
         return Case("marl-eval", f"{kind} ({field_})", _dump(_replace(GOOD_JSON, path, new)),
-                    rf"marl-eval json .*{step}")  # fmt: skip
+                    None if averaged else rf"marl-eval json .*{step}")  # fmt: skip
     if kind == "step without step_count":
         doc = _replace(GOOD_JSON, ("vmas", "balance", "mappo", "seed_0", "step_2"),
                        {"return": [1.0]})  # fmt: skip

@@ -46,6 +46,8 @@ def evaluate_parser() -> argparse.ArgumentParser:
 
 
 def report_parser() -> argparse.ArgumentParser:
+    from collabmarl.stats.normalise import DEFAULT_MODE, MODES
+
     p = _Parser(
         prog="collab report",
         description="Tables 1-2, Figures 4 and 6, performance profiles, probability of "
@@ -64,17 +66,20 @@ def report_parser() -> argparse.ArgumentParser:
                    "evaluation of the checkpoint there (collab evaluate RUN --frames F): "
                    "aggregates and P(C-X > X) per budget, a table and a figure "
                    "(repeatable)")  # fmt: skip
-    p.add_argument("--normalise", choices=["minmax", "fixed"], default="minmax",
-                   help="minmax: per task over every run in the report (marl-eval); fixed: "
-                   "bounds from --bounds")  # fmt: skip
+    p.add_argument("--normalise", choices=MODES, default=DEFAULT_MODE,
+                   help="marl-eval (default): min-max per task over every episode of every "
+                   "run in the report, as marl-eval normalises; minmax: per task over the "
+                   "runs' final scores and evaluation means (the reports drawn before "
+                   "marl-eval was the default); fixed: bounds from --bounds")  # fmt: skip
     p.add_argument("--bounds", type=Path, default=None,
                    help="YAML: task: {low: L, high: H} (with --normalise fixed)")  # fmt: skip
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replications (2000)")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (0)")
     p.add_argument("--confidence", type=float, default=0.95, help="CI coverage (0.95)")
     p.add_argument("--fallback", choices=["last", "absolute"], default="last",
-                   help="score of runs without collab_eval.json: last evaluation step (default) "
-                   "or BenchMARL's absolute_metrics")  # fmt: skip
+                   help="score of runs without collab_eval.json: the mean of the last "
+                   "evaluation step's returns (default) or of the absolute_metrics returns, "
+                   "as marl-eval scores a run")  # fmt: skip
     p.add_argument("--pair", action="append", default=[], metavar="C=BASE",
                    help="compare algorithm C with BASE as a labeled variant of it, for names "
                    "without the c-/a-/ca-/id- prefixes (repeatable)")  # fmt: skip

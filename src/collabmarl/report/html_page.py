@@ -88,8 +88,10 @@ def _protocol(report: Report) -> list[str]:
         f"<li><b>Final score of a run:</b> mean return over the episodes of "
         "<code>collab_eval.json</code> (the final checkpoint, <code>collab evaluate</code>) "
         f"when present and current; otherwise <code>{_esc(settings['fallback'])}</code> "
-        "(<code>last</code>: the last evaluation step of the marl-eval json; "
-        "<code>absolute</code>: BenchMARL's best-episode-ever absolute_metrics).</li>",
+        "(<code>last</code>: the mean of the last evaluation step's returns in the marl-eval "
+        "json; <code>absolute</code>: the mean of its <code>absolute_metrics</code> returns, "
+        "as marl-eval scores a run, which BenchMARL fills with the best episode ever seen)."
+        "</li>",
         f"<li><b>Statistics:</b> rliable, {settings['reps']} stratified-bootstrap replications, "
         f"seed {settings['seed']}, {settings['confidence']:.0%} percentile CIs. "
         f"{COMBINED} uses, per algorithm, the seeds present on every task.</li>",

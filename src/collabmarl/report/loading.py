@@ -59,8 +59,9 @@ COMBINED = "COMBINED"
 
 FALLBACKS = ("last", "absolute")
 """Final score of a run without ``collab_eval.json``: ``last``, the mean return of its last
-evaluation step (the final policy), or ``absolute``, BenchMARL's ``absolute_metrics`` (the best
-single evaluation episode ever seen, an optimistic bias, ``docs/paper-notes.md`` §12)."""
+evaluation step (the final policy), or ``absolute``, the mean of its ``absolute_metrics``
+returns, as marl-eval scores a run (BenchMARL writes one value there, the best single
+evaluation episode ever seen, an optimistic bias, ``docs/paper-notes.md`` §12)."""
 
 TIMERS = ("collection_time", "training_time", "evaluation_time", "iteration_time")
 """BenchMARL's ``timers_*`` csv scalars, in seconds."""
@@ -84,6 +85,10 @@ static ones, then the dynamic layouts (``se``, its control ``shuffle``, with agg
 
 MAX_NAME = 200
 """Longest task or algorithm name read from a marl-eval json, in characters."""
+
+MAX_LIST_DEPTH = 4
+"""Deepest nesting of lists in a metric of a marl-eval json: a list per episode is one, a list
+per episode of lists per agent two."""
 
 
 @dataclass(frozen=True)
@@ -118,7 +123,10 @@ class Results:
     absolute_return, n_iterations`` and the mean seconds per iteration of each timer in
     :data:`TIMERS` (evaluation time is spread over all iterations, since BenchMARL evaluates
     only every ``evaluation_interval`` frames). ``curves`` has one row per run and evaluation
-    step: ``run, task, algorithm, seed, frames, return, n_episodes``.
+    step: ``run, task, algorithm, seed, frames, return, n_episodes``. ``ranges`` has one row
+    per usable run: ``run, task, low, high``, the least and the greatest value of every
+    episode it holds (every evaluation step's returns, the ``absolute_metrics`` returns, and
+    the ``collab_eval.json`` returns that score it), which marl-eval's min-max spans.
     """
 
     runs: pd.DataFrame
@@ -131,6 +139,7 @@ class Results:
     still training), with the columns of ``runs``: left out of the report's final scores, as
     ``problems`` says, but scored at each ``--budget`` they reached (:func:`scores_at`). One
     per task, algorithm and seed, and none that ``runs`` has."""
+    ranges: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=_RANGE_COLUMNS))
 
     @property
     def tasks(self) -> list[str]:
@@ -314,7 +323,8 @@ def load_results(
         table = pd.DataFrame(rows, columns=_RUN_COLUMNS)
         curve_table = pd.concat(curves, ignore_index=True)
         problems.extend(_missing_seeds(table))
-    return Results(table, curve_table, problems, labels, _stopped(stopped, rows))
+    ranges = pd.DataFrame(rows, columns=_RANGE_COLUMNS)
+    return Results(table, curve_table, problems, labels, _stopped(stopped, rows), ranges)
 
 
 def _stopped(stopped: list[dict[str, Any]], complete: list[dict[str, Any]]) -> pd.DataFrame:
@@ -401,6 +411,7 @@ _RUN_COLUMNS: list[str] = [
     "n_iterations", *TIMERS, "versions",
 ]  # fmt: skip
 _CURVE_COLUMNS = ["run", "task", "algorithm", "seed", "frames", "return", "n_episodes"]
+_RANGE_COLUMNS: list[str] = ["run", "task", "low", "high"]
 
 
 class _RunError(Exception):
@@ -426,24 +437,25 @@ def _read_run(
         raise _RunError(str(err)) from None
     if found is None:
         raise _RunError(f"missing marl-eval json {run.name}.json")
-    environment, task, algorithm, seed, steps, absolute, notes = _read_evaluations(found, names)
-    base, variant = split_algorithm(algorithm)
+    read = _read_evaluations(found, names)
+    notes = read.notes
+    base, variant = split_algorithm(read.algorithm)
     config = _read_config(run)
     label, aggregate = _coalition_flags(config, variant)
-    curve = _curve(str(run), task, algorithm, seed, steps)
-    complete, partial = _completeness(config, base, steps[-1]["step_count"])
+    curve = _curve(str(run), read)
+    complete, partial = _completeness(config, base, read.steps[-1]["step_count"])
     notes.extend(complete)
-    last = steps[-1]["return"]
-    row = _row(str(run), task, algorithm, seed, steps, absolute, label, aggregate)
+    row = _row(str(run), read, label, aggregate)
     row["run_key"] = found.seed_key
-    score, note = _final_score(run, fallback, last, absolute)
+    score, scored, note = _final_score(run, fallback, read)
     notes.extend([note] if note else [])
     row.update(score)
+    row.update(zip(("low", "high"), _extremes(read, scored), strict=True))
     timers, timer_notes = _read_timers(run)
     notes.extend(timer_notes)
     row.update(timers)
     row["versions"] = describe_versions(read_versions(run))
-    history, history_notes = _read_labels(run, f"{environment}/{task}")
+    history, history_notes = _read_labels(run, f"{read.environment}/{read.task}")
     notes.extend(history_notes)
     if partial is not None:
         raise _Partial(partial, row)
@@ -455,27 +467,38 @@ def _read_entry(
 ) -> tuple[dict[str, Any], pd.DataFrame, list[str], None]:
     """One run of a marl-eval json file as :func:`_read_run` reads a run folder: no config,
     ``collab_eval.json``, timers or label history."""
-    _, task, algorithm, seed, steps, absolute, notes = _read_evaluations(entry, names)
-    label, aggregate = _coalition_flags(None, split_algorithm(algorithm)[1])
-    row = _row(where, task, algorithm, seed, steps, absolute, label, aggregate)
-    row.update(_fallback_score(fallback, steps[-1]["return"], absolute))
+    read = _read_evaluations(entry, names)
+    label, aggregate = _coalition_flags(None, split_algorithm(read.algorithm)[1])
+    row = _row(where, read, label, aggregate)
+    score, scored = _fallback_score(fallback, read)
+    row.update(score)
+    row.update(zip(("low", "high"), _extremes(read, scored), strict=True))
     row.update(dict.fromkeys(TIMERS, np.nan), n_iterations=np.nan, versions=NOT_RECORDED)
     row["run_key"] = entry.seed_key
-    return row, _curve(where, task, algorithm, seed, steps), notes, None
+    return row, _curve(where, read), read.notes, None
 
 
 def _row(
-    where: str, task: str, algorithm: str, seed: int | None, steps: list[dict[str, Any]],
-    absolute: float | None, label: bool | None, aggregate: bool | None,
-) -> dict[str, Any]:  # fmt: skip
+    where: str, read: _Evaluations, label: bool | None, aggregate: bool | None
+) -> dict[str, Any]:
     """The columns of a row of :attr:`Results.runs` that every run has."""
-    base, variant = split_algorithm(algorithm)
+    base, variant = split_algorithm(read.algorithm)
+    last, absolute = read.steps[-1], read.absolute
     return {
-        "run": where, "task": task, "algorithm": algorithm, "base": base,
-        "variant": variant, "label": label, "aggregate": aggregate, "seed": seed,
-        "frames": steps[-1]["step_count"], "last_eval_return": float(np.mean(steps[-1]["return"])),
-        "absolute_return": absolute,
+        "run": where, "task": read.task, "algorithm": read.algorithm, "base": base,
+        "variant": variant, "label": label, "aggregate": aggregate, "seed": read.seed,
+        "frames": last["step_count"], "last_eval_return": float(last["return"].mean()),
+        "absolute_return": None if absolute is None else float(absolute.mean()),
     }  # fmt: skip
+
+
+def _extremes(read: _Evaluations, scored: np.ndarray) -> tuple[float, float]:
+    """The least and the greatest value of every episode of the run: its evaluation steps'
+    returns, its ``absolute_metrics`` returns (when they can be read) and those of its final
+    score (``scored``)."""
+    arrays = [s["return"] for s in read.steps] + [scored]
+    arrays += [] if read.absolute is None else [read.absolute]
+    return min(float(a.min()) for a in arrays), max(float(a.max()) for a in arrays)
 
 
 def _read_labels(run: Path, task_name: str) -> tuple[RunLabels | None, list[str]]:
@@ -489,18 +512,17 @@ def _read_labels(run: Path, task_name: str) -> tuple[RunLabels | None, list[str]
     return (RunLabels(task_name, updates) if updates else None), []
 
 
-def _curve(
-    where: str, task: str, algorithm: str, seed: int | None, steps: list[dict[str, Any]]
-) -> pd.DataFrame:
+def _curve(where: str, read: _Evaluations) -> pd.DataFrame:
     """The run's rows of :attr:`Results.curves`: mean return per evaluation step."""
+    steps = read.steps
     return pd.DataFrame(
         {
             "run": where,
-            "task": task,
-            "algorithm": algorithm,
-            "seed": seed,
+            "task": read.task,
+            "algorithm": read.algorithm,
+            "seed": read.seed,
             "frames": np.array([s["step_count"] for s in steps], dtype=np.int64),
-            "return": [float(np.mean(s["return"])) for s in steps],
+            "return": [float(s["return"].mean()) for s in steps],
             "n_episodes": [len(s["return"]) for s in steps],
         }
     )
@@ -525,34 +547,57 @@ def _completeness(
 
 
 def _final_score(
-    run: Path, fallback: str, last: list[float], absolute: float | None
-) -> tuple[dict[str, Any], str | None]:
+    run: Path, fallback: str, read: _Evaluations
+) -> tuple[dict[str, Any], np.ndarray, str | None]:
     """``return, return_source, n_episodes`` of the run (``collab_eval.json`` first, else
-    ``fallback``), and a note on its ``collab_eval.json`` if there is one to make."""
+    ``fallback``), the episode values behind it, and a note on its ``collab_eval.json`` if
+    there is one to make."""
     evaluation, note = _read_collab_eval(run)
     if evaluation is None:
-        return _fallback_score(fallback, last, absolute), note
-    returns = evaluation["returns"]
-    score = {"return": float(np.mean(returns)), "return_source": EVAL_FILE,
+        return *_fallback_score(fallback, read), note
+    returns = np.asarray(evaluation["returns"], dtype=float)
+    score = {"return": float(returns.mean()), "return_source": EVAL_FILE,
              "n_episodes": len(returns)}  # fmt: skip
-    return score, note
+    return score, returns, note
 
 
-def _fallback_score(fallback: str, last: list[float], absolute: float | None) -> dict[str, Any]:
-    """``return, return_source, n_episodes`` of a run without ``collab_eval.json``."""
+def _fallback_score(fallback: str, read: _Evaluations) -> tuple[dict[str, Any], np.ndarray]:
+    """``return, return_source, n_episodes`` of a run without ``collab_eval.json``, and the
+    episode values behind it: the mean of the whole list, as marl-eval scores a run."""
     if fallback == "absolute":
-        if absolute is None:
-            raise _RunError("its marl-eval json has no absolute_metrics.return (fallback=absolute)")
-        return {"return": absolute, "return_source": "absolute_metrics", "n_episodes": 1}
-    return {"return": float(np.mean(last)), "return_source": "last_eval", "n_episodes": len(last)}
+        if read.absolute is None:
+            raise _RunError(read.absolute_problem or "its marl-eval json has no "
+                            "absolute_metrics.return (fallback=absolute)")  # fmt: skip
+        values, source = read.absolute, "absolute_metrics"
+    else:
+        values, source = read.steps[-1]["return"], "last_eval"
+    score = {"return": float(values.mean()), "return_source": source, "n_episodes": len(values)}
+    return score, values
 
 
-def _read_evaluations(
-    found: MarlEval, names: dict[str, str]
-) -> tuple[str, str, str, int | None, list[dict[str, Any]], float | None, list[str]]:
-    """``environment, task, algorithm, seed, steps (by frames), best return, notes`` of one
-    marl-eval run, the algorithm renamed by ``names`` (``--pair``). Every value is checked
-    before use: a damaged entry raises :class:`_RunError` naming it."""
+@dataclass(frozen=True)
+class _Evaluations:
+    """What the report reads of one marl-eval run, every value checked."""
+
+    environment: str
+    task: str
+    algorithm: str
+    """Renamed by ``--pair``."""
+    seed: int | None
+    """None for a run key that names a run (:func:`_seed_named_runs` gives it one)."""
+    steps: list[dict[str, Any]]
+    """``{step_count, return}`` by frames; ``return`` is the step's episode values as an
+    array of floats (:func:`_episode_values`)."""
+    absolute: np.ndarray | None
+    """The ``absolute_metrics`` returns; None when absent or damaged."""
+    absolute_problem: str | None
+    """Why ``absolute`` is None when the block is there but damaged."""
+    notes: list[str]
+
+
+def _read_evaluations(found: MarlEval, names: dict[str, str]) -> _Evaluations:
+    """The evaluations of one marl-eval run, the algorithm renamed by ``names`` (``--pair``).
+    Every value is checked before use: a damaged entry raises :class:`_RunError` naming it."""
     where = f"marl-eval json {found.path.name}"
     seed = seed_of(found.seed_key)
     if seed is None and (not found.seed_key.strip() or len(found.seed_key) > MAX_NAME):
@@ -568,9 +613,11 @@ def _read_evaluations(
             )
     entry = _lower_keys(found.entry)  # marl-eval lowercases every key: STEP_1, ABSOLUTE_METRICS
     steps = _steps(where, entry)
-    best, notes = _best_return(where, entry)
+    absolute, problem = _absolute_returns(where, entry)
+    notes = [] if problem is None else [f"{problem}; left out (absolute_return)"]
     algorithm = names.get(found.algorithm, found.algorithm)
-    return found.environment, found.task, algorithm, seed, steps, best, notes
+    return _Evaluations(found.environment, found.task, algorithm, seed, steps, absolute,
+                        problem, notes)  # fmt: skip
 
 
 def seed_of(run_key: str) -> int | None:
@@ -617,30 +664,86 @@ def _steps(where: str, entry: dict[str, Any]) -> list[dict[str, Any]]:
                 f"{where}: {_short(key)} and {_short(seen[frames])} are both at {frames} frames"
             )
         seen[frames] = key
-        if not _finite_numbers(returns):
-            raise _RunError(
-                f"{where}: {_short(key)} has return={_short(returns)}; it must be a list of "
-                "finite numbers, one per episode"
-            )
-        steps.append({"step_count": frames, "return": [float(r) for r in returns]})
+        steps.append({"step_count": frames, "return": _episode_values(where, key, returns)})
     if not steps:
         raise _RunError(f"{where} holds no evaluation step yet")
     return sorted(steps, key=lambda s: s["step_count"])
 
 
-def _best_return(where: str, entry: dict[str, Any]) -> tuple[float | None, list[str]]:
-    """BenchMARL's ``absolute_metrics.return`` (None if absent), and a note if it is damaged.
-    As marl-eval does, the block is the first key that contains ``absolute``."""
-    absolute = next((v for k, v in entry.items() if "absolute" in k), None)
+def _absolute_returns(where: str, entry: dict[str, Any]) -> tuple[np.ndarray | None, str | None]:
+    """The ``absolute_metrics`` returns (None if absent), or None and why they cannot be
+    averaged. As marl-eval does, the block is the first key that contains ``absolute``."""
+    key, absolute = next(((k, v) for k, v in entry.items() if "absolute" in k), ("", None))
     best = absolute.get("return") if isinstance(absolute, dict) else None
     if best is None or best == []:
-        return None, []
-    if not _finite_numbers(best):
-        return None, [
-            f"{where}: absolute_metrics.return={_short(best)} is not a list of finite "
-            "numbers; left out (absolute_return)"
-        ]
-    return float(best[0]), []
+        return None, None
+    try:
+        return _episode_values(where, key, best), None
+    except _RunError as err:
+        return None, str(err)
+
+
+def _episode_values(where: str, key: str, values: Any) -> np.ndarray:
+    """The ``return`` list of the block ``key`` of a marl-eval run as an array of floats, in
+    the list's shape. marl-eval scores a block by ``np.mean`` over every value of the list, so
+    the list must be one that a mean is defined on: finite numbers or true/false flags, one per
+    episode, or lists of them all of one length.
+
+    Raises:
+        _RunError: naming the run (``where``), the block and the metric, and why not.
+    """
+    why = _not_averageable(values)
+    if why is not None:
+        raise _RunError(
+            f"{where}: {_short(key)} has return={_short(values)}, which {why}; it must be a "
+            "list of finite numbers (or true/false flags), one per episode, or lists of them "
+            "all of one length, for marl-eval's mean over every value"
+        )
+    return np.asarray(values, dtype=float)
+
+
+def _not_averageable(values: Any) -> str | None:
+    """Why the mean over every value of ``values`` is not defined, in words; None if it is.
+
+    >>> [_not_averageable(v) for v in ([1, 2.5], [True, False], [[1, 2], [3, 4]])]
+    [None, None, None]
+    >>> _not_averageable([[1, 2], [3]]), _not_averageable(["1", None])
+    ('is ragged (its lists are not all of one length)', 'holds NoneType, str, not numbers')
+    """
+    if not isinstance(values, list):
+        return f"is a {type(values).__name__}, not a list"
+    shape = _list_shape(values, 0)
+    if isinstance(shape, str):
+        return shape
+    if 0 in shape:
+        return "holds no value"
+    with np.errstate(over="ignore", invalid="ignore"):
+        try:
+            array = np.asarray(values, dtype=float)
+        except OverflowError:
+            return "holds a number too large for a float"
+        if not (np.isfinite(array).all() and np.isfinite(array.mean())):
+            return "holds a value that is not finite, or a sum that is not"
+    return None
+
+
+def _list_shape(values: list[Any], depth: int) -> tuple[int, ...] | str:
+    """The shape of nested lists of numbers (bools count as 0 and 1), or why they have none."""
+    if depth == MAX_LIST_DEPTH:
+        return f"is nested deeper than {MAX_LIST_DEPTH} lists"
+    nested = [isinstance(v, list) for v in values]
+    if not any(nested):
+        bad = sorted({type(v).__name__ for v in values if not isinstance(v, int | float)})
+        return f"holds {', '.join(bad)}, not numbers" if bad else (len(values),)
+    if not all(nested):
+        return "is ragged (it holds both lists and single values)"
+    shapes = [_list_shape(v, depth + 1) for v in values]
+    why = next((s for s in shapes if isinstance(s, str)), None)
+    if why is not None:
+        return why
+    if len(set(shapes)) > 1:
+        return "is ragged (its lists are not all of one length)"
+    return (len(values), *shapes[0])
 
 
 def _finite_numbers(values: Any) -> bool:

@@ -50,7 +50,14 @@ from collabmarl.stats.metrics import (
     probability_of_improvement,
     sample_efficiency,
 )
-from collabmarl.stats.normalise import MODES, Normalisation, minmax_bounds, read_bounds
+from collabmarl.stats.normalise import (
+    DEFAULT_MODE,
+    MODES,
+    Normalisation,
+    marl_eval_bounds,
+    minmax_bounds,
+    read_bounds,
+)
 from collabmarl.versions import differ
 
 __all__ = ["compute", "label_history", "make_report", "summary"]
@@ -72,7 +79,7 @@ def make_report(
     folders: Sequence[str | Path],
     out: str | Path,
     *,
-    normalisation: str = "minmax",
+    normalisation: str = DEFAULT_MODE,
     bounds: str | Path | None = None,
     reps: int = 2000,
     seed: int = 0,
@@ -90,12 +97,18 @@ def make_report(
             (:func:`~collabmarl.report.loading.load_results`).
         out: output folder; created if needed, files in it are overwritten, once the whole new
             report is written (a full disk leaves an old report there intact).
-        normalisation: ``minmax`` (per task, over every run in the report) or ``fixed``.
+        normalisation: ``marl-eval`` (per task, over every episode of every run in the
+            report, :func:`~collabmarl.stats.normalise.marl_eval_bounds`), ``minmax`` (per
+            task, over the runs' final scores and evaluation means, the rule of the reports
+            drawn before ``marl-eval`` existed) or ``fixed`` (:data:`~collabmarl.stats.
+            normalise.MODES`).
         bounds: YAML file of per-task bounds, required by ``fixed`` and used only by it.
         reps: bootstrap replications per estimate.
         seed: seed of every bootstrap (the same seed gives the same numbers).
         confidence: CI coverage.
-        fallback: final score of runs without ``collab_eval.json`` (``last`` or ``absolute``).
+        fallback: final score of runs without ``collab_eval.json``: ``last`` (the mean of the
+            last evaluation step's returns) or ``absolute`` (the mean of the
+            ``absolute_metrics`` returns, as marl-eval scores a run).
         pairs: ``{C: BASE}``, algorithms to compare whatever their names (``--pair C=BASE``).
         progress: show a progress bar for the bootstrap work, on stderr.
         budgets: frames at which to score every run as well, from its ``collab_eval.json``
@@ -126,11 +139,7 @@ def make_report(
     # with --budget, an algorithm whose runs all stopped short still has scores to compare
     held = {*results.algorithms, *(results.stopped["algorithm"] if budgets else [])}
     versus = _check_versus(versus, algorithm_order(held))
-    norm = (
-        minmax_bounds(results.runs, results.curves)
-        if normalisation == "minmax"
-        else read_bounds(bounds, results.tasks)  # type: ignore[arg-type]
-    )
+    norm = _normalisation(normalisation, bounds, results)
     metrics = compute(results, norm, reps=reps, seed=seed, confidence=confidence,
                       progress=progress, versus=versus)  # fmt: skip
     metrics["settings"]["fallback"] = fallback
@@ -364,8 +373,17 @@ def _check_normalisation(mode: str, bounds: str | Path | None) -> None:
         raise CollabError(f"--normalise {mode!r} is unknown; use one of {list(MODES)}.")
     if mode == "fixed" and bounds is None:
         raise CollabError("--normalise fixed needs --bounds FILE.yaml with each task's low/high.")
-    if mode == "minmax" and bounds is not None:
+    if mode != "fixed" and bounds is not None:
         raise CollabError("--bounds is only used with --normalise fixed; drop it or add that.")
+
+
+def _normalisation(mode: str, bounds: str | Path | None, results: Results) -> Normalisation:
+    """The bounds of ``mode`` (:data:`~collabmarl.stats.normalise.MODES`) for ``results``."""
+    if mode == "marl-eval":
+        return marl_eval_bounds(results.ranges)
+    if mode == "minmax":
+        return minmax_bounds(results.runs, results.curves)
+    return read_bounds(bounds, results.tasks)  # type: ignore[arg-type]
 
 
 def compute(

@@ -1,7 +1,10 @@
-"""Per-task normalisation of returns: ``minmax`` over the report (marl-eval) or ``fixed`` bounds.
+"""Per-task normalisation of returns: min-max over the report (``marl-eval``, ``minmax``) or
+``fixed`` bounds.
 
-marl-eval scales each task by the min and max return over every algorithm and run in the
-report, so adding an algorithm rescales the others (``docs/paper-notes.md`` §11). ``fixed``
+marl-eval scales each task by the least and the greatest value of its metric over every
+algorithm, run, evaluation step and episode in the data (``marl-eval``), so adding an algorithm
+rescales the others (``docs/paper-notes.md`` §11). ``minmax`` spans the runs' final scores and
+evaluation means instead, the rule of the reports drawn before ``marl-eval`` existed. ``fixed``
 bounds from a YAML file, e.g. a random policy as 0 and a reference return as 1, do not move.
 """
 
@@ -16,9 +19,13 @@ import yaml
 
 from collabmarl.errors import CollabError
 
-__all__ = ["MODES", "Normalisation", "minmax_bounds", "read_bounds"]
+__all__ = ["DEFAULT_MODE", "MODES", "Normalisation", "marl_eval_bounds", "minmax_bounds",
+           "read_bounds"]  # fmt: skip
 
-MODES = ("minmax", "fixed")
+MODES = ("marl-eval", "minmax", "fixed")
+"""``marl-eval``: :func:`marl_eval_bounds`; ``minmax``: :func:`minmax_bounds`; ``fixed``:
+:func:`read_bounds`."""
+DEFAULT_MODE = "marl-eval"
 
 
 @dataclass(frozen=True)
@@ -26,7 +33,7 @@ class Normalisation:
     """Per-task bounds: return ``r`` on task ``t`` becomes ``(r - low[t]) / (high[t] - low[t])``."""
 
     mode: str
-    """``minmax`` or ``fixed``."""
+    """One of :data:`MODES`."""
     bounds: dict[str, tuple[float, float]]
     """``task -> (low, high)``, with ``high > low``."""
     source: str
@@ -54,9 +61,37 @@ class Normalisation:
         return f"{self.mode} ({self.source}): {parts}"
 
 
+def marl_eval_bounds(ranges: pd.DataFrame) -> Normalisation:
+    r"""marl-eval's min-max: per task :math:`t`, the least and the greatest value of every
+    episode of every run in the report, ``ranges`` holding each run's (``task, low, high``,
+    :attr:`~collabmarl.report.loading.Results.ranges`).
+
+    .. math:: \mathrm{low}_t = \min_{r \in t} \min_e x_{r,e}, \quad
+              \mathrm{high}_t = \max_{r \in t} \max_e x_{r,e}
+
+    where :math:`x_{r,e}` runs over every value of run :math:`r`'s ``return`` lists, as
+    marl-eval's ``data_process_pipeline`` finds its ``global_min`` and ``global_max`` per task
+    (Gorsane et al., NeurIPS 2022, arXiv:2209.10485). Since the bounds are the same for every
+    value of a task, the mean of the normalised values of a list (marl-eval's
+    ``mean_norm_return``) is the normalised mean of the list. A task whose values are all equal
+    gets the range ``(v - 0.5, v + 0.5)``, where marl-eval adds ``1e-6`` to every denominator.
+
+    >>> ranges = pd.DataFrame({"task": ["a", "a", "b"], "low": [0.0, -2.0, 5.0],
+    ...                        "high": [9.0, 3.0, 5.0]})
+    >>> marl_eval_bounds(ranges).bounds
+    {'a': (-2.0, 9.0), 'b': (4.5, 5.5)}
+    """
+    bounds: dict[str, tuple[float, float]] = {}
+    for task, group in ranges.groupby("task", sort=True):
+        bounds[str(task)] = _spread(float(group["low"].min()), float(group["high"].max()))
+    return Normalisation("marl-eval", bounds, "per task over every episode of every run in the "
+                         "report, as marl-eval normalises")  # fmt: skip
+
+
 def minmax_bounds(runs: pd.DataFrame, curves: pd.DataFrame) -> Normalisation:
-    """marl-eval's min-max: per task, the min and max over every final score and every
-    evaluation-step mean of every run in the report.
+    """Min-max per task over the final scores and evaluation-step means of every run in the
+    report: not marl-eval's rule (:func:`marl_eval_bounds` is), whose range spans single
+    episodes, but the one the reports drawn before it used, kept so they redraw as they were.
 
     A task whose returns are all equal gets the range ``(v - 0.5, v + 0.5)``, so its scores are
     0.5 rather than a division by zero.
@@ -69,11 +104,13 @@ def minmax_bounds(runs: pd.DataFrame, curves: pd.DataFrame) -> Normalisation:
     values = pd.concat([runs[["task", "return"]], curves[["task", "return"]]])
     bounds: dict[str, tuple[float, float]] = {}
     for task, group in values.groupby("task", sort=True):
-        low, high = float(group["return"].min()), float(group["return"].max())
-        if not high > low:
-            low, high = low - 0.5, high + 0.5
-        bounds[str(task)] = (low, high)
+        bounds[str(task)] = _spread(float(group["return"].min()), float(group["return"].max()))
     return Normalisation("minmax", bounds, "per task over every run and evaluation in the report")
+
+
+def _spread(low: float, high: float) -> tuple[float, float]:
+    """``(low, high)``, or ``(v - 0.5, v + 0.5)`` when both are ``v``."""
+    return (low, high) if high > low else (low - 0.5, high + 0.5)
 
 
 def read_bounds(path: str | Path, tasks: list[str]) -> Normalisation:
