@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from collabmarl.cli import main
+from collabmarl.report.loading import relative_name
 from collabmarl.runs import EVAL_FILE, find_runs
 from collabmarl.sweep.executors import LocalExecutor
 from collabmarl.sweep.grid import GridSpec
@@ -48,7 +49,7 @@ def test_each_budget_is_scored_from_the_evaluation_of_the_checkpoint_there(sweep
     for run in find_runs(sweep):
         evaluation = json.loads((run / EVAL_FILE).read_text())
         for frames in ("200", "400"):
-            row = next(r for r in metrics["runs"] if Path(r["run"]) == run)
+            row = next(r for r in metrics["runs"] if r["run"] == relative_name(run, out))
             cell = metrics["budgets"][frames]["metrics"]["balance"][row["algorithm"]]
             assert cell["n_runs"] == 1
         assert evaluation["frames"] == 600 and set(evaluation["checkpoints"]) == {"200", "400"}
@@ -97,7 +98,7 @@ def test_a_run_without_a_score_at_a_budget_is_named_not_dropped(sweep, tmp_path,
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["budgets"]["400"]["n_runs"] == 2
     (problem,) = [p for p in metrics["problems"] if "no score at 400 frames" in p["reason"]]
-    assert problem["where"] == str(run) and problem["excluded"]
+    assert problem["where"] == relative_name(run, out) and problem["excluded"]
     assert f"collab evaluate {run.name} --frames 400" in problem["reason"]
     # A budget past what a run was trained to is named as such, with nothing to evaluate.
     _report([str(copy), "--out", str(out), "--budget", "1200"], capsys)
@@ -126,7 +127,8 @@ def test_a_run_stopped_short_of_its_frames_is_scored_at_the_budgets_it_reached(
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["algorithms"] == ["mappo", "c-mappo"]  # its final score is left out
     assert "c1h-mappo > c-mappo" in metrics["budgets"]["400"]["iqm_difference"]["balance"]
-    (problem,) = [p for p in metrics["problems"] if p["where"] == str(run) and "partial" in
+    name = relative_name(run, out)  # as the report names it
+    (problem,) = [p for p in metrics["problems"] if p["where"] == name and "partial" in
                   p["reason"]]  # fmt: skip
     assert problem["excluded"] and problem["reason"].endswith(
         "; it is scored at each --budget it reached"
@@ -137,7 +139,7 @@ def test_a_run_stopped_short_of_its_frames_is_scored_at_the_budgets_it_reached(
     assert "c1h-mappo > mappo" in metrics["budgets"]["400"]["probability_of_improvement"]["balance"]
     assert "c1h-mappo" not in metrics["budgets"]["1200"]["metrics"].get("balance", {})
     (short,) = [p["reason"] for p in metrics["problems"]
-                if p["where"] == str(run) and p["reason"].startswith("no score at")]  # fmt: skip
+                if p["where"] == name and p["reason"].startswith("no score at")]  # fmt: skip
     assert (
         short == "no score at 1200 frames: the run was trained to 600 frames, short of this budget"
     )

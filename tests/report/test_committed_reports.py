@@ -1,15 +1,16 @@
 """``collab report`` over a committed sweep redraws its committed report byte for byte: every
 file of ``report/`` (metrics, tables, figures, the HTML page) and ``summary.txt``, the printed
-summary, but for its last line, which names the output folder. The sweep and the output are
-named as the results' READMEs name them, relative to the repository, since the report records
-run paths as given and its arguments relative to itself: the test draws into a scratch folder
-laid out as the repository, whose ``results/NAME/sweep`` is a link to the committed one. These
-reports were drawn with ``--normalise minmax``, the default before marl-eval's rule was."""
+summary. The sweep and the output are named as the results' READMEs name them, relative to
+the repository, since the printed summary's last line names the output as given (the report
+names its runs and records its arguments relative to itself): the test draws into a scratch
+folder laid out as the repository, whose ``results/NAME/sweep`` is a link to the committed one.
+These reports were drawn with ``--normalise minmax``, the default before marl-eval's rule was."""
 
 from __future__ import annotations
 
 import filecmp
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -50,6 +51,31 @@ def _redraw(
 
 def test_the_drones_report_redraws_byte_for_byte(tmp_path, capsys, monkeypatch):
     _redraw("cpu-drones", tmp_path, capsys, monkeypatch)
+
+
+def test_a_copy_redrawn_from_any_folder_is_the_committed_report_byte_for_byte(
+    tmp_path, capsys, monkeypatch
+):
+    """A report names its runs relative to itself, as it records its arguments: a copy of the
+    study's folder elsewhere, redrawn from a working folder outside it (the report named by
+    its absolute path) and from inside the report (named ``.``), holding only its
+    metrics.json each time, gives the committed files, and prints the committed summary but
+    for the last line, which names the report as it was given."""
+    committed = ROOT / "results" / "cpu-drones"
+    copy = tmp_path / "elsewhere" / "drones"
+    shutil.copytree(committed, copy)
+    report = copy / "report"
+    for cwd, given in ((tmp_path, str(report)), (report, ".")):
+        metrics = (report / "metrics.json").read_bytes()
+        shutil.rmtree(report)
+        report.mkdir()
+        (report / "metrics.json").write_bytes(metrics)
+        monkeypatch.chdir(cwd)
+        assert main(["report", "--redraw", given, "--no-progress"]) == 0
+        printed = capsys.readouterr().out.splitlines()
+        assert printed[:-1] == (committed / "summary.txt").read_text().splitlines()[:-1]
+        assert printed[-1].startswith(f"wrote {Path(given) / 'index.html'}, ")
+        assert _same_tree(report, committed / "report") == []
 
 
 @pytest.mark.heavy

@@ -17,7 +17,7 @@ from rliable import metrics as rmetrics
 from collabmarl.cli import main
 from collabmarl.errors import CollabError
 from collabmarl.report import figures
-from collabmarl.report.loading import load_results
+from collabmarl.report.loading import load_results, relative_name
 from collabmarl.report.pipeline import _jsonable, compute, make_report
 from collabmarl.stats.bootstrap import headline_gain
 from collabmarl.stats.metrics import key_seed
@@ -252,11 +252,11 @@ def test_damaged_runs_are_named_and_the_rest_comes_out(fake_root, fakes, tmp_pat
     printed = capsys.readouterr().out
     data = json.loads((tmp_path / "out" / "metrics.json").read_text())
     where = {p["where"]: p for p in data["problems"]}
-    assert where[str(truncated)]["excluded"] and "corrupt marl-eval json" in where[
-        str(truncated)]["reason"]  # fmt: skip
-    assert not where[str(no_csv)]["excluded"]
-    assert "timers_training_time.csv" in where[str(no_csv)]["reason"]
-    assert where[str(partial)]["excluded"] and "partial" in where[str(partial)]["reason"]
+    cut, csv, short = (where[relative_name(r, tmp_path / "out")]  # as the report names them
+                       for r in (truncated, no_csv, partial))  # fmt: skip
+    assert cut["excluded"] and "corrupt marl-eval json" in cut["reason"]
+    assert not csv["excluded"] and "timers_training_time.csv" in csv["reason"]
+    assert short["excluded"] and "partial" in short["reason"]
     assert "seed 2 missing" in where["wheel/qmix"]["reason"]
     assert "seed 0 missing" in where["balance/mappo"]["reason"]
     assert truncated.name in printed and "EXCLUDED" in printed

@@ -12,6 +12,7 @@ import pytest
 from sklearn.metrics import normalized_mutual_info_score
 
 from collabmarl.report import figures
+from collabmarl.report.loading import relative_name
 from collabmarl.report.pipeline import make_report
 from collabmarl.runs import COALITIONS_FILE
 
@@ -102,9 +103,10 @@ def test_cells_say_when_labels_last_changed_and_how_close_to_the_default(report)
 
 def test_a_damaged_history_is_a_note_naming_its_line_and_the_run_stays(report, folders):
     (note,) = [p for p in report.problems if "label history" in p.reason]
-    assert note.where == str(folders["bad"]) and not note.excluded
-    assert f"{folders['bad'] / COALITIONS_FILE} line 2: group 'agents' has changed=3" in note.reason
-    assert str(folders["bad"]) in set(report.results.runs["run"])
+    name = relative_name(folders["bad"], report.out)  # as the report names the run
+    assert note.where == name and not note.excluded
+    assert f"{name}/{COALITIONS_FILE} line 2: group 'agents' has changed=3" in note.reason
+    assert name in set(report.results.runs["run"])
 
 
 def test_the_page_shows_the_table_and_figures_with_names_escaped(report):

@@ -24,6 +24,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 from collabmarl.errors import CollabError
+from collabmarl.report.loading import relative_name
 
 
 def _load_hostile() -> Any:
@@ -198,7 +199,7 @@ def test_damaged_runs_are_listed_and_the_report_still_comes_out(hostile_report):
     expected = ["corrupt marl-eval json", "must be a list of finite numbers",
                 "is not one env/task/algorithm/seed_N run"]  # fmt: skip
     for run, words in zip(damaged.values(), expected, strict=True):
-        assert words in reasons[str(run)]
+        assert words in reasons[relative_name(run, report.out)]
     assert (report.out / "index.html").is_file() and (report.out / "metrics.json").is_file()
     assert len(list((report.out / "figures").glob("*.png"))) == 4
 

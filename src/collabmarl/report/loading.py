@@ -10,6 +10,7 @@ marl-eval json ``RUN/RUN.json``, the csv scalars ``RUN/RUN/scalars/*.csv``, afte
 from __future__ import annotations
 
 import json
+import os
 import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -49,7 +50,9 @@ __all__ = [
     "budget_tasks",
     "comparisons",
     "improvement_key",
+    "from_relative",
     "load_results",
+    "relative_name",
     "scores_at",
     "split_algorithm",
 ]
@@ -140,6 +143,9 @@ class Results:
     ``problems`` says, but scored at each ``--budget`` they reached (:func:`scores_at`). One
     per task, algorithm and seed, and none that ``runs`` has."""
     ranges: pd.DataFrame = field(default_factory=lambda: pd.DataFrame(columns=_RANGE_COLUMNS))
+    root: Path | None = None
+    """The folder that runs are named from (:func:`relative_name`): the report's; None when
+    they are named by their paths as given."""
 
     @property
     def tasks(self) -> list[str]:
@@ -221,11 +227,33 @@ def algorithm_order(names: Iterable[str]) -> list[str]:
     return sorted(set(names), key=key)
 
 
+def relative_name(path: str | Path, root: str | Path | None) -> str:
+    """``path`` as a report in ``root`` names it: relative to ``root``, so that the name is the
+    same whichever folder the report is drawn from, and in a copy of the folders; ``path`` as
+    given when ``root`` is None. The report's recorded arguments are named so too.
+
+    >>> relative_name("results/x/sweep/runs/a", "results/x/report")
+    '../sweep/runs/a'
+    """
+    return str(path) if root is None else os.path.relpath(path, root)
+
+
+def from_relative(root: str | Path | None, name: str) -> Path:
+    """The path that ``name`` (:func:`relative_name` of it from ``root``) stands for, from the
+    working folder, without ``..`` (so a link on the way is not followed back up).
+
+    >>> str(from_relative("results/x/report", "../sweep/runs/a"))
+    'results/x/sweep/runs/a'
+    """
+    return Path(name) if root is None else Path(os.path.normpath(Path(root) / name))
+
+
 def load_results(
     folders: Sequence[str | Path],
     *,
     fallback: str = "last",
     pairs: Mapping[str, str] | None = None,
+    names_from: str | Path | None = None,
 ) -> Results:
     """Read every run under ``folders`` into :class:`Results`.
 
@@ -244,6 +272,8 @@ def load_results(
         pairs: ``{C: BASE}``: algorithm ``C`` is a labeled variant of ``BASE`` whatever its
             name, shown as ``C-BASE`` (variant ``C``) and compared with ``BASE``; for names
             that do not follow the ``c-``, ``a-``, ``ca-``, ``id-`` prefixes.
+        names_from: the folder each run is named from (the report's, :func:`relative_name`),
+            in the order of those names; None: named and ordered by its path as given.
 
     Raises:
         CollabError: if a folder does not exist, ``fallback`` is unknown, a pair is malformed
@@ -276,23 +306,26 @@ def load_results(
     problems: list[Problem] = []
     read: list[tuple[str, tuple[dict[str, Any], pd.DataFrame, list[str], RunLabels | None]]] = []
     stopped: list[dict[str, Any]] = []
-    for run in sorted(set(runs)):
+    named = {path: relative_name(path, names_from) for path in {*runs, *files}}
+    for run in sorted(set(runs), key=lambda p: Path(named[p])):
+        name = named[run]
         try:
-            read.append((str(run), _read_run(run, fallback, names)))
+            read.append((name, _read_run(run, name, fallback, names)))
         except _Partial as err:
-            problems.append(Problem(str(run), str(err), excluded=True))
+            problems.append(Problem(name, str(err), excluded=True))
             stopped.append(err.row)
         except _RunError as err:
-            problems.append(Problem(str(run), str(err), excluded=True))
-    for file in sorted(set(files)):
+            problems.append(Problem(name, str(err), excluded=True))
+    for file in sorted(set(files), key=lambda p: Path(named[p])):
         try:
             entries = marl_eval_entries(file)
         except CollabError as err:
-            problems.append(Problem(str(file), str(err), excluded=True))
+            problems.append(Problem(named[file], str(err), excluded=True))
             continue
-        problems.append(Problem(str(file), _PLAIN_NOTE, excluded=False))
+        problems.append(Problem(named[file], _PLAIN_NOTE, excluded=False))
         for entry in entries:
-            where = f"{file}:{entry.environment}/{entry.task}/{entry.algorithm}/{entry.seed_key}"
+            where = (f"{named[file]}:{entry.environment}/{entry.task}/{entry.algorithm}/"
+                     f"{entry.seed_key}")  # fmt: skip
             try:
                 read.append((where, _read_entry(where, entry, fallback, names)))
             except _RunError as err:
@@ -324,7 +357,9 @@ def load_results(
         curve_table = pd.concat(curves, ignore_index=True)
         problems.extend(_missing_seeds(table))
     ranges = pd.DataFrame(rows, columns=_RANGE_COLUMNS)
-    return Results(table, curve_table, problems, labels, _stopped(stopped, rows), ranges)
+    stopped_table = _stopped(stopped, rows)
+    root = None if names_from is None else Path(names_from)
+    return Results(table, curve_table, problems, labels, stopped_table, ranges, root)
 
 
 def _stopped(stopped: list[dict[str, Any]], complete: list[dict[str, Any]]) -> pd.DataFrame:
@@ -427,10 +462,10 @@ class _Partial(_RunError):
 
 
 def _read_run(
-    run: Path, fallback: str, names: dict[str, str]
+    run: Path, name: str, fallback: str, names: dict[str, str]
 ) -> tuple[dict[str, Any], pd.DataFrame, list[str], RunLabels | None]:
     """One row of :attr:`Results.runs`, the run's learning curve, its notes and its label
-    history."""
+    history; the run named ``name`` in them."""
     try:
         found = read_marl_eval(run)
     except CollabError as err:
@@ -442,10 +477,10 @@ def _read_run(
     base, variant = split_algorithm(read.algorithm)
     config = _read_config(run)
     label, aggregate = _coalition_flags(config, variant)
-    curve = _curve(str(run), read)
+    curve = _curve(name, read)
     complete, partial = _completeness(config, base, read.steps[-1]["step_count"])
     notes.extend(complete)
-    row = _row(str(run), read, label, aggregate)
+    row = _row(name, read, label, aggregate)
     row["run_key"] = found.seed_key
     score, scored, note = _final_score(run, fallback, read)
     notes.extend([note] if note else [])
@@ -455,7 +490,7 @@ def _read_run(
     notes.extend(timer_notes)
     row.update(timers)
     row["versions"] = describe_versions(read_versions(run))
-    history, history_notes = _read_labels(run, f"{read.environment}/{read.task}")
+    history, history_notes = _read_labels(run, name, f"{read.environment}/{read.task}")
     notes.extend(history_notes)
     if partial is not None:
         raise _Partial(partial, row)
@@ -501,14 +536,16 @@ def _extremes(read: _Evaluations, scored: np.ndarray) -> tuple[float, float]:
     return min(float(a.min()) for a in arrays), max(float(a.max()) for a in arrays)
 
 
-def _read_labels(run: Path, task_name: str) -> tuple[RunLabels | None, list[str]]:
-    """The run's label history, if it has one with an update; a note if it is damaged."""
+def _read_labels(run: Path, name: str, task_name: str) -> tuple[RunLabels | None, list[str]]:
+    """The run's label history, if it has one with an update; a note if it is damaged, which
+    names the file from the run's ``name`` (as the report names the run), not from here."""
     if not (run / COALITIONS_FILE).is_file():
         return None, []
     try:
         updates = read_history(run)
     except CollabError as err:
-        return None, [f"{err}: left out of the label history"]
+        message = str(err).replace(str(run / COALITIONS_FILE), str(Path(name) / COALITIONS_FILE))
+        return None, [f"{message}: left out of the label history"]
     return (RunLabels(task_name, updates) if updates else None), []
 
 
@@ -815,11 +852,14 @@ def _expected_last_eval(config: dict[str, Any] | None, base: str) -> int | None:
         return None
 
 
-def scores_at(runs: pd.DataFrame, frames: int) -> tuple[pd.DataFrame, list[Problem]]:
+def scores_at(
+    runs: pd.DataFrame, frames: int, *, root: Path | None = None
+) -> tuple[pd.DataFrame, list[Problem]]:
     """Each run's score at ``frames``: the mean return of its ``collab_eval.json`` evaluation
     of the checkpoint at those frames (``collab evaluate RUN --frames F``, or a grid's
     ``keep_checkpoints`` list), or of the final checkpoint when it is at those frames. A run
-    without one is left out and named, with how to score it.
+    without one is left out and named, with how to score it. ``root`` is the folder the runs
+    are named from (:attr:`Results.root`).
 
     Returns:
         The rows of ``runs`` that have a score, with ``return``, ``n_episodes``,
@@ -827,7 +867,7 @@ def scores_at(runs: pd.DataFrame, frames: int) -> tuple[pd.DataFrame, list[Probl
     """
     rows, problems = [], []
     for row in runs.to_dict(orient="records"):
-        found, why = _evaluation_at(Path(str(row["run"])), frames)
+        found, why = _evaluation_at(from_relative(root, str(row["run"])), frames)
         if found is None:
             problems.append(Problem(str(row["run"]), f"no score at {frames} frames: {why}", True))
             continue

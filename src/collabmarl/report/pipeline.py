@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import sys
 import tempfile
@@ -34,7 +33,9 @@ from collabmarl.report.loading import (
     Results,
     algorithm_order,
     comparisons,
+    from_relative,
     load_results,
+    relative_name,
     scores_at,
     split_algorithm,
 )
@@ -121,7 +122,9 @@ def make_report(
             IQM difference at each budget, e.g. the one-hot label against the raw one.
 
     The arguments are recorded in ``metrics.json`` (``arguments``, paths relative to ``out``),
-    so that :func:`redraw` draws the report again from them alone.
+    so that :func:`redraw` draws the report again from them alone; runs are named by their
+    paths relative to ``out`` too (:func:`~collabmarl.report.loading.relative_name`), so the
+    report is the same bytes whichever folder it is drawn from, and in a copy of its folders.
 
     Raises:
         CollabError: on a bad setting, or when no run can be used (the problems are listed).
@@ -129,7 +132,7 @@ def make_report(
     _check_normalisation(normalisation, bounds)
     check_writable(out, "--out")
     budgets = _check_budgets(budgets)
-    results = load_results(folders, fallback=fallback, pairs=pairs)
+    results = load_results(folders, fallback=fallback, pairs=pairs, names_from=out)
     if results.runs.empty:
         groups = group_problems(results.problems, runs=[])
         listed = "".join(f"\n  - {g.label()}: {g.reason}" for g in groups[:SUMMARY_PROBLEMS])
@@ -208,8 +211,7 @@ def _write_report(report: Report) -> Report:
 
 def redraw(report_dir: str | Path, *, progress: bool = True) -> Report:
     """Draw the report in ``report_dir`` again from the arguments its ``metrics.json`` records
-    (folders and bounds relative to it), into the same folder. Run it from where the report was
-    first drawn for the same bytes: the report records run paths as they were given.
+    (folders and bounds relative to it), into the same folder, from any working folder.
 
     Raises:
         CollabError: if ``report_dir`` has no ``metrics.json`` with recorded arguments.
@@ -218,7 +220,7 @@ def redraw(report_dir: str | Path, *, progress: bool = True) -> Report:
     path = folder / "metrics.json"
     try:
         arguments = json.loads(path.read_bytes().decode("utf-8"))["arguments"]
-        folders = [_near(folder, f) for f in arguments["folders"]]
+        folders = [from_relative(folder, f) for f in arguments["folders"]]
         bounds = arguments["bounds"]
         options = {k: arguments[k] for k in ("normalisation", "reps", "seed", "confidence",
                                               "fallback", "pairs", "budgets")}  # fmt: skip
@@ -231,14 +233,9 @@ def redraw(report_dir: str | Path, *, progress: bool = True) -> Report:
             f"({type(err).__name__}: {err}); draw it with collab report FOLDERS --out {folder}."
         ) from None
     return make_report(
-        folders, folder, bounds=None if bounds is None else _near(folder, bounds),
+        folders, folder, bounds=None if bounds is None else from_relative(folder, bounds),
         progress=progress, **options,
     )  # fmt: skip
-
-
-def _near(folder: Path, relative: str) -> Path:
-    """``relative`` (as :func:`_arguments` records it) from ``folder``, without ``..``."""
-    return Path(os.path.normpath(folder / relative))
 
 
 def _arguments(
@@ -250,8 +247,8 @@ def _arguments(
     is recorded only when given, so that the reports drawn before it existed redraw as they
     were."""
     return {
-        "folders": [os.path.relpath(f, out) for f in folders],
-        "bounds": None if bounds is None else os.path.relpath(bounds, out),
+        "folders": [relative_name(f, out) for f in folders],
+        "bounds": None if bounds is None else relative_name(bounds, out),
         **options,
         "pairs": dict(pairs or {}),
         "budgets": list(budgets),
@@ -324,7 +321,7 @@ def budget_metrics(
     candidates = pd.concat([results.runs, kept], ignore_index=True) if len(kept) else results.runs
     boot: Bootstrap = {**settings, "tick": lambda: None}
     for frames in budgets:
-        runs, left_out = scores_at(candidates, frames)
+        runs, left_out = scores_at(candidates, frames, root=results.root)
         missing += left_out
         if runs.empty:
             out[str(frames)] = {"n_runs": 0, "metrics": {}, "probability_of_improvement": {},
