@@ -17,7 +17,7 @@ from rliable import metrics as rmetrics
 from collabmarl.cli import main
 from collabmarl.errors import CollabError
 from collabmarl.report import figures
-from collabmarl.report.loading import load_results
+from collabmarl.report.loading import load_results, relative_name
 from collabmarl.report.pipeline import _jsonable, compute, make_report
 from collabmarl.stats.bootstrap import headline_gain
 from collabmarl.stats.metrics import key_seed
@@ -76,8 +76,10 @@ def test_report_numbers_equal_rliable_on_the_same_scores(report, fake_root):
     raw = _raw(fake_root)
     m = report.metrics
     for task in TASKS:
+        # marl-eval's min-max, the default: over every episode of the task (the absolute block
+        # holds the best of them)
         values = [r for (t, _, _), steps in raw.items() if t == task for s in steps
-                  for r in [np.mean(s["return"])]]  # fmt: skip
+                  for r in s["return"]]  # fmt: skip
         low, high = min(values), max(values)
         assert m["settings"]["normalisation"]["bounds"][task] == pytest.approx([low, high])
         scores = np.array([(np.mean(raw[(task, "c-mappo", s)][-1]["return"]) - low) / (high - low)
@@ -132,7 +134,7 @@ def test_report_writes_every_table_figure_and_page(report):
     assert page.count("data:image/png;base64,") == len(FIGURES)
     assert "Label history" not in page and "label history" not in report.summary
     assert not report.results.labels and not list((out / "figures").glob("label_history*"))
-    assert "minmax" in page and "3 runs (seeds 0,1,2)" in page
+    assert "marl-eval (per task over every episode" in page and "3 runs (seeds 0,1,2)" in page
     assert "<script" not in page and "src='http" not in page
     data = json.loads((out / "metrics.json").read_text())
     assert data["metrics"]["balance"]["ca-mappo"]["iteration_time"]["point"] > 0
@@ -250,11 +252,11 @@ def test_damaged_runs_are_named_and_the_rest_comes_out(fake_root, fakes, tmp_pat
     printed = capsys.readouterr().out
     data = json.loads((tmp_path / "out" / "metrics.json").read_text())
     where = {p["where"]: p for p in data["problems"]}
-    assert where[str(truncated)]["excluded"] and "corrupt marl-eval json" in where[
-        str(truncated)]["reason"]  # fmt: skip
-    assert not where[str(no_csv)]["excluded"]
-    assert "timers_training_time.csv" in where[str(no_csv)]["reason"]
-    assert where[str(partial)]["excluded"] and "partial" in where[str(partial)]["reason"]
+    cut, csv, short = (where[relative_name(r, tmp_path / "out")]  # as the report names them
+                       for r in (truncated, no_csv, partial))  # fmt: skip
+    assert cut["excluded"] and "corrupt marl-eval json" in cut["reason"]
+    assert not csv["excluded"] and "timers_training_time.csv" in csv["reason"]
+    assert short["excluded"] and "partial" in short["reason"]
     assert "seed 2 missing" in where["wheel/qmix"]["reason"]
     assert "seed 0 missing" in where["balance/mappo"]["reason"]
     assert truncated.name in printed and "EXCLUDED" in printed

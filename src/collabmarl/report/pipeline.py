@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import shutil
 import sys
 import tempfile
@@ -34,7 +33,9 @@ from collabmarl.report.loading import (
     Results,
     algorithm_order,
     comparisons,
+    from_relative,
     load_results,
+    relative_name,
     scores_at,
     split_algorithm,
 )
@@ -50,7 +51,14 @@ from collabmarl.stats.metrics import (
     probability_of_improvement,
     sample_efficiency,
 )
-from collabmarl.stats.normalise import MODES, Normalisation, minmax_bounds, read_bounds
+from collabmarl.stats.normalise import (
+    DEFAULT_MODE,
+    MODES,
+    Normalisation,
+    marl_eval_bounds,
+    minmax_bounds,
+    read_bounds,
+)
 from collabmarl.versions import differ
 
 __all__ = ["compute", "label_history", "make_report", "summary"]
@@ -72,7 +80,7 @@ def make_report(
     folders: Sequence[str | Path],
     out: str | Path,
     *,
-    normalisation: str = "minmax",
+    normalisation: str = DEFAULT_MODE,
     bounds: str | Path | None = None,
     reps: int = 2000,
     seed: int = 0,
@@ -90,12 +98,18 @@ def make_report(
             (:func:`~collabmarl.report.loading.load_results`).
         out: output folder; created if needed, files in it are overwritten, once the whole new
             report is written (a full disk leaves an old report there intact).
-        normalisation: ``minmax`` (per task, over every run in the report) or ``fixed``.
+        normalisation: ``marl-eval`` (per task, over every episode of every run in the
+            report, :func:`~collabmarl.stats.normalise.marl_eval_bounds`), ``minmax`` (per
+            task, over the runs' final scores and evaluation means, the rule of the reports
+            drawn before ``marl-eval`` existed) or ``fixed`` (:data:`~collabmarl.stats.
+            normalise.MODES`).
         bounds: YAML file of per-task bounds, required by ``fixed`` and used only by it.
         reps: bootstrap replications per estimate.
         seed: seed of every bootstrap (the same seed gives the same numbers).
         confidence: CI coverage.
-        fallback: final score of runs without ``collab_eval.json`` (``last`` or ``absolute``).
+        fallback: final score of runs without ``collab_eval.json``: ``last`` (the mean of the
+            last evaluation step's returns) or ``absolute`` (the mean of the
+            ``absolute_metrics`` returns, as marl-eval scores a run).
         pairs: ``{C: BASE}``, algorithms to compare whatever their names (``--pair C=BASE``).
         progress: show a progress bar for the bootstrap work, on stderr.
         budgets: frames at which to score every run as well, from its ``collab_eval.json``
@@ -108,7 +122,9 @@ def make_report(
             IQM difference at each budget, e.g. the one-hot label against the raw one.
 
     The arguments are recorded in ``metrics.json`` (``arguments``, paths relative to ``out``),
-    so that :func:`redraw` draws the report again from them alone.
+    so that :func:`redraw` draws the report again from them alone; runs are named by their
+    paths relative to ``out`` too (:func:`~collabmarl.report.loading.relative_name`), so the
+    report is the same bytes whichever folder it is drawn from, and in a copy of its folders.
 
     Raises:
         CollabError: on a bad setting, or when no run can be used (the problems are listed).
@@ -116,7 +132,7 @@ def make_report(
     _check_normalisation(normalisation, bounds)
     check_writable(out, "--out")
     budgets = _check_budgets(budgets)
-    results = load_results(folders, fallback=fallback, pairs=pairs)
+    results = load_results(folders, fallback=fallback, pairs=pairs, names_from=out)
     if results.runs.empty:
         groups = group_problems(results.problems, runs=[])
         listed = "".join(f"\n  - {g.label()}: {g.reason}" for g in groups[:SUMMARY_PROBLEMS])
@@ -126,11 +142,7 @@ def make_report(
     # with --budget, an algorithm whose runs all stopped short still has scores to compare
     held = {*results.algorithms, *(results.stopped["algorithm"] if budgets else [])}
     versus = _check_versus(versus, algorithm_order(held))
-    norm = (
-        minmax_bounds(results.runs, results.curves)
-        if normalisation == "minmax"
-        else read_bounds(bounds, results.tasks)  # type: ignore[arg-type]
-    )
+    norm = _normalisation(normalisation, bounds, results)
     metrics = compute(results, norm, reps=reps, seed=seed, confidence=confidence,
                       progress=progress, versus=versus)  # fmt: skip
     metrics["settings"]["fallback"] = fallback
@@ -199,8 +211,7 @@ def _write_report(report: Report) -> Report:
 
 def redraw(report_dir: str | Path, *, progress: bool = True) -> Report:
     """Draw the report in ``report_dir`` again from the arguments its ``metrics.json`` records
-    (folders and bounds relative to it), into the same folder. Run it from where the report was
-    first drawn for the same bytes: the report records run paths as they were given.
+    (folders and bounds relative to it), into the same folder, from any working folder.
 
     Raises:
         CollabError: if ``report_dir`` has no ``metrics.json`` with recorded arguments.
@@ -209,7 +220,7 @@ def redraw(report_dir: str | Path, *, progress: bool = True) -> Report:
     path = folder / "metrics.json"
     try:
         arguments = json.loads(path.read_bytes().decode("utf-8"))["arguments"]
-        folders = [_near(folder, f) for f in arguments["folders"]]
+        folders = [from_relative(folder, f) for f in arguments["folders"]]
         bounds = arguments["bounds"]
         options = {k: arguments[k] for k in ("normalisation", "reps", "seed", "confidence",
                                               "fallback", "pairs", "budgets")}  # fmt: skip
@@ -222,14 +233,9 @@ def redraw(report_dir: str | Path, *, progress: bool = True) -> Report:
             f"({type(err).__name__}: {err}); draw it with collab report FOLDERS --out {folder}."
         ) from None
     return make_report(
-        folders, folder, bounds=None if bounds is None else _near(folder, bounds),
+        folders, folder, bounds=None if bounds is None else from_relative(folder, bounds),
         progress=progress, **options,
     )  # fmt: skip
-
-
-def _near(folder: Path, relative: str) -> Path:
-    """``relative`` (as :func:`_arguments` records it) from ``folder``, without ``..``."""
-    return Path(os.path.normpath(folder / relative))
 
 
 def _arguments(
@@ -241,8 +247,8 @@ def _arguments(
     is recorded only when given, so that the reports drawn before it existed redraw as they
     were."""
     return {
-        "folders": [os.path.relpath(f, out) for f in folders],
-        "bounds": None if bounds is None else os.path.relpath(bounds, out),
+        "folders": [relative_name(f, out) for f in folders],
+        "bounds": None if bounds is None else relative_name(bounds, out),
         **options,
         "pairs": dict(pairs or {}),
         "budgets": list(budgets),
@@ -315,7 +321,7 @@ def budget_metrics(
     candidates = pd.concat([results.runs, kept], ignore_index=True) if len(kept) else results.runs
     boot: Bootstrap = {**settings, "tick": lambda: None}
     for frames in budgets:
-        runs, left_out = scores_at(candidates, frames)
+        runs, left_out = scores_at(candidates, frames, root=results.root)
         missing += left_out
         if runs.empty:
             out[str(frames)] = {"n_runs": 0, "metrics": {}, "probability_of_improvement": {},
@@ -364,8 +370,17 @@ def _check_normalisation(mode: str, bounds: str | Path | None) -> None:
         raise CollabError(f"--normalise {mode!r} is unknown; use one of {list(MODES)}.")
     if mode == "fixed" and bounds is None:
         raise CollabError("--normalise fixed needs --bounds FILE.yaml with each task's low/high.")
-    if mode == "minmax" and bounds is not None:
+    if mode != "fixed" and bounds is not None:
         raise CollabError("--bounds is only used with --normalise fixed; drop it or add that.")
+
+
+def _normalisation(mode: str, bounds: str | Path | None, results: Results) -> Normalisation:
+    """The bounds of ``mode`` (:data:`~collabmarl.stats.normalise.MODES`) for ``results``."""
+    if mode == "marl-eval":
+        return marl_eval_bounds(results.ranges)
+    if mode == "minmax":
+        return minmax_bounds(results.runs, results.curves)
+    return read_bounds(bounds, results.tasks)  # type: ignore[arg-type]
 
 
 def compute(
