@@ -10,8 +10,9 @@ LOCK := requirements.lock
 install: $(STAMP)
 
 # EXTRAS are what the tests use: the environment families they train on, the loggers they log
-# to (tensorboard, mlflow-skinny, wandb), the docs tools they build with and the dev tools.
-EXTRAS := dev,pettingzoo,magent2,loggers,docs
+# to (tensorboard, mlflow-skinny, wandb), the docs tools they build with, the trainers outside
+# BenchMARL they wrap envs for (Stable-Baselines3, SuperSuit) and the dev tools.
+EXTRAS := dev,pettingzoo,magent2,loggers,docs,trainers
 comma := ,
 # pip's own configuration here names a local folder of wheels (the CPU torch lies there); uv
 # does not read pip's configuration, so it is handed the same folder.

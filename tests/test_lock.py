@@ -35,9 +35,20 @@ def test_the_lock_fits_pyproject():
 
 
 def test_the_lock_covers_every_extra_the_makefile_installs():
-    assert set(EXTRAS) == {"dev", "pettingzoo", "magent2", "loggers", "docs"}
+    assert set(EXTRAS) == {"dev", "pettingzoo", "magent2", "loggers", "docs", "trainers"}
     names = {r.name for r in lockfile.requirements(PYPROJECT, EXTRAS)}
-    assert {"torch", "benchmarl", "mypy", "ruff", "uv", "magent2", "wandb", "mkdocs"} <= names
+    assert {
+        "torch",
+        "benchmarl",
+        "mypy",
+        "ruff",
+        "uv",
+        "magent2",
+        "wandb",
+        "mkdocs",
+        "stable-baselines3",
+        "supersuit",
+    } <= names
 
 
 def test_a_requirement_missing_from_the_lock_is_named():
