@@ -19,6 +19,7 @@ LAYERS = [
     {"__init__", "runs", "video"},
     {"entropy", "stats", "versions"},
     {"labeling", "scenarios"},
+    {"pettingzoo", "trainers"},
     {"rollout"},
     {"experiment"},
     {"analysis", "demo", "report", "render", "sweep"},
