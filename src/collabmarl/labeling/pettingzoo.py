@@ -96,15 +96,15 @@ def coalition_labels_v0(
             env's groups, ``auto`` or ``none``, a space that cannot take a label (naming the
             agent and the space), or ``aggregate`` over a coalition whose agents' spaces differ.
     """
+    if not isinstance(env, ParallelEnv | AECEnv):
+        raise CollabError(
+            f"env is a {type(env).__name__}, not a PettingZoo ParallelEnv or AECEnv; wrap the "
+            "env that pettingzoo's parallel_env() or env() returns."
+        )
     labeler = CoalitionLabels(env, layout, encoding=encoding, aggregate=aggregate, dynamic=dynamic)
     if isinstance(env, ParallelEnv):
         return CoalitionLabelsParallel(env, labeler)
-    if isinstance(env, AECEnv):
-        return AECCoalitionLabels(env, labeler)
-    raise CollabError(
-        f"env is a {type(env).__name__}, not a PettingZoo ParallelEnv or AECEnv; wrap the "
-        "env that pettingzoo's parallel_env() or env() returns."
-    )
+    return AECCoalitionLabels(env, labeler)
 
 
 class CoalitionLabels:
