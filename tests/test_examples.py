@@ -44,3 +44,10 @@ def test_report_from_sweep(tmp_path):
     out = _run("report_from_sweep.py", str(sweep), "--out", str(tmp_path / "report"), cwd=tmp_path)
     assert "P(c-mappo > mappo)" in out
     assert (tmp_path / "report" / "index.html").exists()
+
+
+def test_pettingzoo_sb3(tmp_path):
+    out = _run("pettingzoo_sb3.py", cwd=tmp_path)
+    assert "labels {'agent_0': 0, 'agent_1': 1, 'agent_2': 2}, observation 21 columns" in out
+    assert "4 episodes: mean H2" in out  # 4 env copies x 25 steps (300 rows) / 25-step episodes
+    assert "last episode's communities: [" in out

@@ -198,13 +198,12 @@ class CooperationMonitor:
         return update
 
     def _batched(self, values: Any, name: str) -> np.ndarray:
-        arr = np.asarray(values, dtype=np.float64)
-        if arr.ndim == 2 and self.n_envs == 1:
-            arr = arr[None]
+        given = np.asarray(values, dtype=np.float64)
+        arr = given[None] if given.ndim == 2 and self.n_envs == 1 else given
         want = f"[{self.n_agents}, d]" if self.n_envs == 1 else ""
         want += f"{' or ' if want else ''}[{self.n_envs}, {self.n_agents}, d]"
         if arr.ndim != 3 or arr.shape[:2] != (self.n_envs, self.n_agents):
-            raise CollabError(f"{name} has shape {arr.shape}; give {want} with d = 2 or 3.")
+            raise CollabError(f"{name} has shape {given.shape}; give {want} with d = 2 or 3.")
         if arr.shape[2] not in (2, 3):
             raise CollabError(f"{name} has {arr.shape[2]} coordinates per agent; give 2 or 3.")
         return arr
