@@ -23,7 +23,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from collabmarl.runs import EVAL_FILE, find_runs, read_scalar  # noqa: E402
+from collabmarl.runs import evaluated_returns, find_runs, read_scalar  # noqa: E402
 from collabmarl.sweep.grid import expand, load_grid  # noqa: E402
 from collabmarl.sweep.status import RunFiles, read_json  # noqa: E402
 
@@ -41,9 +41,7 @@ def _runs(sweep: Path) -> list[dict]:
         files = RunFiles.of(sweep, spec.run_id)
         result = read_json(files.result)
         (run,) = find_runs(files.folder)
-        evaluation = read_json(run / EVAL_FILE)
-        scores = {int(f): e["returns"] for f, e in evaluation.get("checkpoints", {}).items()}
-        scores[evaluation["frames"]] = evaluation["returns"]
+        scores = evaluated_returns(run)
         steps, frames = read_scalar(run, "counters_total_frames")
         at = dict(zip(steps.tolist(), frames.tolist(), strict=True))
         # the iteration whose loss turned NaN logged its training scalars, not its counters

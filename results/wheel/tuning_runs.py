@@ -12,21 +12,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import yaml
-
-from collabmarl.runs import EVAL_FILE, find_runs
+from collabmarl.runs import evaluated_returns, find_runs
+from collabmarl.stats.normalise import read_bounds
 from collabmarl.sweep.grid import expand, load_grid
 from collabmarl.sweep.status import RunFiles, read_json
 
 HERE = Path(__file__).parent
 CANDIDATES = ("scale01", "ent1e-3", "lr5e-5", "gaussian")
 SWEEPS = (HERE / "tuning" / "sweep", HERE / "tuning" / "seeds")  # seed 100, then 101-102
-BOUNDS = yaml.safe_load((HERE.parent / "budget" / "bounds.yaml").read_text())["wheel"]
+BOUNDS = read_bounds(HERE.parent / "budget" / "bounds.yaml", ["wheel"])
 
 
 def _normalised(returns: list[float]) -> float:
-    mean = sum(returns) / len(returns)
-    return (mean - BOUNDS["low"]) / (BOUNDS["high"] - BOUNDS["low"])
+    return float(BOUNDS.apply("wheel", sum(returns) / len(returns)))
 
 
 def _rows() -> list[list[str]]:
@@ -43,9 +41,7 @@ def _rows() -> list[list[str]]:
             files = RunFiles.of(sweep, spec.run_id)
             result, progress = read_json(files.result), read_json(files.progress)
             (run,) = find_runs(files.folder)
-            evaluation = read_json(run / EVAL_FILE)
-            scores = {int(f): e["returns"] for f, e in evaluation.get("checkpoints", {}).items()}
-            scores[evaluation["frames"]] = evaluation["returns"]
+            scores = evaluated_returns(run)
             cells = [f"{_normalised(scores[f]):.2f}" if f in scores else "–" for f in budgets]
             diverged = f"at {progress['frames']:,}" if result["state"] == "failed" else "no"
             rows.append([f"`{candidate}`", change, str(spec.seed), *cells, diverged])

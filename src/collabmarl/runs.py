@@ -45,6 +45,7 @@ __all__ = [
     "set_aside_checkpoints",
     "verify_checkpoint",
     "describe_json_error",
+    "evaluated_returns",
     "find_runs",
     "marl_eval_entries",
     "read_jsonl",
@@ -293,6 +294,33 @@ def remove_checkpoint(path: str | Path, *, missing_ok: bool = True) -> None:
     names no file, and is replaced when a checkpoint at its frames is written again)."""
     Path(path).unlink(missing_ok=missing_ok)
     checkpoint_record(path).unlink(missing_ok=True)
+
+
+def evaluated_returns(run: str | Path) -> dict[int, list[float]]:
+    """Every evaluation that the run's ``collab_eval.json`` (:data:`EVAL_FILE`) holds, as its
+    episodes' returns by the frames of the checkpoint evaluated: the newest checkpoint's
+    (``collab evaluate RUN``) and those of ``--frames`` or a grid's ``keep_checkpoints``.
+
+    >>> evaluated_returns("no/such/run")
+    {}
+
+    Raises:
+        CollabError: if the file is there but not an evaluation that ``collab evaluate`` wrote.
+    """
+    path = Path(run) / EVAL_FILE
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+        entries = [data, *(data.get("checkpoints") or {}).values()]
+        found = {int(e["frames"]): [float(r) for r in e["returns"]] for e in entries}
+    except (UnicodeDecodeError, ValueError, RecursionError, AttributeError, KeyError,
+            TypeError) as err:  # fmt: skip
+        raise CollabError(
+            f"{path} is not an evaluation that collab evaluate wrote ({type(err).__name__}: "
+            f"{err}); evaluate the run again with collab evaluate {Path(run)} --force."
+        ) from None
+    return found
 
 
 def find_runs(folder: str | Path) -> list[Path]:

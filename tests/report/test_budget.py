@@ -13,8 +13,9 @@ import numpy as np
 import pytest
 
 from collabmarl.cli import main
-from collabmarl.report.loading import relative_name
-from collabmarl.runs import EVAL_FILE, find_runs
+from collabmarl.errors import CollabError
+from collabmarl.report.loading import load_results, relative_name, scores_at
+from collabmarl.runs import EVAL_FILE, evaluated_returns, find_runs
 from collabmarl.sweep.executors import LocalExecutor
 from collabmarl.sweep.grid import GridSpec
 from collabmarl.sweep.runner import run_sweep
@@ -84,6 +85,21 @@ def test_each_budget_is_scored_from_the_evaluation_of_the_checkpoint_there(sweep
         "Probability of improvement of each variant on its baseline, at each budget"
         in (out / "index.html").read_text()
     )
+
+
+def test_evaluated_returns_are_the_evaluations_the_report_scores_each_budget_by(sweep, tmp_path):
+    results = load_results([sweep])
+    for frames in (200, 400, 600):
+        scored, _ = scores_at(results.runs, frames)
+        for row in scored.to_dict(orient="records"):
+            returns = evaluated_returns(row["run"])[frames]
+            assert row["return"] == pytest.approx(np.mean(returns))
+            assert row["n_episodes"] == len(returns) == 2
+    damaged = tmp_path / "run"
+    damaged.mkdir()
+    (damaged / EVAL_FILE).write_text('{"frames": 600, "returns": [1.0], "checkpoints": [3]}')
+    with pytest.raises(CollabError, match="not an evaluation that collab evaluate wrote"):
+        evaluated_returns(damaged)
 
 
 def test_a_run_without_a_score_at_a_budget_is_named_not_dropped(sweep, tmp_path, capsys):
