@@ -22,7 +22,7 @@ from supersuit import concat_vec_envs_v1, pettingzoo_env_to_vec_env_v1
 
 from collabmarl.errors import CollabError
 from collabmarl.pettingzoo import coalition_labels_v0
-from collabmarl.trainers import live_wrappers, sb3_callback
+from collabmarl.trainers import live_wrappers, sb3_callback, sb3_vec_env
 
 with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -115,6 +115,32 @@ def test_labels_are_in_every_row_with_env_copies_in_other_processes():
             live_wrappers(vec)
     finally:
         vec.close()
+
+
+def test_sb3_vec_env_seeds_each_copy_as_sb3_does():
+    # SuperSuit's own SB3 wrapper cannot be seeded: its vector env has no seed()
+    with pytest.raises(AttributeError, match=r"seed"):
+        PPO("MlpPolicy", vectorised(spread()), seed=0, device="cpu")
+    vec = sb3_vec_env(spread(), 2)
+    assert vec.seed(3) == [3, 3, 3, 4, 4, 4]
+    rows = vec.reset().reshape(2, 3, -1)
+    for copy, seed in enumerate((3, 4)):
+        raw = simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=True)
+        obs, _ = raw.reset(seed=seed)
+        assert (
+            rows[copy, :, :18] == np.stack([obs[a] for a in ("agent_0", "agent_1", "agent_2")])
+        ).all()
+    assert not (vec.reset() == rows.reshape(6, -1)).all()  # the seed is used once
+
+    def trained(seed):
+        model = PPO("MlpPolicy", sb3_vec_env(spread(), 2), n_steps=25, batch_size=50,
+                    n_epochs=1, seed=seed, device="cpu")  # fmt: skip
+        model.learn(total_timesteps=50)
+        return np.concatenate([p.detach().numpy().ravel() for p in model.policy.parameters()])
+
+    first, again, other = trained(5), trained(5), trained(6)
+    assert (first == again).all()
+    assert not np.allclose(first, other)
 
 
 def test_the_callback_refuses_what_it_cannot_do():
