@@ -54,6 +54,7 @@ nav:
       - Videos: videos.md
       - Loggers: loggers.md
       - Environment families: families.md
+      - COLLAB outside BenchMARL: outside-benchmarl.md
       - Python API: python.md
   - Commands:
       - collab train: commands/train.md

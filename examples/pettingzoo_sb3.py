@@ -2,7 +2,7 @@
 simple_spread, with coalition labels and the cooperation monitor.
 
     python examples/pettingzoo_sb3.py            # 30,000 steps
-    python examples/pettingzoo_sb3.py --smoke    # 300 steps
+    python examples/pettingzoo_sb3.py --smoke    # 300 steps, one epoch
 
 The wrapper appends each agent's one-hot label to its observation (18 -> 21 columns); SuperSuit
 turns the 3 agents of each env copy into rows of one vector env (row r is agent r mod 3); the
@@ -17,10 +17,9 @@ import warnings
 
 import numpy as np
 from stable_baselines3 import PPO
-from supersuit import concat_vec_envs_v1, pettingzoo_env_to_vec_env_v1
 
 from collabmarl.pettingzoo import coalition_labels_v0
-from collabmarl.trainers import sb3_callback
+from collabmarl.trainers import sb3_callback, sb3_vec_env
 
 with warnings.catch_warnings():  # PettingZoo 1.25 warns that MPE moves to mpe2
     warnings.simplefilter("ignore", DeprecationWarning)
@@ -34,11 +33,11 @@ def main() -> None:
 
     raw = simple_spread_v3.parallel_env(N=3, max_cycles=25, continuous_actions=True)
     env = coalition_labels_v0(raw, "roundrobin:3", "onehot")
-    vec = pettingzoo_env_to_vec_env_v1(env)
-    vec = concat_vec_envs_v1(vec, 4, num_cpus=0, base_class="stable_baselines3")
+    vec = sb3_vec_env(env, 4)  # SuperSuit's parameter sharing, seedable: PPO(seed=...) works
     # MPE: an agent's own velocity and position are its observation's columns 0:2 and 2:4
     monitor = sb3_callback(env, positions=slice(2, 4), velocities=slice(0, 2), dt=0.1)
-    model = PPO("MlpPolicy", vec, n_steps=25, batch_size=100, verbose=0, device="cpu")
+    epochs = 1 if args.smoke else 10
+    model = PPO("MlpPolicy", vec, n_steps=25, batch_size=100, n_epochs=epochs, seed=0, device="cpu")
     model.learn(total_timesteps=300 if args.smoke else 30_000, callback=monitor)
 
     print(f"labels {env.labels}, observation {model.observation_space.shape[0]} columns")

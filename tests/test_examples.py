@@ -11,14 +11,14 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 
 
-def _run(script: str, *args: str, cwd: Path) -> str:
+def _run(script: str, *args: str, cwd: Path, timeout: int = 300) -> str:
     done = subprocess.run(
         [sys.executable, str(ROOT / "examples" / script), *args, "--smoke"],
         cwd=cwd,
         env=ENV,
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=timeout,
     )
     assert done.returncode == 0, done.stderr[-3000:]
     return done.stdout
@@ -51,3 +51,16 @@ def test_pettingzoo_sb3(tmp_path):
     assert "labels {'agent_0': 0, 'agent_1': 1, 'agent_2': 2}, observation 21 columns" in out
     assert "4 episodes: mean H2" in out  # 4 env copies x 25 steps (300 rows) / 25-step episodes
     assert "last episode's communities: [" in out
+
+
+def test_pettingzoo_rllib(tmp_path):
+    # Ray's start and RLlib's import take most of it; on a loaded machine, minutes
+    out = _run("pettingzoo_rllib.py", cwd=tmp_path, timeout=600)
+    assert "module observation: 21 columns" in out
+    assert "iteration 1: return " in out and "H2 " in out and "NMI vs labels " in out
+
+
+def test_pettingzoo_skrl(tmp_path):
+    out = _run("pettingzoo_skrl.py", cwd=tmp_path)
+    assert "observation 21 columns, state 63" in out
+    assert "25 steps; agent_0's reward over the last rollout: -" in out

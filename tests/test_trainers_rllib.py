@@ -77,7 +77,8 @@ def test_ppo_sees_the_labels_and_logs_the_monitor(ray_home):
     finally:
         algo.stop()
 
-    (monitor,) = monitors
+    # RLlib makes an instance for the algorithm and one for its (local) env runner
+    (monitor,) = [m for m in monitors if m.readings]
     # 120 steps in two samples of 60: episodes end at 25, 50, 75 and 100; the third is cut in two
     assert len(monitor.readings) == 4
     # the same readings from the observations recorded step by step, labels in their columns

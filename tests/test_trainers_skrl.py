@@ -25,6 +25,14 @@ with warnings.catch_warnings():
 
 LABELS = [2, 0, 1]
 AGENTS = ["agent_0", "agent_1", "agent_2"]
+PER_AGENT_KWARGS = {
+    key: {a: {} for a in AGENTS}
+    for key in ("learning_rate_scheduler_kwargs", "observation_preprocessor_kwargs",
+                "state_preprocessor_kwargs", "value_preprocessor_kwargs")
+}  # fmt: skip
+"""skrl 2.1's MAPPO reads an empty dict in its configuration as a mapping of agent to value that
+misses every agent (ValueError: Specified keys (set()) do not match possible agents), and its
+defaults for these keys are empty dicts: give them per agent."""
 
 
 def labeled():
@@ -85,7 +93,8 @@ def test_one_mappo_update_on_labeled_observations_and_states(tmp_path):
     memories = {a: RandomMemory(memory_size=25, num_envs=1, device="cpu") for a in AGENTS}
     cfg = {"rollouts": 25, "learning_epochs": 1, "mini_batches": 1,
            "experiment": {"directory": str(tmp_path), "write_interval": 0,
-                          "checkpoint_interval": 0}}  # fmt: skip
+                          "checkpoint_interval": 0},
+           **PER_AGENT_KWARGS}  # fmt: skip
     agent = MAPPO(possible_agents=AGENTS, models=models, memories=memories,
                   observation_spaces=spaces[0], state_spaces=spaces[1], action_spaces=spaces[2],
                   device="cpu", cfg=cfg)  # fmt: skip

@@ -186,7 +186,8 @@ def rllib_callback(
 ) -> type:
     """An RLlib ``RLlibCallback`` class (new API stack) that feeds a
     :class:`CooperationMonitor` from each finished ``MultiAgentEpisode``; give it to
-    ``config.callbacks(...)``. RLlib makes one instance per env runner.
+    ``config.callbacks(...)``. RLlib makes an instance per env runner (and one for the
+    algorithm, which sees no episode).
 
     At ``on_episode_end``, the episode's frames are its agents' observations after each step
     (``get_observations`` of each chunk the episode was sampled in, ``prev_episode_chunks``
@@ -437,7 +438,7 @@ def _episode_frames(chunks: list[Any], agents: list[str]) -> np.ndarray:
 @cache
 def _skrl_class() -> type:
     """The skrl wrapper class, defined on first use so that skrl is imported only then."""
-    from skrl.envs.wrappers.torch import PettingZooWrapper
+    from skrl.envs.wrappers.torch.pettingzoo_envs import PettingZooWrapper
 
     class WrappedSpacesPettingZooWrapper(PettingZooWrapper):  # type: ignore[misc]
         """See :func:`skrl_env`."""
