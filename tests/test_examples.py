@@ -11,11 +11,11 @@ ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 
 
-def _run(script: str, *args: str, cwd: Path, timeout: int = 300) -> str:
+def _run(script: str, *args: str, cwd: Path, timeout: int = 300, home: Path | None = None) -> str:
     done = subprocess.run(
         [sys.executable, str(ROOT / "examples" / script), *args, "--smoke"],
         cwd=cwd,
-        env=ENV,
+        env=ENV if home is None else {**ENV, "HOME": str(home)},
         capture_output=True,
         text=True,
         timeout=timeout,
@@ -54,10 +54,12 @@ def test_pettingzoo_sb3(tmp_path):
 
 
 def test_pettingzoo_rllib(tmp_path):
-    # Ray's start and RLlib's import take most of it; on a loaded machine, minutes
-    out = _run("pettingzoo_rllib.py", cwd=tmp_path, timeout=600)
+    # Ray's start and RLlib's import take most of it; on a loaded machine, minutes. $HOME is a
+    # scratch folder: every RLlib Algorithm makes a run folder in ~/ray_results
+    out = _run("pettingzoo_rllib.py", cwd=tmp_path, timeout=600, home=tmp_path)
     assert "module observation: 21 columns" in out
     assert "iteration 1: return " in out and "H2 " in out and "NMI vs labels " in out
+    assert not (tmp_path / ".ray").exists()  # RaySession writes no token under $HOME
 
 
 def test_pettingzoo_skrl(tmp_path):

@@ -34,10 +34,14 @@ def spread():
 
 @pytest.fixture(scope="module")
 def ray_home(tmp_path_factory):
-    """A 1-CPU local Ray instance on loopback (RaySession), with $HOME an empty folder."""
+    """A 1-CPU local Ray instance on loopback (RaySession), with $HOME an empty folder, and
+    the run folder that every RLlib Algorithm makes (Ray Tune's ~/ray_results, read from $HOME
+    when Ray is imported) in it too."""
     home = tmp_path_factory.mktemp("home")
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("HOME", str(home))
+        results = str(home / "ray_results")
+        mp.setattr("ray.tune.trainable.trainable.DEFAULT_STORAGE_PATH", results)
         for key in ("RAY_ADDRESS", "RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_AUTH_MODE"):
             mp.delenv(key, raising=False)
         with RaySession(num_cpus=1):
@@ -70,6 +74,7 @@ def test_ppo_sees_the_labels_and_logs_the_monitor(ray_home):
         .debugging(seed=0)
     )
     algo = config.build_algo()
+    assert algo.logdir.startswith(str(ray_home))
     try:
         raw = spread().observation_space("agent_0").shape[0]
         assert algo.get_module("shared").observation_space.shape == (raw + 3,)
