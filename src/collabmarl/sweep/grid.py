@@ -20,6 +20,7 @@ import hashlib
 import json
 import math
 import re
+from collections import Counter
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from importlib import resources
@@ -447,8 +448,8 @@ def expand(grid: GridSpec) -> list[RunSpec]:
                             num_gpus=grid.num_gpus,
                         )
                     )
-    ids = [r.run_id for r in runs]
-    duplicates = sorted({i for i in ids if ids.count(i) > 1})
+    # A count per id, not ids.count(i) per id: that was quadratic, a second at 10,000 runs.
+    duplicates = sorted(i for i, n in Counter(r.run_id for r in runs).items() if n > 1)
     if duplicates:
         raise CollabError(
             f"grid gives run {duplicates[0]!r} more than once; make tasks, algorithms, variants "

@@ -1,0 +1,521 @@
+"""A storm of faults on a sweep, then checks that nothing was lost or done twice (issue 38 §1).
+
+A grid of short runs (by default 12: MAPPO on balance, variants none, c and a, seeds 0-3;
+three iterations each, a checkpoint every iteration, BenchMARL's evaluation every iteration
+and one ``collab evaluate`` of the final policy) is run by ``collab benchmark run`` with the
+local executor, while a seeded schedule of faults hits it at random moments:
+
+- ``driver SIGKILL``: the driver's process group is killed, however far it got;
+- ``driver SIGTERM``: the driver checkpoints its iteration and exits (143); it gets
+  :data:`TERM_GRACE_S` seconds, then SIGKILL;
+- ``second driver``: the same command again while the driver runs: it must be refused
+  (exit 2, naming the driver), or, if the first died meanwhile, it takes over;
+- ``disk full`` (as root only, where the sweep folder is a tmpfs of its own): a filler leaves
+  a few bytes to a few hundred KiB free for one to five seconds; the driver stops with exit 2
+  and the harness restarts it once the space is back, as a user would.
+
+With the local executor the runs train in the driver's own process, so a fault to the driver
+is a fault to the worker too. Whenever the driver is gone the harness starts it again with the
+same command. The seed and the whole schedule are printed first, so that a failure replays
+(the moments are seconds after the previous fault, so a replay on a slower machine hits other
+points of the runs; the kinds and their order are the same).
+
+At the end it checks, and prints as a table:
+
+- every run done (``collab benchmark status``'s records);
+- each training iteration's row present exactly once in every csv (steps 0..n-1, frames
+  increasing by one batch), each evaluation once in the marl-eval json (one ``step_k`` per
+  evaluation frame, each once) and once in the eval csvs, ``collab_eval.json`` of the final
+  checkpoint;
+- checkpoint frames increasing with no gap, ending at the budget, each passing its record;
+- no temporary or partial file left (``.name.XXXXXXXX``, ``*.partial``), none set aside
+  (``*.damaged``: nothing here damages a file, so one would be a torn write);
+- no run trained twice at once: each attempt's process (a driver this harness started, and
+  recorded the exit of) is gone before the run's next attempt starts;
+- ``collab report`` over the sweep succeeds;
+
+and, beside it, the faults injected per kind, the frames collected again because of them (what
+each killed attempt had collected past the checkpoint its successor resumed from), and the wall
+time against a fault-free sweep of the same grid in the same sitting.
+
+Usage: .venv/bin/python benchmarks/chaos_sweep.py [--seed 0] [--faults 50] [--mean-gap 20]
+       [--seeds 4] [--iters 3] [--no-baseline] [--keep DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import random
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+KINDS = ("driver SIGKILL", "driver SIGTERM", "second driver", "disk full")
+TERM_GRACE_S = 300.0
+"""How long a driver gets to checkpoint its iteration after SIGTERM (a loaded machine is slow)."""
+TMPFS = "256m"
+BATCH = 200
+"""Frames per iteration of the smoke preset, and the checkpoint and evaluation interval."""
+TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}$|\.partial$")
+"""Names of files written atomically before their rename (:mod:`collabmarl.atomic`)."""
+
+
+def grid_of(seeds: int, iters: int, variants: tuple[str, ...] = ("none", "c", "a")) -> dict:
+    """The storm's grid as YAML data: ``len(variants) * seeds`` runs of ``iters`` iterations."""
+    return {
+        "name": "chaos",
+        "experiment": "smoke",
+        "tasks": ["vmas/balance"],
+        "algorithms": ["mappo"],
+        "variants": list(variants),
+        "seeds": list(range(seeds)),
+        "overrides": [f"experiment.max_n_iters={iters}"],
+        "checkpoint_interval": BATCH,
+        "evaluate_episodes": 2,
+    }
+
+
+def schedule(seed: int, faults: int, mean_gap: float, kinds: tuple[str, ...]) -> list[Fault]:
+    """``faults`` faults of ``kinds``, each ``uniform(0, 2 * mean_gap)`` seconds after the one
+    before, from ``seed`` alone.
+
+    >>> [(f.kind, round(f.gap, 1)) for f in schedule(0, 2, 10.0, ("driver SIGKILL",))]
+    [('driver SIGKILL', 16.9), ('driver SIGKILL', 10.2)]
+    """
+    rng = random.Random(seed)
+    out = []
+    for _ in range(faults):
+        gap = rng.uniform(0, 2 * mean_gap)
+        kind = rng.choice(kinds)
+        out.append(Fault(kind, gap, leave=rng.choice((0, 4096, 65536, 524288)),
+                         hold=rng.uniform(1, 5)))  # fmt: skip
+    return out
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str
+    gap: float
+    """Seconds after the previous fault (or the first start)."""
+    leave: int = 0
+    """``disk full``: bytes left free."""
+    hold: float = 0.0
+    """``disk full``: seconds the disk stays full."""
+
+    def describe(self) -> str:
+        if self.kind != "disk full":
+            return self.kind
+        return f"{self.kind}: {self.leave:,} B left for {self.hold:.1f} s"
+
+
+@dataclass
+class Driver:
+    """One ``collab benchmark run`` this harness started."""
+
+    proc: subprocess.Popen  # type: ignore[type-arg]
+    started: float
+    err: Path
+    ended: float | None = None
+
+    @property
+    def pid(self) -> int:
+        return self.proc.pid
+
+
+@dataclass
+class Storm:
+    """What happened: the drivers, the faults delivered and what each found."""
+
+    drivers: list[Driver] = field(default_factory=list)
+    delivered: Counter[str] = field(default_factory=Counter)
+    exits: Counter[str] = field(default_factory=Counter)
+    problems: list[str] = field(default_factory=list)
+    """Faults that did not go as they should (a second driver let in, an odd exit)."""
+    reached: dict[tuple[str, int], int] = field(default_factory=dict)
+    """(run id, attempts then) -> frames the latest attempt had collected when its driver died."""
+    wall_s: float = 0.0
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seed", type=int, default=0, help="the schedule's seed (0)")
+    parser.add_argument("--faults", type=int, default=50, help="faults to inject (50)")
+    parser.add_argument("--mean-gap", type=float, default=20.0, help="mean s between faults")
+    parser.add_argument("--seeds", type=int, default=4, help="seeds: 3 runs each (4)")
+    parser.add_argument("--iters", type=int, default=3, help="iterations a run (3)")
+    parser.add_argument("--no-baseline", action="store_true", help="skip the fault-free sweep")
+    parser.add_argument("--keep", type=Path, help="work in this folder and keep it")
+    args = parser.parse_args()
+    with contextlib.ExitStack() as stack:
+        scratch = args.keep or Path(stack.enter_context(tempfile.TemporaryDirectory()))
+        scratch.mkdir(parents=True, exist_ok=True)
+        disk = stack.enter_context(_tmpfs(scratch / "disk"))
+        kinds = KINDS if disk is not None else KINDS[:-1]
+        plan = schedule(args.seed, args.faults, args.mean_gap, kinds)
+        print(f"chaos sweep: seed {args.seed}, {len(plan)} faults of {', '.join(kinds)}"
+              + ("" if disk else " (no disk full: needs root and a tmpfs)"))  # fmt: skip
+        for i, fault in enumerate(plan):
+            print(f"  {i:3d}  +{fault.gap:6.1f} s  {fault.describe()}")
+        grid = scratch / "grid.yaml"
+        grid.write_text(json.dumps(grid_of(args.seeds, args.iters)))
+        root = disk or scratch
+        baseline = None
+        if not args.no_baseline:
+            begin = time.perf_counter()
+            clean = run_storm(grid, root / "baseline", [], scratch / "logs-baseline", disk=None)
+            baseline = time.perf_counter() - begin
+            if clean.problems:
+                print("the fault-free sweep did not run cleanly:", *clean.problems, sep="\n  ")
+                return 1
+            shutil.rmtree(root / "baseline")
+        storm = run_storm(grid, root / "sweep", plan, scratch / "logs", disk=disk)
+        checks = check_sweep(root / "sweep", storm, scratch / "report")
+        again = frames_again(root / "sweep", storm)
+        if args.keep and disk is not None:  # the tmpfs goes with the sitting
+            shutil.copytree(root / "sweep", scratch / "sweep")
+    print_table("local", storm, checks, baseline, again)
+    return 0 if all(ok for _, ok, _ in checks) and not storm.problems else 1
+
+
+def run_storm(
+    grid: Path, sweep: Path, plan: list[Fault], logs: Path, *, disk: Path | None,
+    max_drivers: int = 500,
+) -> Storm:  # fmt: skip
+    """Run the sweep of ``grid`` into ``sweep`` through the faults of ``plan``, restarting the
+    driver whenever it is gone, until a driver ends with every run done."""
+    logs.mkdir(parents=True, exist_ok=True)
+    command = [sys.executable, "-m", "collabmarl.cli", "benchmark", "run", str(grid), "--out",
+               str(sweep), "--executor", "local", "--no-progress"]  # fmt: skip
+    storm = Storm()
+    begin = time.perf_counter()
+
+    def start() -> Driver:
+        err = logs / f"driver-{len(storm.drivers):03d}.err"
+        with open(err, "w") as f:
+            proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=f,
+                                    start_new_session=True)  # fmt: skip
+        storm.drivers.append(Driver(proc, time.time(), err))
+        return storm.drivers[-1]
+
+    def ended(driver: Driver) -> bool:
+        if driver.ended is not None:
+            return True
+        if driver.proc.poll() is None:
+            return False
+        driver.ended = time.time()
+        _note_reached(sweep, storm)
+        return True
+
+    driver = start()
+    pending = list(plan)
+    next_at = time.monotonic() + (pending[0].gap if pending else 0)
+    filler: tuple[Path, float] | None = None
+    while True:
+        if filler is not None and time.monotonic() >= filler[1]:
+            filler[0].unlink()
+            filler = None
+        if ended(driver):
+            code = driver.proc.returncode
+            storm.exits[_exit_name(code)] += 1
+            if code not in (0, 2, -signal.SIGKILL, 128 + signal.SIGTERM):
+                storm.problems.append(f"driver {driver.pid} exited {code}: {_tail(driver.err)}")
+            if code == 0 and _all_done(sweep):
+                break
+            if len(storm.drivers) >= max_drivers:
+                storm.problems.append(f"gave up after {max_drivers} drivers")
+                break
+            if filler is not None:  # a user frees space before rerunning
+                time.sleep(max(filler[1] - time.monotonic(), 0))
+                continue
+            driver = start()
+        elif pending and time.monotonic() >= next_at:
+            fault = pending.pop(0)
+            storm.delivered[fault.kind] += 1
+            if fault.kind == "driver SIGKILL":
+                with contextlib.suppress(ProcessLookupError):
+                    os.killpg(driver.pid, signal.SIGKILL)
+                driver.proc.wait()
+            elif fault.kind == "driver SIGTERM":
+                with contextlib.suppress(ProcessLookupError):
+                    driver.proc.send_signal(signal.SIGTERM)
+                try:
+                    driver.proc.wait(TERM_GRACE_S)
+                except subprocess.TimeoutExpired:
+                    storm.problems.append(f"driver {driver.pid} ignored SIGTERM for "
+                                          f"{TERM_GRACE_S:.0f} s")  # fmt: skip
+                    os.killpg(driver.pid, signal.SIGKILL)
+                    driver.proc.wait()
+            elif fault.kind == "second driver":
+                driver = _second_driver(start, driver, ended, storm)
+            elif fault.kind == "disk full":
+                assert disk is not None
+                filler = (_fill(disk, fault.leave), time.monotonic() + fault.hold)
+            next_at = time.monotonic() + (pending[0].gap if pending else 0)
+        time.sleep(0.2)
+    if filler is not None:
+        filler[0].unlink()
+    storm.wall_s = time.perf_counter() - begin
+    return storm
+
+
+def _second_driver(start: Any, first: Driver, ended: Any, storm: Storm) -> Driver:
+    """Start the same command beside ``first``: it must be refused while ``first`` runs. If
+    ``first`` dies meanwhile, the second may take over: it is the driver then."""
+    second = start()
+    while not ended(second):
+        if ended(first):  # it is the driver now; the first's exit goes on the record
+            storm.exits[_exit_name(first.proc.returncode)] += 1
+            return second
+        time.sleep(0.2)
+    text = second.err.read_text()
+    refused = second.proc.returncode == 2 and "in use by another driver" in text
+    if not refused and not ended(first):
+        storm.problems.append(
+            f"a second driver beside {first.pid} exited "
+            f"{second.proc.returncode}, not refused: {_tail(second.err)}"
+        )
+    storm.exits["second driver refused" if second.proc.returncode == 2 else "second driver"] += 1
+    return first
+
+
+def _note_reached(sweep: Path, storm: Storm) -> None:
+    """After a driver died: the frames each unfinished run's latest attempt had collected."""
+    from collabmarl.sweep.status import RunFiles, read_json
+
+    if not (sweep / "runs").is_dir():
+        return
+    for folder in (sweep / "runs").iterdir():
+        files = RunFiles.of(sweep, folder.name)
+        attempts = files.read_attempts()
+        if not attempts or files.current_result(attempts) is not None:
+            continue
+        progress = read_json(files.progress) or {}
+        key = (folder.name, len(attempts))
+        storm.reached[key] = max(storm.reached.get(key, 0), int(progress.get("frames", 0)))
+
+
+def _all_done(sweep: Path) -> bool:
+    from collabmarl.sweep.status import SweepStatus
+
+    status = SweepStatus.load(sweep)
+    status.sync()
+    return bool(status.runs) and all(r.state == "done" for r in status.runs.values())
+
+
+def check_sweep(sweep: Path, storm: Storm, report: Path) -> list[tuple[str, bool, str]]:
+    """The end checks: ``(check, passed, detail)`` each."""
+    from collabmarl.runs import (
+        EVAL_FILE,
+        checkpoint_frames,
+        checkpoints,
+        find_runs,
+        read_scalar,
+        verify_checkpoint,
+    )
+    from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
+
+    status = SweepStatus.load(sweep)
+    status.sync()
+    rows = list(status.runs.values())
+    checks = []
+    done = [r for r in rows if r.state == "done"]
+    not_done = [f"{r.run_id} {r.state}" for r in rows if r.state != "done"]
+    checks.append(
+        (
+            "every run done",
+            bool(rows) and not not_done,
+            f"{len(done)}/{len(rows)}" + (f"; {', '.join(not_done[:3])}" if not_done else ""),
+        )
+    )
+
+    rows_bad, evals_bad, ckpt_bad, csvs = [], [], [], 0
+    for r in rows:
+        files = RunFiles.of(sweep, r.run_id)
+        found = find_runs(files.folder)
+        if len(found) != 1:
+            rows_bad.append(f"{r.run_id}: {len(found)} BenchMARL runs")
+            continue
+        (run,) = found
+        iters = (r.max_frames or 0) // BATCH
+        for csv in sorted((run / run.name / "scalars").glob("*.csv")):
+            csvs += 1
+            steps, values = read_scalar(run, csv.stem)
+            want = list(range(iters))
+            if steps.tolist() != want:
+                where = evals_bad if csv.stem.startswith("eval") else rows_bad
+                where.append(f"{r.run_id} {csv.name}: steps {steps.tolist()} not {want}")
+            if csv.stem == "counters_total_frames" and values.tolist() != [
+                BATCH * (i + 1) for i in want
+            ]:
+                rows_bad.append(f"{r.run_id}: total frames {values.tolist()}")
+        data = read_json(run / f"{run.name}.json")
+        entries = [s for task in data.values() for algo in task.values() for a in algo.values()
+                   for s in a.values()]  # fmt: skip
+        frames = sorted(v["step_count"] for e in entries for k, v in e.items()
+                        if k.startswith("step_"))  # fmt: skip
+        if frames != [BATCH * (i + 1) for i in range(iters)]:
+            evals_bad.append(f"{r.run_id}: marl-eval evaluations at {frames}")
+        final = read_json(run / EVAL_FILE)
+        if final is None or final.get("frames") != r.max_frames:
+            evals_bad.append(
+                f"{r.run_id}: {EVAL_FILE} {None if final is None else final.get('frames')}"
+            )
+        saved = sorted(checkpoint_frames(p) for p in checkpoints(run))
+        want = list(range(saved[0], (r.max_frames or 0) + 1, BATCH)) if saved else [-1]
+        if saved != want or not saved:
+            ckpt_bad.append(f"{r.run_id}: checkpoints at {saved}")
+        for path in checkpoints(run):
+            try:
+                verify_checkpoint(path)
+            except Exception as err:  # noqa: BLE001 - what fails is the finding
+                ckpt_bad.append(f"{path}: {err}")
+    checks.append(("iteration rows once", not rows_bad, f"{csvs} csv files" + _first(rows_bad)))
+    checks.append(("evaluations once", not evals_bad, "marl-eval json, eval csvs, "
+                   f"{EVAL_FILE}" + _first(evals_bad)))  # fmt: skip
+    checks.append(("checkpoints: no gap, pass", not ckpt_bad, _first(ckpt_bad).lstrip("; ")))
+
+    left = [p for p in sweep.rglob("*") if p.is_file() and (TEMPORARY.search(p.name)
+            or p.name.endswith(".damaged"))]  # fmt: skip
+    checks.append(
+        (
+            "no temporary/partial file",
+            not left,
+            _first([str(p.relative_to(sweep)) for p in left]).lstrip("; "),
+        )
+    )
+
+    ends = {d.pid: d.ended for d in storm.drivers}
+    twice = []
+    attempts = 0
+    for r in rows:
+        tries = RunFiles.of(sweep, r.run_id).read_attempts()
+        attempts += len(tries)
+        for before, after in zip(tries, tries[1:], strict=False):
+            end = ends.get(before["pid"])
+            if end is None:
+                twice.append(f"{r.run_id}: attempt of pid {before['pid']}, no driver of ours")
+            elif end > after["start"]:
+                twice.append(
+                    f"{r.run_id}: pid {before['pid']} ran until {end:.1f}, "
+                    f"after pid {after['pid']} started at {after['start']:.1f}"
+                )
+    checks.append(("no run trained twice at once", not twice,
+                   f"{attempts} attempts" + _first(twice)))  # fmt: skip
+
+    code, out = _collab(["report", str(sweep), "--out", str(report), "--no-progress",
+                         "--reps", "50"])  # fmt: skip
+    checks.append(("collab report", code == 0, f"exit {code}" + ("" if code == 0 else f": {out}")))
+    return checks
+
+
+def frames_again(sweep: Path, storm: Storm) -> int:
+    """Frames collected again: for each attempt after the first, what the attempt before had
+    collected past the checkpoint this one resumed from."""
+    from collabmarl.sweep.status import RunFiles
+
+    total = 0
+    for folder in (sweep / "runs").iterdir():
+        tries = RunFiles.of(sweep, folder.name).read_attempts()
+        for k, attempt in enumerate(tries[1:], start=1):
+            reached = storm.reached.get((folder.name, k), 0)
+            total += max(reached - (attempt.get("resumed_from") or 0), 0)
+    return total
+
+
+def print_table(
+    executor: str, storm: Storm, checks: list[tuple[str, bool, str]], baseline: float | None,
+    again: int,
+) -> None:  # fmt: skip
+    """The end checks as a table, then the faults, the drivers, the frames collected again
+    and the wall time."""
+    width = max(len(name) for name, _, _ in checks)
+    print(f"\nchaos sweep, {executor} executor")
+    for name, ok, detail in checks:
+        print(f"  {name:<{width}}  {'ok  ' if ok else 'FAIL'}  {detail}")
+    kinds = ", ".join(f"{k} {n}" for k, n in sorted(storm.delivered.items())) or "none"
+    print(f"  faults injected: {kinds}")
+    exits = ", ".join(f"{k} {n}" for k, n in sorted(storm.exits.items()))
+    print(f"  drivers started: {len(storm.drivers)} (exits: {exits})")
+    print(f"  frames collected again: {again:,}")
+    versus = (
+        ""
+        if baseline is None
+        else f" against {baseline:.0f} s fault-free (x{storm.wall_s / baseline:.2f})"
+    )
+    print(f"  wall time: {storm.wall_s:.0f} s{versus}")
+    for problem in storm.problems:
+        print(f"  problem: {problem}")
+
+
+def _first(items: list[str]) -> str:
+    return (
+        ""
+        if not items
+        else f"; {items[0]}" + (f" (+{len(items) - 1} more)" if len(items) > 1 else "")
+    )
+
+
+def _exit_name(code: int) -> str:
+    names = {
+        0: "0 done",
+        2: "2 stopped",
+        -signal.SIGKILL: "SIGKILL",
+        128 + signal.SIGTERM: "143 SIGTERM",
+    }
+    return names.get(code, str(code))
+
+
+def _tail(path: Path, n: int = 800) -> str:
+    return path.read_text()[-n:].strip()
+
+
+def _collab(argv: list[str]) -> tuple[int, str]:
+    done = subprocess.run([sys.executable, "-m", "collabmarl.cli", *argv], capture_output=True,
+                          text=True)  # fmt: skip
+    return done.returncode, done.stderr[-1500:]
+
+
+def _fill(disk: Path, leave: int) -> Path:
+    """A filler file that leaves ``leave`` bytes free on ``disk``."""
+    filler = disk / "filler"
+    with open(filler, "wb") as f:
+        want = max(shutil.disk_usage(disk).free - leave, 0)
+        block = b"\0" * (1 << 20)
+        with contextlib.suppress(OSError):  # full: as full as it gets
+            while want > 0:
+                want -= f.write(block[: min(want, len(block))])
+                f.flush()
+    return filler
+
+
+@contextlib.contextmanager
+def _tmpfs(folder: Path):  # type: ignore[no-untyped-def]
+    """A tmpfs of :data:`TMPFS` at ``folder`` (root only), unmounted after; None elsewhere."""
+    folder.mkdir(parents=True, exist_ok=True)
+    if os.geteuid() != 0:
+        yield None
+        return
+    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={TMPFS}", "tmpfs", str(folder)],
+                             capture_output=True)  # fmt: skip
+    if mounted.returncode != 0:
+        yield None
+        return
+    try:
+        yield folder
+    finally:
+        subprocess.run(["umount", "-l", str(folder)], check=False)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
