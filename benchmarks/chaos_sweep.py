@@ -64,6 +64,10 @@ from typing import Any
 KINDS = ("driver SIGKILL", "driver SIGTERM", "second driver", "disk full")
 TERM_GRACE_S = 300.0
 """How long a driver gets to checkpoint its iteration after SIGTERM (a loaded machine is slow)."""
+EXPECTED_EXITS = (0, 2, -signal.SIGKILL, 128 + signal.SIGTERM, -signal.SIGTERM)
+"""Done; stopped (a full disk, or refused beside another driver); killed; SIGTERM in training
+(checkpointed, 143); SIGTERM outside training (start-up, evaluation: its default action, as
+nothing there is half-written)."""
 TMPFS = "256m"
 BATCH = 200
 """Frames per iteration of the smoke preset, and the checkpoint and evaluation interval."""
@@ -157,6 +161,8 @@ def main() -> int:
     parser.add_argument("--no-baseline", action="store_true", help="skip the fault-free sweep")
     parser.add_argument("--keep", type=Path, help="work in this folder and keep it")
     args = parser.parse_args()
+    # Stopped by SIGTERM itself: unwind, so that the driver is killed and the tmpfs unmounted.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
     with contextlib.ExitStack() as stack:
         scratch = args.keep or Path(stack.enter_context(tempfile.TemporaryDirectory()))
         scratch.mkdir(parents=True, exist_ok=True)
@@ -218,6 +224,22 @@ def run_storm(
         return True
 
     driver = start()
+    try:
+        _storm(storm, driver, start, ended, plan, sweep, disk, max_drivers)
+    finally:
+        for left in storm.drivers:  # the harness stopped early: no driver outlives it
+            if left.proc.poll() is None:
+                os.killpg(left.pid, signal.SIGKILL)
+                left.proc.wait()
+    storm.wall_s = time.perf_counter() - begin
+    return storm
+
+
+def _storm(
+    storm: Storm, driver: Driver, start: Any, ended: Any, plan: list[Fault], sweep: Path,
+    disk: Path | None, max_drivers: int,
+) -> None:  # fmt: skip
+    """The loop of :func:`run_storm`: deliver the faults, restart the driver when it is gone."""
     pending = list(plan)
     next_at = time.monotonic() + (pending[0].gap if pending else 0)
     filler: tuple[Path, float] | None = None
@@ -228,7 +250,7 @@ def run_storm(
         if ended(driver):
             code = driver.proc.returncode
             storm.exits[_exit_name(code)] += 1
-            if code not in (0, 2, -signal.SIGKILL, 128 + signal.SIGTERM):
+            if code not in EXPECTED_EXITS:
                 storm.problems.append(f"driver {driver.pid} exited {code}: {_tail(driver.err)}")
             if code == 0 and _all_done(sweep):
                 break
@@ -237,7 +259,8 @@ def run_storm(
                 break
             if filler is not None:  # a user frees space before rerunning
                 time.sleep(max(filler[1] - time.monotonic(), 0))
-                continue
+                filler[0].unlink()
+                filler = None
             driver = start()
         elif pending and time.monotonic() >= next_at:
             fault = pending.pop(0)
@@ -265,8 +288,6 @@ def run_storm(
         time.sleep(0.2)
     if filler is not None:
         filler[0].unlink()
-    storm.wall_s = time.perf_counter() - begin
-    return storm
 
 
 def _second_driver(start: Any, first: Driver, ended: Any, storm: Storm) -> Driver:
@@ -313,8 +334,9 @@ def _all_done(sweep: Path) -> bool:
     return bool(status.runs) and all(r.state == "done" for r in status.runs.values())
 
 
-def check_sweep(sweep: Path, storm: Storm, report: Path) -> list[tuple[str, bool, str]]:
-    """The end checks: ``(check, passed, detail)`` each."""
+def check_sweep(sweep: Path, storm: Storm, report: Path | None) -> list[tuple[str, bool, str]]:
+    """The end checks: ``(check, passed, detail)`` each; ``collab report`` writes into
+    ``report`` (None: not run)."""
     from collabmarl.runs import (
         EVAL_FILE,
         checkpoint_frames,
@@ -413,9 +435,12 @@ def check_sweep(sweep: Path, storm: Storm, report: Path) -> list[tuple[str, bool
     checks.append(("no run trained twice at once", not twice,
                    f"{attempts} attempts" + _first(twice)))  # fmt: skip
 
-    code, out = _collab(["report", str(sweep), "--out", str(report), "--no-progress",
-                         "--reps", "50"])  # fmt: skip
-    checks.append(("collab report", code == 0, f"exit {code}" + ("" if code == 0 else f": {out}")))
+    if report is not None:
+        code, out = _collab(["report", str(sweep), "--out", str(report), "--no-progress",
+                             "--reps", "50"])  # fmt: skip
+        checks.append(
+            ("collab report", code == 0, f"exit {code}" + ("" if code == 0 else f": {out}"))
+        )
     return checks
 
 
@@ -471,7 +496,8 @@ def _exit_name(code: int) -> str:
         0: "0 done",
         2: "2 stopped",
         -signal.SIGKILL: "SIGKILL",
-        128 + signal.SIGTERM: "143 SIGTERM",
+        128 + signal.SIGTERM: "143 checkpointed on SIGTERM",
+        -signal.SIGTERM: "SIGTERM outside training",
     }
     return names.get(code, str(code))
 
