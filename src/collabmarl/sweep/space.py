@@ -19,7 +19,8 @@ from pathlib import Path
 from typing import Any
 
 from collabmarl.runs import checkpoints, find_runs
-from collabmarl.sweep.grid import GridSpec, RunSpec
+from collabmarl.sweep.grid import GridSpec, RunSpec, expand
+from collabmarl.sweep.status import RunFiles
 
 __all__ = ["RunSpace", "checkpoint_estimate", "kept_checkpoints", "n_checkpoints", "space_warning"]
 
@@ -147,7 +148,7 @@ def space_warning(sweep_dir: str | Path, grid: GridSpec, todo: Sequence[RunSpec]
 
 
 def _spaces(sweep_dir: Path, grid: GridSpec, runs: Sequence[RunSpec]) -> dict[str, RunSpace]:
-    measured = _measured(sweep_dir)
+    measured = _measured(sweep_dir, expand(grid))
     keep = grid.kept_frames or str(grid.keep_checkpoints)
     cache: dict[tuple[str, ...], tuple[int, int, int | None, int] | None] = {}
     out = {}
@@ -169,25 +170,28 @@ def _spaces(sweep_dir: Path, grid: GridSpec, runs: Sequence[RunSpec]) -> dict[st
     return out
 
 
-def _measured(sweep_dir: Path) -> dict[tuple[str, str], int]:
-    """The largest checkpoint per (task, algorithm name) among the runs in the sweep folder, as
-    their marl-eval json names them; runs that cannot tell are left out."""
-    from collabmarl.runs import read_marl_eval
+def _measured(sweep_dir: Path, runs: Sequence[RunSpec]) -> dict[tuple[str, str], int]:
+    """The checkpoint size per (task, algorithm name) of ``runs``, measured on the largest
+    checkpoint of the first of them that has one in the sweep folder.
 
+    The runs of one task and algorithm name share their config but for the seed, so their
+    checkpoints are of one size: one run is measured per pair, by listing its own folder. (A
+    walk of the whole sweep folder, reading each run's marl-eval json for its names, took
+    21 ms of CPU per 100 runs, about 2 s at 10,000: ``benchmarks/sweep_scale.py``.)
+    """
     found: dict[tuple[str, str], int] = {}
-    for run in find_runs(sweep_dir / "runs") if (sweep_dir / "runs").is_dir() else []:
-        files = checkpoints(run)
-        if not files:
+    for run in runs:
+        key = (run.task, run.variant)
+        if key in found:
             continue
-        try:
-            entry = read_marl_eval(run)
-        except ValueError:
-            continue
-        if entry is None:
-            continue
-        key = (f"{entry.environment}/{entry.task}", entry.algorithm)
-        size = max(p.stat().st_size for p in files)
-        found[key] = max(size, found.get(key, 0))
+        folder = RunFiles.of(sweep_dir, run.run_id).folder
+        files = (
+            [p for bench in find_runs(folder) for p in checkpoints(bench)]
+            if folder.is_dir()
+            else []
+        )
+        if files:
+            found[key] = max(p.stat().st_size for p in files)
     return found
 
 

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import errno
 import fcntl
+import functools
 import json
 import os
 import socket
@@ -67,6 +68,14 @@ def read_json(path: str | Path) -> Any:
     return json.loads(path.read_text())
 
 
+@functools.lru_cache(maxsize=64)
+def _resolved(sweep_dir: Path) -> Path:
+    """An absolute sweep folder, resolved once a process: the records of every run are found
+    through it, and resolving it again for each (a system call per part of the path) was a
+    tenth of a second per pass over 10,000 runs (``benchmarks/sweep_scale.py``)."""
+    return sweep_dir.resolve()
+
+
 @dataclass(frozen=True)
 class RunFiles:
     """Paths of one run's files inside a sweep folder."""
@@ -76,7 +85,9 @@ class RunFiles:
 
     @classmethod
     def of(cls, sweep_dir: str | Path, run_id: str) -> RunFiles:
-        return cls(Path(sweep_dir).resolve() / "runs" / run_id)
+        path = Path(sweep_dir)
+        resolved = _resolved(path) if path.is_absolute() else path.resolve()
+        return cls(resolved / "runs" / run_id)
 
     @property
     def sweep_dir(self) -> Path:
