@@ -243,6 +243,7 @@ def _storm(
     pending = list(plan)
     next_at = time.monotonic() + (pending[0].gap if pending else 0)
     filler: tuple[Path, float] | None = None
+    odd = 0
     while True:
         if filler is not None and time.monotonic() >= filler[1]:
             filler[0].unlink()
@@ -250,8 +251,16 @@ def _storm(
         if ended(driver):
             code = driver.proc.returncode
             storm.exits[_exit_name(code)] += 1
-            if code not in EXPECTED_EXITS:
+            why = driver.err.read_text() if code == 2 else ""
+            stopped = "the disk is full" in why or "in use by another driver" in why
+            if code not in EXPECTED_EXITS or (code == 2 and not stopped):
                 storm.problems.append(f"driver {driver.pid} exited {code}: {_tail(driver.err)}")
+                odd += 1
+                if odd >= 3:  # a run that fails every time: the storm cannot end
+                    storm.problems.append("gave up after three odd exits in a row")
+                    break
+            else:
+                odd = 0
             if code == 0 and _all_done(sweep):
                 break
             if len(storm.drivers) >= max_drivers:
