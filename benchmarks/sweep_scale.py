@@ -280,10 +280,17 @@ def build_sweep(
 
 
 def leave_dead_driver(folder: Path) -> None:
-    """A driver that took ``folder``'s lock and died: its record is left in ``driver.lock``."""
-    code = (f"import os; from collabmarl.sweep.status import DriverLock; "
-            f"DriverLock({str(folder)!r}).acquire(); os._exit(0)")  # fmt: skip
-    subprocess.run([sys.executable, "-c", code], check=True)
+    """A driver that took ``folder``'s lock and died: its record is left in ``driver.lock``
+    (a forked child, so that nothing is imported again)."""
+    from collabmarl.sweep.status import DriverLock
+
+    pid = os.fork()
+    if pid == 0:  # the child: take the lock, then die without releasing it
+        try:
+            DriverLock(folder).acquire()
+        finally:
+            os._exit(0)
+    os.waitpid(pid, 0)
 
 
 def _dead_pid() -> int:
