@@ -300,7 +300,9 @@ class CoalitionLabels:
             lows.append(space.low)
             highs.append(space.high)
         return gymnasium.spaces.Box(
-            np.concatenate(lows, axis=-1), np.concatenate(highs, axis=-1), dtype=space.dtype
+            np.concatenate(lows, axis=-1),
+            np.concatenate(highs, axis=-1),
+            dtype=space.dtype,  # type: ignore[arg-type]  # gymnasium 1.2 hints scalar types only
         )
 
     def _state_space(self, state: Any) -> gymnasium.spaces.Box:
@@ -318,7 +320,9 @@ class CoalitionLabels:
             lows.append(np.zeros(shape, state.dtype))
             highs.append(np.full(shape, high, state.dtype))
         return gymnasium.spaces.Box(
-            np.concatenate(lows, axis=-1), np.concatenate(highs, axis=-1), dtype=state.dtype
+            np.concatenate(lows, axis=-1),
+            np.concatenate(highs, axis=-1),
+            dtype=state.dtype,  # type: ignore[arg-type]  # gymnasium 1.2 hints scalar types only
         )
 
 
