@@ -304,7 +304,7 @@ def load_results(
             "files."
         )
     problems: list[Problem] = []
-    read: list[tuple[str, tuple[dict[str, Any], pd.DataFrame, list[str], RunLabels | None]]] = []
+    read: list[tuple[str, tuple[dict[str, Any], dict[str, Any], list[str], RunLabels | None]]] = []
     stopped: list[dict[str, Any]] = []
     named = {path: relative_name(path, names_from) for path in {*runs, *files}}
     for run in sorted(set(runs), key=lambda p: Path(named[p])):
@@ -333,7 +333,7 @@ def load_results(
     _check_paired(pairs or {}, {row["algorithm"] for _, (row, *_) in read}, names)
     problems.extend(_seed_named_runs([(row, curve) for _, (row, curve, *_) in read]))
     rows: list[dict[str, Any]] = []
-    curves: list[pd.DataFrame] = []
+    curves: list[dict[str, Any]] = []
     labels: dict[str, RunLabels] = {}
     seen: dict[tuple[str, str, int], str] = {}
     for where, (row, curve, notes, history) in read:
@@ -354,7 +354,7 @@ def load_results(
         curve_table = pd.DataFrame(columns=_CURVE_COLUMNS)
     else:
         table = pd.DataFrame(rows, columns=_RUN_COLUMNS)
-        curve_table = pd.concat(curves, ignore_index=True)
+        curve_table = _curve_table(curves)
         problems.extend(_missing_seeds(table))
     ranges = pd.DataFrame(rows, columns=_RANGE_COLUMNS)
     stopped_table = _stopped(stopped, rows)
@@ -375,7 +375,7 @@ def _stopped(stopped: list[dict[str, Any]], complete: list[dict[str, Any]]) -> p
     return pd.DataFrame(rows, columns=_RUN_COLUMNS)
 
 
-def _seed_named_runs(read: list[tuple[dict[str, Any], pd.DataFrame]]) -> list[Problem]:
+def _seed_named_runs(read: list[tuple[dict[str, Any], dict[str, Any]]]) -> list[Problem]:
     """Give each marl-eval run keyed by a name (not ``seed_N``, ``run_N`` or ``N``) a seed,
     after the largest numbered one, one per distinct name in name order: marl-eval pairs runs
     across algorithms by their key, and so does a shared seed. A note says which is which."""
@@ -463,7 +463,7 @@ class _Partial(_RunError):
 
 def _read_run(
     run: Path, name: str, fallback: str, names: dict[str, str]
-) -> tuple[dict[str, Any], pd.DataFrame, list[str], RunLabels | None]:
+) -> tuple[dict[str, Any], dict[str, Any], list[str], RunLabels | None]:
     """One row of :attr:`Results.runs`, the run's learning curve, its notes and its label
     history; the run named ``name`` in them."""
     try:
@@ -499,7 +499,7 @@ def _read_run(
 
 def _read_entry(
     where: str, entry: MarlEval, fallback: str, names: dict[str, str]
-) -> tuple[dict[str, Any], pd.DataFrame, list[str], None]:
+) -> tuple[dict[str, Any], dict[str, Any], list[str], None]:
     """One run of a marl-eval json file as :func:`_read_run` reads a run folder: no config,
     ``collab_eval.json``, timers or label history."""
     read = _read_evaluations(entry, names)
@@ -549,20 +549,33 @@ def _read_labels(run: Path, name: str, task_name: str) -> tuple[RunLabels | None
     return (RunLabels(task_name, updates) if updates else None), []
 
 
-def _curve(where: str, read: _Evaluations) -> pd.DataFrame:
-    """The run's rows of :attr:`Results.curves`: mean return per evaluation step."""
+def _curve(where: str, read: _Evaluations) -> dict[str, Any]:
+    """The run's rows of :attr:`Results.curves`, mean return per evaluation step: the run's
+    columns (:data:`_CURVE_COLUMNS`), ``seed`` one value for all rows (set later for a run
+    keyed by a name), the others a list per step; :func:`_curve_table` joins the runs'."""
     steps = read.steps
-    return pd.DataFrame(
-        {
-            "run": where,
-            "task": read.task,
-            "algorithm": read.algorithm,
-            "seed": read.seed,
-            "frames": np.array([s["step_count"] for s in steps], dtype=np.int64),
-            "return": [float(s["return"].mean()) for s in steps],
-            "n_episodes": [len(s["return"]) for s in steps],
-        }
-    )
+    return {
+        "run": where,
+        "task": read.task,
+        "algorithm": read.algorithm,
+        "seed": read.seed,
+        "frames": [s["step_count"] for s in steps],
+        "return": [float(s["return"].mean()) for s in steps],
+        "n_episodes": [len(s["return"]) for s in steps],
+    }
+
+
+def _curve_table(curves: list[dict[str, Any]]) -> pd.DataFrame:
+    """:attr:`Results.curves` from each run's :func:`_curve`, built once (one frame per run
+    and a concat of them costs a millisecond a run)."""
+    lengths = [len(c["frames"]) for c in curves]
+    table: dict[str, Any] = {
+        key: [c[key] for c, n in zip(curves, lengths, strict=True) for _ in range(n)]
+        for key in ("run", "task", "algorithm", "seed")
+    }
+    for key, dtype in (("frames", np.int64), ("return", float), ("n_episodes", np.int64)):
+        table[key] = np.array([v for c in curves for v in c[key]], dtype=dtype)
+    return pd.DataFrame(table, columns=_CURVE_COLUMNS)
 
 
 def _completeness(
@@ -803,13 +816,18 @@ def _short(value: Any) -> str:
     return text if len(text) <= 60 else text[:57] + "..."
 
 
+_SAFE_LOADER: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+"""``yaml.safe_load``'s loader, parsed by libyaml when PyYAML has it: the same safe
+constructor and resolver (so the same values), with the parser in C."""
+
+
 def _read_config(run: Path) -> dict[str, Any] | None:
     """The run's ``collab_config.yaml``; None when it is absent, unreadable or not a mapping."""
     path = run / RUN_CONFIG
     if not path.is_file():
         return None
     try:
-        loaded = yaml.safe_load(path.read_bytes().decode("utf-8"))
+        loaded = yaml.load(path.read_bytes().decode("utf-8"), Loader=_SAFE_LOADER)
     except (OSError, ValueError, RecursionError, yaml.YAMLError):  # ValueError: not UTF-8
         return None
     return loaded if isinstance(loaded, dict) else None

@@ -47,8 +47,10 @@ from collabmarl.stats.metrics import (
     aggregate_metrics,
     interval_estimates,
     iqm_difference,
+    mean_batched,
     performance_profiles,
     probability_of_improvement,
+    run_mean_batched,
     sample_efficiency,
 )
 from collabmarl.stats.normalise import (
@@ -593,7 +595,7 @@ def _task_cells(runs: pd.DataFrame, boot: Bootstrap) -> dict[str, dict[str, Any]
 def _mean_returns(cells: dict[str, pd.DataFrame], boot: Bootstrap) -> dict[str, dict[str, float]]:
     """Mean raw final return of each algorithm's runs (Table 2)."""
     raw = {a: c["return"].to_numpy()[:, None] for a, c in cells.items()}
-    found = interval_estimates(raw, lambda s: np.array([s.mean()]), **boot)
+    found = interval_estimates(raw, lambda s: np.array([s.mean()]), batched=mean_batched, **boot)
     return {a: Estimate(p[0], ci[0, 0], ci[1, 0]).as_dict() for a, (p, ci) in found.items()}
 
 
@@ -602,7 +604,8 @@ def _timers(cells: dict[str, pd.DataFrame], boot: Bootstrap) -> dict[str, dict[s
     timed = {a: c[list(TIMERS)].dropna().to_numpy() for a, c in cells.items()}
     timed = {a: t for a, t in timed.items() if len(t)}
     out: dict[str, dict[str, Any]] = {}
-    for a, (p, ci) in interval_estimates(timed, lambda s: s.mean(axis=0), **boot).items():
+    found = interval_estimates(timed, lambda s: s.mean(axis=0), batched=run_mean_batched, **boot)
+    for a, (p, ci) in found.items():
         out[a] = {name: Estimate(p[i], ci[0, i], ci[1, i]).as_dict()
                   for i, name in enumerate(TIMERS)}  # fmt: skip
         out[a]["n_timed_runs"] = len(timed[a])

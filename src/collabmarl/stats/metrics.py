@@ -6,8 +6,11 @@ of normalised scores, the probability of improvement, and performance profiles. 
 validates inputs, seeds the bootstrap and labels the output. Where rliable's statistic is slow
 inside a bootstrap of 2,000 draws (a scipy call per draw, or ``np.vectorize``), it computes
 the same number another way: the IQM (:func:`_iqm`), the probability of improvement
-(:func:`_probability_of_improvement`) and the profiles (:func:`_score_distribution`). The
-tests compare each with rliable's, bit for bit, and ``benchmarks/report_speed.py`` times them.
+(:func:`_probability_of_improvement`) and the profiles (:func:`_score_distribution`). Each
+statistic of the report also has a batched twin, which :mod:`~collabmarl.stats.stratified`
+calls on many draws of rliable's own bootstrap at once instead of arch's loop of one call per
+draw. The tests compare each with rliable's, bit for bit, and ``benchmarks/report_speed.py``
+times them.
 
 **Seeding.** rliable 1.2 accepts a ``random_state`` but draws its bootstrap indices from NumPy's
 global generator (``np.random.choice`` in ``StratifiedBootstrap.update_indices``), so the
@@ -30,6 +33,7 @@ from rliable import library as rly
 from rliable import metrics
 
 from collabmarl.errors import CollabError
+from collabmarl.stats.stratified import Batched, bootstrap_statistics, percentile_interval
 
 __all__ = [
     "METRICS",
@@ -39,8 +43,10 @@ __all__ = [
     "interval_estimates",
     "iqm_difference",
     "key_seed",
+    "mean_batched",
     "performance_profiles",
     "probability_of_improvement",
+    "run_mean_batched",
     "sample_efficiency",
     "seeded_global_numpy",
 ]
@@ -73,6 +79,35 @@ METRICS: dict[str, Callable[[np.ndarray], float]] = {
     "optimality_gap": metrics.aggregate_optimality_gap,
 }
 """The paper's S1-S4, in order; all higher-is-better except the optimality gap."""
+
+
+def _metrics_batched(draws: np.ndarray) -> np.ndarray:
+    """:data:`METRICS` of each of ``draws (n, num_runs, num_tasks)``, ``(n, 4)``: per draw the
+    same reductions over the same axes as rliable's functions, so the same floats."""
+    n = draws.shape[0]
+    task_means = np.mean(draws, axis=1)
+    flat = draws.reshape(n, -1)
+    return np.stack(
+        [
+            np.median(task_means, axis=1),
+            _iqm(flat, axis=1),
+            np.mean(task_means, axis=1),
+            1 - np.mean(np.minimum(flat, 1), axis=1),
+        ],
+        axis=1,
+    )
+
+
+def mean_batched(draws: np.ndarray) -> np.ndarray:
+    """``draws.mean()`` of each draw of ``draws (n, ...)``, as ``(n, 1)``: the batched twin of
+    ``lambda s: np.array([s.mean()])``."""
+    return np.mean(draws.reshape(draws.shape[0], -1), axis=1)[:, None]
+
+
+def run_mean_batched(draws: np.ndarray) -> np.ndarray:
+    """``draws.mean(axis=0)`` of each draw of ``draws (n, num_runs, k)``, ``(n, k)``."""
+    return np.mean(draws, axis=1)
+
 
 Tick = Callable[[], object]
 
@@ -127,6 +162,7 @@ def interval_estimates(
     seed: int,
     confidence: float = 0.95,
     tick: Tick | None = None,
+    batched: Batched | None = None,
 ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """``rly.get_interval_estimates`` per key, seeded by :func:`key_seed` ``(seed, key)``.
 
@@ -138,6 +174,10 @@ def interval_estimates(
         seed: the report's seed.
         confidence: CI coverage, in (0, 1).
         tick: called after each key (a progress bar).
+        batched: ``func`` over a leading axis of draws (:data:`~collabmarl.stats.stratified.
+            Batched`), giving each draw's floats as ``func`` does; with it, the same draws are
+            computed many at a time (:func:`~collabmarl.stats.stratified.bootstrap_statistics`)
+            instead of in rliable's loop, for the same numbers.
 
     Returns:
         ``key -> (point (k,), interval (2, k))``, rows of ``interval`` being lower and upper.
@@ -149,10 +189,16 @@ def interval_estimates(
         for array in arrays:
             _check_scores(key, array)
         with seeded_global_numpy(key_seed(seed, key)):
-            point, interval = rly.get_interval_estimates(
-                {key: scores}, func, reps=reps, confidence_interval_size=confidence
-            )
-        out[key] = (np.atleast_1d(point[key]), np.asarray(interval[key]).reshape(2, -1))
+            if batched is None:
+                points, intervals = rly.get_interval_estimates(
+                    {key: scores}, func, reps=reps, confidence_interval_size=confidence
+                )
+                point, interval = points[key], intervals[key]
+            else:
+                point = func(*arrays)
+                draws = bootstrap_statistics(arrays, batched, reps)
+                interval = percentile_interval(draws, confidence)
+        out[key] = (np.atleast_1d(point), np.asarray(interval).reshape(2, -1))
         if tick is not None:
             tick()
     return out
@@ -178,8 +224,9 @@ def aggregate_metrics(
         return np.array([f(scores) for f in METRICS.values()])
 
     raw = interval_estimates(
-        score_dict, func, reps=reps, seed=seed, confidence=confidence, tick=tick
-    )
+        score_dict, func, reps=reps, seed=seed, confidence=confidence, tick=tick,
+        batched=_metrics_batched,
+    )  # fmt: skip
     return {
         key: {
             name: Estimate(float(point[i]), float(interval[0, i]), float(interval[1, i]))
@@ -201,8 +248,9 @@ def probability_of_improvement(
     ``(num_runs, num_tasks)`` (rliable's ``probability_of_improvement``, Mann-Whitney U, as
     :func:`_probability_of_improvement` computes it)."""
     return _pair_estimates(
-        pairs, _probability_of_improvement, reps=reps, seed=seed, confidence=confidence, tick=tick
-    )
+        pairs, _probability_of_improvement, _probability_of_improvement_batched, reps=reps,
+        seed=seed, confidence=confidence, tick=tick,
+    )  # fmt: skip
 
 
 def iqm_difference(
@@ -228,22 +276,31 @@ def iqm_difference(
     (0.2, True)
     """
     return _pair_estimates(
-        pairs, lambda x, y: _iqm(x) - _iqm(y), reps=reps, seed=seed, confidence=confidence,
-        tick=tick,
+        pairs, lambda x, y: _iqm(x) - _iqm(y), _iqm_difference_batched, reps=reps, seed=seed,
+        confidence=confidence, tick=tick,
     )  # fmt: skip
+
+
+def _iqm_difference_batched(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """``_iqm(x) - _iqm(y)`` of each draw of ``x (n, ...)`` and ``y (n, ...)``."""
+    n = x.shape[0]
+    return _iqm(x.reshape(n, -1), axis=1) - _iqm(y.reshape(n, -1), axis=1)
 
 
 def _pair_estimates(
     pairs: Mapping[str, tuple[np.ndarray, np.ndarray]],
     statistic: Callable[[np.ndarray, np.ndarray], float],
+    batched: Batched,
     **boot: Any,
 ) -> dict[str, Estimate]:
     """``statistic(scores_x, scores_y)`` per key of ``pairs``, with its interval from
     rliable's independent stratified bootstrap of the two score matrices
-    (:func:`interval_estimates`; ``boot``: its reps, seed, confidence and tick)."""
+    (:func:`interval_estimates`, with ``statistic``'s ``batched`` twin; ``boot``: its reps,
+    seed, confidence and tick)."""
     raw = interval_estimates(
         {k: [x, y] for k, (x, y) in pairs.items()},
         lambda x, y: np.array([statistic(x, y)]),
+        batched=batched,
         **boot,
     )
     return {
@@ -269,6 +326,34 @@ def _probability_of_improvement(x: np.ndarray, y: np.ndarray) -> float:
     return float(np.mean((greater + 0.5 * equal) / (x.shape[0] * y.shape[0])))
 
 
+def _probability_of_improvement_batched(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    r""":func:`_probability_of_improvement` of each draw of ``x (n, runs_x, tasks)`` and
+    ``y (n, runs_y, tasks)``, ``(n,)``, counting without comparing every pair.
+
+    Per task, every value is coded by its rank among the task's distinct values (equal values
+    share a code, so codes compare as the values do); with ``h_y[c]`` the number of Y's values
+    of code ``c`` in a draw, :math:`\#\{x_i > y_j\} = \sum_i \sum_{c < c(x_i)} h_y[c]` and
+    :math:`\#\{x_i = y_j\} = \sum_i h_y[c(x_i)]`: the same whole numbers as the pairwise
+    count, in :math:`O(n_x + n_y)` a draw instead of :math:`O(n_x n_y)`. The mean over tasks is
+    then the same reduction per draw.
+    """
+    n, runs_x, tasks = x.shape
+    greater = np.empty((n, tasks), dtype=np.int64)
+    equal = np.empty((n, tasks), dtype=np.int64)
+    for t in range(tasks):
+        pooled = np.concatenate([x[:, :, t].ravel(), y[:, :, t].ravel()])
+        _, codes = np.unique(pooled, return_inverse=True)
+        k = int(codes.max()) + 1
+        code_x = codes[: n * runs_x].reshape(n, runs_x)
+        code_y = codes[n * runs_x :].reshape(n, -1)
+        counts_y = np.bincount((code_y + k * np.arange(n)[:, None]).ravel(), minlength=n * k)
+        counts_y = counts_y.reshape(n, k)
+        below = np.cumsum(counts_y, axis=1) - counts_y
+        greater[:, t] = np.take_along_axis(below, code_x, axis=1).sum(axis=1)
+        equal[:, t] = np.take_along_axis(counts_y, code_x, axis=1).sum(axis=1)
+    return np.mean((greater + 0.5 * equal) / (runs_x * y.shape[1]), axis=1)
+
+
 def performance_profiles(
     score_dict: Mapping[str, np.ndarray],
     taus: np.ndarray,
@@ -285,19 +370,11 @@ def performance_profiles(
     ``np.vectorize``; :func:`_score_distribution` does all taus in one comparison. The counts
     are integers either way, so the fractions are the same floats (the tests compare them
     with rliable's default)."""
-    check_settings(reps, confidence)
-    out = {}
-    for key, scores in score_dict.items():
-        _check_scores(key, scores)
-        with seeded_global_numpy(key_seed(seed, key)):
-            profile, cis = rly.create_performance_profile(
-                {key: scores}, taus, custom_profile_func=_score_distribution, reps=reps,
-                confidence_interval_size=confidence,
-            )  # fmt: skip
-        out[key] = (np.asarray(profile[key]), np.asarray(cis[key][0]), np.asarray(cis[key][1]))
-        if tick is not None:
-            tick()
-    return out
+    raw = interval_estimates(
+        score_dict, lambda s: _score_distribution(s, taus), reps=reps, seed=seed,
+        confidence=confidence, tick=tick, batched=lambda d: _score_distribution_batched(d, taus),
+    )  # fmt: skip
+    return {k: (point, interval[0], interval[1]) for k, (point, interval) in raw.items()}
 
 
 def _score_distribution(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
@@ -308,6 +385,26 @@ def _score_distribution(scores: np.ndarray, taus: np.ndarray) -> np.ndarray:
     """
     above = np.asarray(scores)[..., None] > np.asarray(taus)
     return above.reshape(-1, above.shape[-1]).mean(axis=0)
+
+
+def _score_distribution_batched(draws: np.ndarray, taus: np.ndarray) -> np.ndarray:
+    """:func:`_score_distribution` of each of ``draws (n, ...)``, ``(n, len(taus))``.
+
+    For increasing ``taus``, a score exceeds ``tau_j`` exactly when ``j`` is below the number
+    of taus under it (``searchsorted``): each draw's counts come from a histogram of those
+    numbers, the same whole numbers as the comparison of every score with every tau, divided
+    by the number of scores as the mean of that comparison divides them.
+    """
+    taus = np.asarray(taus)
+    n = draws.shape[0]
+    flat = draws.reshape(n, -1)
+    if taus.ndim != 1 or not np.all(np.diff(taus) > 0):
+        return (flat[..., None] > taus).mean(axis=1)
+    below = np.searchsorted(taus, flat, side="left")  # taus under each score, 0..len(taus)
+    width = len(taus) + 1
+    counts = np.bincount((below + width * np.arange(n)[:, None]).ravel(), minlength=n * width)
+    above = np.cumsum(counts.reshape(n, width)[:, ::-1], axis=1)[:, ::-1]  # scores over tau_j
+    return above[:, 1:] / flat.shape[1]
 
 
 def sample_efficiency(
@@ -329,9 +426,13 @@ def sample_efficiency(
     def func(scores: np.ndarray) -> np.ndarray:
         return np.asarray(_iqm(scores.reshape(-1, scores.shape[-1]), axis=0))
 
+    def batched(draws: np.ndarray) -> np.ndarray:
+        return np.asarray(_iqm(draws.reshape(draws.shape[0], -1, draws.shape[-1]), axis=1))
+
     raw = interval_estimates(
-        score_dict, func, reps=reps, seed=seed, confidence=confidence, tick=tick
-    )
+        score_dict, func, reps=reps, seed=seed, confidence=confidence, tick=tick,
+        batched=batched,
+    )  # fmt: skip
     return {k: (point, interval[0], interval[1]) for k, (point, interval) in raw.items()}
 
 
