@@ -80,6 +80,10 @@ SYNTHETIC_EPISODES = 10
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pycache", type=Path, default=None, metavar="DIR",
+                        help="let the measured processes keep Python's bytecode cache in DIR "
+                        "(PYTHONPYCACHEPREFIX), warmed by one import first, where the "
+                        "environment sets PYTHONDONTWRITEBYTECODE")  # fmt: skip
     commands = parser.add_subparsers(dest="command", required=True)
     p = commands.add_parser("profile", help="profile --redraw of a committed report")
     p.add_argument("report", type=Path, nargs="?", default=DEFAULT_REPORT)
@@ -100,13 +104,17 @@ def main() -> None:
     t.add_argument("--reps", type=int, default=2000)
     t.add_argument("--repeat", type=int, default=3, help="timings per side; the best is kept")
     one = commands.add_parser("_one")  # one measurement, in a process of its own
-    one.add_argument("how", choices=["redraw", "report"])
-    one.add_argument("target", type=Path)
+    one.add_argument("how", choices=["redraw", "report", "import"])
+    one.add_argument("target", type=Path, nargs="?")
     one.add_argument("--out", type=Path)
     one.add_argument("--reps", type=int, default=2000)
     one.add_argument("--profile", action="store_true")
     one.add_argument("--top", type=int, default=8)
     args = parser.parse_args()
+    global PYCACHE
+    PYCACHE = args.pycache
+    if args.command in ("profile", "scale"):
+        _note_bytecode()
     if args.command == "profile":
         profile(args.report, top=args.top, against=args.against)
     elif args.command == "scale":
@@ -115,6 +123,23 @@ def main() -> None:
         statistics(args.runs, args.tasks, args.reps, args.repeat)
     else:
         print(json.dumps(_measure(args)))
+
+
+PYCACHE: Path | None = None
+"""``--pycache``: where the measured processes keep their bytecode cache; None: as the
+environment says."""
+
+
+def _note_bytecode() -> None:
+    """Say whether the measured processes compile every module from source."""
+    if PYCACHE is not None:
+        print(f"bytecode cache in {PYCACHE} (warmed first): imports as an installed Python makes "
+              "them")  # fmt: skip
+        _run_one(["import"])
+    elif sys.dont_write_bytecode:
+        print("note: PYTHONDONTWRITEBYTECODE is set, so every import compiles from source "
+              "(torch, tensordict, BenchMARL: most of 'importing'); --pycache DIR times it "
+              "with a bytecode cache")  # fmt: skip
 
 
 def profile(report: Path, *, top: int, against: Path | None = None) -> None:
@@ -233,6 +258,9 @@ def _run_one(argv: list[str], src: Path | None = None) -> dict[str, Any]:
     """One measurement in a process of its own; ``src``: the collabmarl sources to import
     there (another checkout's ``src``) instead of this one's."""
     env = dict(os.environ)
+    if PYCACHE is not None:
+        env.pop("PYTHONDONTWRITEBYTECODE", None)
+        env["PYTHONPYCACHEPREFIX"] = str(PYCACHE)
     if src is not None:
         env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")]).rstrip(
             os.pathsep
@@ -253,7 +281,10 @@ def _measure(args: argparse.Namespace) -> dict[str, Any]:
     timer = _PhaseTimer(profiled=args.profile)
     timer.install()
     with open(os.devnull, "w") as quiet, _stdout(quiet):
-        if args.how == "redraw":
+        if args.how == "import":
+            import benchmarl.algorithms  # noqa: F401 - loading imports them, as a report does
+            import benchmarl.experiment  # noqa: F401
+        elif args.how == "redraw":
             pipeline.redraw(args.target, progress=False)
         else:
             pipeline.make_report([args.target], args.out, reps=args.reps, progress=False)

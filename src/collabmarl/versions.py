@@ -4,7 +4,10 @@
 a restored run goes on under other versions, so that a run trained across an upgrade says so.
 ``collab report`` and ``collab benchmark status`` read it to say which runs ran on what: two
 trainings of one setting can part in the 6th digit from such a change, and a comparison across
-versions is a different claim from one within a version.
+versions is a different claim from one within a version. Both group runs into version sets by
+what shapes the numbers (python, the packages, the CPU and the threads) and list the git
+commits within a set (:func:`version_sets`), so that runs of one setup from many commits are
+one set.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import json
 import platform
 import re
 import subprocess
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -26,9 +29,12 @@ __all__ = [
     "PACKAGES",
     "collect",
     "describe",
+    "commits_of",
+    "describe_set",
     "differ",
     "read_versions",
     "record_versions",
+    "version_sets",
     "without_commit",
 ]
 
@@ -126,30 +132,97 @@ def without_commit(description: str) -> str:
     return _THEN.join(kept)
 
 
-def differ(descriptions: Iterable[str]) -> str:
-    """What it means to compare runs across these version sets (:func:`describe`), said the
-    same way by a report and a sweep's status: whether only their git commits differ.
+def commits_of(description: str) -> str | None:
+    """The git commits of a run's versions (:func:`describe`), each once in a row, joined by
+    `` then ``; None when no segment recorded one.
 
-    >>> differ(["python 3.11.7, git 0123456789ab", "python 3.11.7, git 89abcdef0123"])
-    'the runs ran on 2 version sets that differ only in their git commit (the same packages, \
-CPU and threads), so a comparison across them also compares the code of those commits'
+    >>> commits_of("python 3.11.7, git 0123456789ab, cpu X then "
+    ...            "python 3.11.7, git 89abcdef0123 (dirty), cpu X")
+    '0123456789ab then 89abcdef0123 (dirty)'
+    >>> commits_of("not recorded") is None
+    True
     """
-    found = set(descriptions)
-    if len({without_commit(d) for d in found}) == 1:
-        return (
-            f"the runs ran on {len(found)} version sets that differ only in their git commit "
-            "(the same packages, CPU and threads), so a comparison across them also compares "
-            "the code of those commits"
-        )
+    found = [m.group(1) for m in _COMMIT.finditer(description)]
+    kept = [c for i, c in enumerate(found) if i == 0 or c != found[i - 1]]
+    return _THEN.join(kept) if kept else None
+
+
+def version_sets(runs: Iterable[tuple[str, str]]) -> list[dict[str, Any]]:
+    """``(name, versions)`` pairs (:func:`describe`) grouped by what shapes the numbers: the
+    versions but for the git commits (:func:`without_commit`), the largest set first. Each set
+    is ``{"versions", "runs", "commits"}``: its versions without commits, its runs' names
+    (sorted), and its commits (:func:`commits_of`) with the runs of each, the most runs first
+    (none for runs that recorded no commit). The one grouping of a report and of a sweep's
+    status.
+
+    >>> sets = version_sets([("a", "numpy 2, git 0123456789ab, cpu X"),
+    ...                      ("b", "numpy 2, git 89abcdef0123, cpu X"),
+    ...                      ("c", "numpy 1, git 0123456789ab, cpu X")])
+    >>> [(s["versions"], s["runs"], [c["commit"] for c in s["commits"]]) for s in sets]
+    [('numpy 2, cpu X', ['a', 'b'], ['0123456789ab', '89abcdef0123']), \
+('numpy 1, cpu X', ['c'], ['0123456789ab'])]
+    """
+    sets: dict[str, dict[str, list[str]]] = {}
+    for name, description in runs:
+        commits = sets.setdefault(without_commit(description), {})
+        commits.setdefault(commits_of(description) or "", []).append(name)
+    out = []
+    for versions, commits in sets.items():
+        names = sorted(n for found in commits.values() for n in found)
+        listed = [
+            {"commit": commit, "runs": sorted(found)}
+            for commit, found in sorted(commits.items(), key=lambda kv: (-len(kv[1]), kv[0]))
+            if commit
+        ]
+        out.append({"versions": versions, "runs": names, "commits": listed})
+    return sorted(out, key=lambda s: (-len(s["runs"]), s["versions"]))
+
+
+def describe_set(found: dict[str, Any]) -> str:
+    """One version set of :func:`version_sets` in words: its versions, then its commit, or how
+    many commits and each with its number of runs, said the same way by a report and a
+    sweep's status.
+
+    >>> describe_set({"versions": "numpy 2", "runs": ["a"], "commits": [
+    ...     {"commit": "0123456789ab", "runs": ["a"]}]})
+    'numpy 2; git 0123456789ab'
+    >>> describe_set({"versions": "numpy 2", "runs": ["a", "b", "c"], "commits": [
+    ...     {"commit": "0123456789ab", "runs": ["a", "b"]},
+    ...     {"commit": "89abcdef0123", "runs": ["c"]}]})
+    'numpy 2; 2 git commits, whose code a comparison within the set also compares: \
+0123456789ab (2 runs), 89abcdef0123 (1 run)'
+    """
+    commits: Sequence[dict[str, Any]] = found["commits"]
+    if not commits:
+        return str(found["versions"])
+    if len(commits) == 1:
+        return f"{found['versions']}; git {commits[0]['commit']}"
+    listed = ", ".join(
+        f"{c['commit']} ({len(c['runs'])} run{'s' if len(c['runs']) > 1 else ''})" for c in commits
+    )
     return (
-        f"the runs ran on {len(found)} version sets, so a comparison across them also compares "
-        "versions"
+        f"{found['versions']}; {len(commits)} git commits, whose code a comparison within the "
+        f"set also compares: {listed}"
+    )
+
+
+def differ(sets: Sequence[dict[str, Any]]) -> str:
+    """What it means to compare runs across these version sets (:func:`version_sets`), said
+    the same way by a report and a sweep's status.
+
+    >>> differ([{"versions": "numpy 2"}, {"versions": "numpy 1"}])
+    'the runs ran on 2 version sets (other packages, CPU or threads), so a comparison across \
+them also compares versions'
+    """
+    return (
+        f"the runs ran on {len(sets)} version sets (other packages, CPU or threads), so a "
+        "comparison across them also compares versions"
     )
 
 
 _THEN = " then "
 """Between the segments of :func:`describe`."""
-_COMMIT = re.compile(r", git [^,\s]+(?: \(dirty\))?")
+_COMMIT = re.compile(r", git ([^,\s]+(?: \(dirty\))?)")
 """The git part of a segment of :func:`describe`."""
 
 

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import pickle
 from pathlib import Path
@@ -33,6 +34,7 @@ SKILL = {"mappo": 0.3, "c-mappo": 0.6, "a-mappo": 0.4, "ca-mappo": 0.5, "qmix": 
          "se-mappo": 0.45, "shuffle-mappo": 0.4}  # fmt: skip
 
 
+@functools.cache  # the same objects for every seed: only pickled and read, never changed
 def _configs(algorithm: str, task: str, n_iters: int):
     from benchmarl.algorithms import MappoConfig, QmixConfig
     from benchmarl.environments import VmasTask

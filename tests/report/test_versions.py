@@ -13,7 +13,15 @@ from collabmarl.experiment.build import build_experiment, compose_config, train
 from collabmarl.report.pipeline import make_report
 from collabmarl.runs import VERSIONS_FILE, checkpoints
 from collabmarl.sweep.status import RunStatus, SweepStatus, format_table
-from collabmarl.versions import NOT_RECORDED, PACKAGES, describe, read_versions
+from collabmarl.versions import (
+    NOT_RECORDED,
+    PACKAGES,
+    commits_of,
+    describe,
+    read_versions,
+    version_sets,
+    without_commit,
+)
 
 pytestmark = pytest.mark.timeout(300)
 
@@ -76,36 +84,82 @@ def test_a_report_lists_the_versions_and_names_runs_that_differ(seeds, tmp_path)
 
     one = make_report([same], tmp_path / "one", progress=False, reps=50)
     (group,) = one.metrics["versions"]
-    assert group["versions"] == describe(read_versions(same)) and group["runs"] == [same.name]
-    assert f"versions: {group['versions']}" in one.summary
+    described = describe(read_versions(same))
+    assert group["versions"] == without_commit(described) and group["runs"] == [same.name]
+    assert group["commits"] == [{"commit": commits_of(described), "runs": [same.name]}]
+    assert f"versions: {group['versions']}; git {commits_of(described)}" in one.summary
     assert "<b>Versions:</b>" in (tmp_path / "one" / "index.html").read_text()
 
     mixed = make_report([same, other, old], tmp_path / "mixed", progress=False, reps=50)
     groups = mixed.metrics["versions"]
     assert len(groups) == 3
-    assert {g["versions"] for g in groups} >= {NOT_RECORDED, describe(read_versions(other))}
+    other_set = without_commit(describe(read_versions(other)))
+    assert {g["versions"] for g in groups} >= {NOT_RECORDED, other_set}
     assert (
-        "versions: the runs ran on 3 version sets, so a comparison across them also "
-        "compares versions:" in mixed.summary
+        "versions: the runs ran on 3 version sets (other packages, CPU or threads), so a "
+        "comparison across them also compares versions:" in mixed.summary
     )
+    assert next(g for g in groups if g["versions"] == NOT_RECORDED)["commits"] == []
     page = (tmp_path / "mixed" / "index.html").read_text()
     assert "Versions differ" in page and "benchmarl 9.9.9" in page
     assert all(row["versions"] for row in mixed.metrics["runs"])
 
 
-def test_runs_that_differ_only_in_their_commit_are_said_to(seeds, tmp_path):
-    first, second = (tmp_path / "runs" / r.name for r in seeds[:2])
-    for source, folder in zip(seeds, (first, second), strict=False):
+def test_runs_that_differ_only_in_their_commit_are_one_set_that_lists_its_commits(seeds, tmp_path):
+    """Runs of the same packages, CPU and threads from other commits (issue 37: 8 sets of the
+    budget report's 15 runs) are one version set, and its commits are listed with their runs."""
+    first, second, third = (tmp_path / "runs" / r.name for r in seeds)
+    for source, folder in zip(seeds, (first, second, third), strict=True):
         shutil.copytree(source, folder)
-    data = json.loads((second / VERSIONS_FILE).read_text())
-    data["segments"][0]["git"] = {"commit": "f" * 40, "dirty": True}
-    (second / VERSIONS_FILE).write_text(json.dumps(data))
-    report = make_report([first, second], tmp_path / "report", progress=False, reps=50)
-    assert len(report.metrics["versions"]) == 2
-    said = "the runs ran on 2 version sets that differ only in their git commit"
-    assert f"versions: {said} (the same packages, CPU and threads)" in report.summary
-    assert said in (tmp_path / "report" / "index.html").read_text()
-    assert "git ffffffffffff (dirty)" in report.summary
+    for folder in (second, third):
+        data = json.loads((folder / VERSIONS_FILE).read_text())
+        data["segments"][0]["git"] = {"commit": "f" * 40, "dirty": True}
+        (folder / VERSIONS_FILE).write_text(json.dumps(data))
+    report = make_report([first, second, third], tmp_path / "report", progress=False, reps=50)
+    (found,) = report.metrics["versions"]
+    assert found["runs"] == sorted(f.name for f in (first, second, third))
+    mine = commits_of(describe(read_versions(first)))
+    assert found["commits"] == [
+        {"commit": "ffffffffffff (dirty)", "runs": sorted([second.name, third.name])},
+        {"commit": mine, "runs": [first.name]},
+    ]
+    said = (f"versions: {found['versions']}; 2 git commits, whose code a comparison within the "
+            f"set also compares: ffffffffffff (dirty) (2 runs), {mine} (1 run)")  # fmt: skip
+    assert said in report.summary.splitlines()
+    page = (tmp_path / "report" / "index.html").read_text()
+    assert "<b>Versions:</b>" in page and "ffffffffffff (dirty) (2 runs)" in page
+    assert "Versions differ" not in page
+
+
+def test_version_sets_group_by_packages_cpu_and_threads_and_list_the_commits():
+    """The grouping itself, on descriptions of a restored run (two segments of other commits,
+    same packages), a run of other threads, and one without a record."""
+
+    def segment(commit: str, threads: int = 1, dirty: bool = False) -> dict:
+        return {"python": "3.11.7", "packages": {"torch": "2.13.0", "numpy": "2.4.6"},
+                "git": {"commit": commit * 40, "dirty": dirty}, "cpu": "AMD EPYC",
+                "torch_threads": threads}  # fmt: skip
+
+    runs = [
+        ("a", describe({"segments": [segment("a")]})),
+        ("b", describe({"segments": [segment("b", dirty=True)]})),
+        ("c", describe({"segments": [segment("a"), segment("c")]})),  # restored at commit c
+        ("d", describe({"segments": [segment("a", threads=4)]})),
+        ("e", describe(None)),
+        ("f", describe({"segments": [segment("a")]})),
+    ]
+    sets = version_sets(runs)
+    same = "python 3.11.7, torch 2.13.0, numpy 2.4.6, cpu AMD EPYC, 1 thread(s)"
+    assert sets == [
+        {"versions": same, "runs": ["a", "b", "c", "f"], "commits": [
+            {"commit": "a" * 12, "runs": ["a", "f"]},
+            {"commit": f"{'a' * 12} then {'c' * 12}", "runs": ["c"]},
+            {"commit": f"{'b' * 12} (dirty)", "runs": ["b"]},
+        ]},
+        {"versions": same.replace("1 thread", "4 thread"), "runs": ["d"],
+         "commits": [{"commit": "a" * 12, "runs": ["d"]}]},
+        {"versions": NOT_RECORDED, "runs": ["e"], "commits": []},
+    ]  # fmt: skip
 
 
 def test_benchmark_status_names_runs_of_other_versions(run, tmp_path):
@@ -120,8 +174,27 @@ def test_benchmark_status_names_runs_of_other_versions(run, tmp_path):
     for i in range(3):
         status.runs[f"r{i}"] = RunStatus(f"r{i}", "vmas/balance", "mappo", "mappo", i)
     table = format_table(status)
-    assert "versions differ among the started runs: the runs ran on 2 version sets, so" in table
+    assert (
+        "versions differ among the started runs: the runs ran on 2 version sets (other "
+        "packages, CPU or threads), so" in table
+    )
     assert "1 run(s) (r2): " in table and "numpy 1.0.0" in table
+
+
+def test_benchmark_status_shows_runs_of_other_commits_as_one_set(run, tmp_path):
+    sweep = tmp_path / "sweep"
+    status = SweepStatus(sweep_dir=sweep)
+    for i, commit in enumerate(["a" * 40, "a" * 40, "b" * 40]):
+        folder = sweep / "runs" / f"r{i}" / run.name
+        shutil.copytree(run, folder)
+        data = json.loads((folder / VERSIONS_FILE).read_text())
+        data["segments"][0]["git"] = {"commit": commit, "dirty": False}
+        (folder / VERSIONS_FILE).write_text(json.dumps(data))
+        status.runs[f"r{i}"] = RunStatus(f"r{i}", "vmas/balance", "mappo", "mappo", i)
+    (line,) = [x for x in format_table(status).splitlines() if x.startswith("versions")]
+    assert "differ" not in line
+    assert line.endswith(f"; 2 git commits, whose code a comparison within the set also "
+                         f"compares: {'a' * 12} (2 runs), {'b' * 12} (1 run)")  # fmt: skip
 
 
 def test_a_run_restored_from_before_versions_were_recorded_says_so(run, tmp_path):

@@ -10,7 +10,7 @@ from typing import Any
 from collabmarl.report import figures, tables
 from collabmarl.report.loading import COMBINED
 from collabmarl.report.model import ProblemGroup, Report
-from collabmarl.versions import differ
+from collabmarl.versions import describe_set, differ
 
 __all__ = ["render", "write"]
 
@@ -111,14 +111,15 @@ def _versus(pairs: list[list[str]]) -> list[str]:
             "(dashed in the figure against budget).</li>"]  # fmt: skip
 
 
-def _versions(groups: list[dict[str, Any]]) -> list[str]:
-    """What the runs ran on; when they differ, which runs ran on which, said plainly."""
-    if len(groups) == 1:
-        return [f"<li><b>Versions:</b> {_esc(groups[0]['versions'])}.</li>"]
-    items = [f"<li><b>Versions differ:</b> {_esc(differ(g['versions'] for g in groups))}.<ul>"]
-    for g in groups:
-        names = ", ".join(f"<code>{_esc(n)}</code>" for n in g["runs"])
-        items.append(f"<li>{len(g['runs'])} run(s): {_esc(g['versions'])}: {names}</li>")
+def _versions(sets: list[dict[str, Any]]) -> list[str]:
+    """What the runs ran on, with the commits of each version set; when the sets are more
+    than one, which runs ran on which, said plainly."""
+    if len(sets) == 1:
+        return [f"<li><b>Versions:</b> {_esc(describe_set(sets[0]))}.</li>"]
+    items = [f"<li><b>Versions differ:</b> {_esc(differ(sets))}.<ul>"]
+    for found in sets:
+        names = ", ".join(f"<code>{_esc(n)}</code>" for n in found["runs"])
+        items.append(f"<li>{len(found['runs'])} run(s): {_esc(describe_set(found))}: {names}</li>")
     items.append("</ul></li>")
     return items
 

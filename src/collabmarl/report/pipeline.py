@@ -61,7 +61,7 @@ from collabmarl.stats.normalise import (
     minmax_bounds,
     read_bounds,
 )
-from collabmarl.versions import differ
+from collabmarl.versions import describe_set, differ, version_sets
 
 __all__ = ["compute", "label_history", "make_report", "summary"]
 
@@ -357,16 +357,6 @@ def _cell_table(
     return table, improvement
 
 
-def version_groups(runs: pd.DataFrame) -> list[dict[str, Any]]:
-    """The runs grouped by what they ran on (:func:`collabmarl.versions.describe`), the
-    largest group first: ``[{"versions": ..., "runs": [folder names]}]``."""
-    groups: dict[str, list[str]] = {}
-    for run, versions in zip(runs["run"], runs["versions"], strict=True):
-        groups.setdefault(str(versions), []).append(Path(str(run)).name)
-    ordered = sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0]))
-    return [{"versions": v, "runs": sorted(names)} for v, names in ordered]
-
-
 def _check_normalisation(mode: str, bounds: str | Path | None) -> None:
     if mode not in MODES:
         raise CollabError(f"--normalise {mode!r} is unknown; use one of {list(MODES)}.")
@@ -417,7 +407,10 @@ def compute(
         "probability_of_improvement": improvement,
         "performance_profiles": profiles,
         "headline_gain": _headline(runs, tasks, algorithms, settings),
-        "versions": version_groups(runs),
+        "versions": version_sets(
+            (Path(str(run)).name, str(versions))
+            for run, versions in zip(runs["run"], runs["versions"], strict=True)
+        ),
         "sample_efficiency": curve,
         "runs": _jsonable(runs.to_dict(orient="records")),
     }
@@ -912,15 +905,16 @@ def _summary_budgets(budgets: dict[str, Any] | None) -> list[str]:
     return lines
 
 
-def _summary_versions(groups: list[dict[str, Any]]) -> list[str]:
-    """What the runs ran on: one line, or a warning and a line per version set."""
-    if len(groups) == 1:
-        return [f"versions: {groups[0]['versions']}"]
-    lines = [f"versions: {differ(g['versions'] for g in groups)}:"]
-    for g in groups:
-        names = g["runs"]
+def _summary_versions(sets: list[dict[str, Any]]) -> list[str]:
+    """What the runs ran on (:func:`~collabmarl.versions.version_sets`): one line, or a
+    warning and a line per version set."""
+    if len(sets) == 1:
+        return [f"versions: {describe_set(sets[0])}"]
+    lines = [f"versions: {differ(sets)}:"]
+    for found in sets:
+        names = found["runs"]
         shown = ", ".join(names[:3]) + (f", ... {len(names) - 3} more" if len(names) > 3 else "")
-        lines.append(f"  {len(names)} run(s) ({shown}): {g['versions']}")
+        lines.append(f"  {len(names)} run(s) ({shown}): {describe_set(found)}")
     return lines
 
 

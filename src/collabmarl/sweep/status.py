@@ -550,20 +550,22 @@ def format_table(status: SweepStatus, jobs: dict[str, str] | None = None) -> str
 
 
 def _versions_lines(status: SweepStatus) -> list[str]:
-    """What the started runs ran on (:mod:`collabmarl.versions`): one line, or, when they
-    differ, a line per version set naming its runs."""
-    from collabmarl.versions import describe, differ, read_versions
+    """What the started runs ran on (:func:`collabmarl.versions.version_sets`): one line, or,
+    when the sets are more than one, a line per version set naming its runs."""
+    from collabmarl.versions import describe, describe_set, differ, read_versions, version_sets
 
-    groups: dict[str, list[str]] = {}
-    for run_id in status.runs:
-        for folder in sorted(RunFiles.of(status.sweep_dir, run_id).folder.glob(f"*/{RUN_CONFIG}")):
-            groups.setdefault(describe(read_versions(folder.parent)), []).append(run_id)
-    if len(groups) <= 1:
-        return [f"versions: {v}" for v in groups]
-    lines = [f"versions differ among the started runs: {differ(groups)}"]
-    for versions, ids in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+    sets = version_sets(
+        (run_id, describe(read_versions(folder.parent)))
+        for run_id in status.runs
+        for folder in sorted(RunFiles.of(status.sweep_dir, run_id).folder.glob(f"*/{RUN_CONFIG}"))
+    )
+    if len(sets) <= 1:
+        return [f"versions: {describe_set(s)}" for s in sets]
+    lines = [f"versions differ among the started runs: {differ(sets)}"]
+    for found in sets:
+        ids = found["runs"]
         shown = ", ".join(ids[:3]) + (f", ... {len(ids) - 3} more" if len(ids) > 3 else "")
-        lines.append(f"  {len(ids)} run(s) ({shown}): {versions}")
+        lines.append(f"  {len(ids)} run(s) ({shown}): {describe_set(found)}")
     return lines
 
 
