@@ -151,8 +151,9 @@ def version_sets(runs: Iterable[tuple[str, str]]) -> list[dict[str, Any]]:
     """``(name, versions)`` pairs (:func:`describe`) grouped by what shapes the numbers: the
     versions but for the git commits (:func:`without_commit`), the largest set first. Each set
     is ``{"versions", "runs", "commits"}``: its versions without commits, its runs' names
-    (sorted), and its commits (:func:`commits_of`) with the runs of each, the most runs first
-    (none for runs that recorded no commit). The one grouping of a report and of a sweep's
+    (sorted), and its commits (:func:`commits_of`) with the runs of each, the most runs first;
+    a set whose runs recorded no commit (``not recorded``) has no ``commits``, as the reports
+    drawn before commits were listed have none. The one grouping of a report and of a sweep's
     status.
 
     >>> sets = version_sets([("a", "numpy 2, git 0123456789ab, cpu X"),
@@ -174,7 +175,7 @@ def version_sets(runs: Iterable[tuple[str, str]]) -> list[dict[str, Any]]:
             for commit, found in sorted(commits.items(), key=lambda kv: (-len(kv[1]), kv[0]))
             if commit
         ]
-        out.append({"versions": versions, "runs": names, "commits": listed})
+        out.append({"versions": versions, "runs": names, **({"commits": listed} if listed else {})})
     return sorted(out, key=lambda s: (-len(s["runs"]), s["versions"]))
 
 
@@ -192,7 +193,7 @@ def describe_set(found: dict[str, Any]) -> str:
     'numpy 2; 2 git commits, whose code a comparison within the set also compares: \
 0123456789ab (2 runs), 89abcdef0123 (1 run)'
     """
-    commits: Sequence[dict[str, Any]] = found["commits"]
+    commits: Sequence[dict[str, Any]] = found.get("commits", [])
     if not commits:
         return str(found["versions"])
     if len(commits) == 1:

@@ -99,7 +99,7 @@ def test_a_report_lists_the_versions_and_names_runs_that_differ(seeds, tmp_path)
         "versions: the runs ran on 3 version sets (other packages, CPU or threads), so a "
         "comparison across them also compares versions:" in mixed.summary
     )
-    assert next(g for g in groups if g["versions"] == NOT_RECORDED)["commits"] == []
+    assert "commits" not in next(g for g in groups if g["versions"] == NOT_RECORDED)
     page = (tmp_path / "mixed" / "index.html").read_text()
     assert "Versions differ" in page and "benchmarl 9.9.9" in page
     assert all(row["versions"] for row in mixed.metrics["runs"])
@@ -158,7 +158,7 @@ def test_version_sets_group_by_packages_cpu_and_threads_and_list_the_commits():
         ]},
         {"versions": same.replace("1 thread", "4 thread"), "runs": ["d"],
          "commits": [{"commit": "a" * 12, "runs": ["d"]}]},
-        {"versions": NOT_RECORDED, "runs": ["e"], "commits": []},
+        {"versions": NOT_RECORDED, "runs": ["e"]},  # no commit to list
     ]  # fmt: skip
 
 
