@@ -156,9 +156,9 @@ def test_version_sets_group_by_packages_cpu_and_threads_and_list_the_commits():
             {"commit": f"{'a' * 12} then {'c' * 12}", "runs": ["c"]},
             {"commit": f"{'b' * 12} (dirty)", "runs": ["b"]},
         ]},
+        {"versions": NOT_RECORDED, "runs": ["e"]},  # no commit to list; before "python" by name
         {"versions": same.replace("1 thread", "4 thread"), "runs": ["d"],
          "commits": [{"commit": "a" * 12, "runs": ["d"]}]},
-        {"versions": NOT_RECORDED, "runs": ["e"]},  # no commit to list
     ]  # fmt: skip
 
 
