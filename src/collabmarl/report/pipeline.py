@@ -47,8 +47,10 @@ from collabmarl.stats.metrics import (
     aggregate_metrics,
     interval_estimates,
     iqm_difference,
+    mean_batched,
     performance_profiles,
     probability_of_improvement,
+    run_mean_batched,
     sample_efficiency,
 )
 from collabmarl.stats.normalise import (
@@ -59,7 +61,7 @@ from collabmarl.stats.normalise import (
     minmax_bounds,
     read_bounds,
 )
-from collabmarl.versions import differ
+from collabmarl.versions import describe_set, differ, version_sets
 
 __all__ = ["compute", "label_history", "make_report", "summary"]
 
@@ -355,16 +357,6 @@ def _cell_table(
     return table, improvement
 
 
-def version_groups(runs: pd.DataFrame) -> list[dict[str, Any]]:
-    """The runs grouped by what they ran on (:func:`collabmarl.versions.describe`), the
-    largest group first: ``[{"versions": ..., "runs": [folder names]}]``."""
-    groups: dict[str, list[str]] = {}
-    for run, versions in zip(runs["run"], runs["versions"], strict=True):
-        groups.setdefault(str(versions), []).append(Path(str(run)).name)
-    ordered = sorted(groups.items(), key=lambda kv: (-len(kv[1]), kv[0]))
-    return [{"versions": v, "runs": sorted(names)} for v, names in ordered]
-
-
 def _check_normalisation(mode: str, bounds: str | Path | None) -> None:
     if mode not in MODES:
         raise CollabError(f"--normalise {mode!r} is unknown; use one of {list(MODES)}.")
@@ -415,7 +407,10 @@ def compute(
         "probability_of_improvement": improvement,
         "performance_profiles": profiles,
         "headline_gain": _headline(runs, tasks, algorithms, settings),
-        "versions": version_groups(runs),
+        "versions": version_sets(
+            (Path(str(run)).name, str(versions))
+            for run, versions in zip(runs["run"], runs["versions"], strict=True)
+        ),
         "sample_efficiency": curve,
         "runs": _jsonable(runs.to_dict(orient="records")),
     }
@@ -593,7 +588,7 @@ def _task_cells(runs: pd.DataFrame, boot: Bootstrap) -> dict[str, dict[str, Any]
 def _mean_returns(cells: dict[str, pd.DataFrame], boot: Bootstrap) -> dict[str, dict[str, float]]:
     """Mean raw final return of each algorithm's runs (Table 2)."""
     raw = {a: c["return"].to_numpy()[:, None] for a, c in cells.items()}
-    found = interval_estimates(raw, lambda s: np.array([s.mean()]), **boot)
+    found = interval_estimates(raw, lambda s: np.array([s.mean()]), batched=mean_batched, **boot)
     return {a: Estimate(p[0], ci[0, 0], ci[1, 0]).as_dict() for a, (p, ci) in found.items()}
 
 
@@ -602,7 +597,8 @@ def _timers(cells: dict[str, pd.DataFrame], boot: Bootstrap) -> dict[str, dict[s
     timed = {a: c[list(TIMERS)].dropna().to_numpy() for a, c in cells.items()}
     timed = {a: t for a, t in timed.items() if len(t)}
     out: dict[str, dict[str, Any]] = {}
-    for a, (p, ci) in interval_estimates(timed, lambda s: s.mean(axis=0), **boot).items():
+    found = interval_estimates(timed, lambda s: s.mean(axis=0), batched=run_mean_batched, **boot)
+    for a, (p, ci) in found.items():
         out[a] = {name: Estimate(p[i], ci[0, i], ci[1, i]).as_dict()
                   for i, name in enumerate(TIMERS)}  # fmt: skip
         out[a]["n_timed_runs"] = len(timed[a])
@@ -909,15 +905,16 @@ def _summary_budgets(budgets: dict[str, Any] | None) -> list[str]:
     return lines
 
 
-def _summary_versions(groups: list[dict[str, Any]]) -> list[str]:
-    """What the runs ran on: one line, or a warning and a line per version set."""
-    if len(groups) == 1:
-        return [f"versions: {groups[0]['versions']}"]
-    lines = [f"versions: {differ(g['versions'] for g in groups)}:"]
-    for g in groups:
-        names = g["runs"]
+def _summary_versions(sets: list[dict[str, Any]]) -> list[str]:
+    """What the runs ran on (:func:`~collabmarl.versions.version_sets`): one line, or a
+    warning and a line per version set."""
+    if len(sets) == 1:
+        return [f"versions: {describe_set(sets[0])}"]
+    lines = [f"versions: {differ(sets)}:"]
+    for found in sets:
+        names = found["runs"]
         shown = ", ".join(names[:3]) + (f", ... {len(names) - 3} more" if len(names) > 3 else "")
-        lines.append(f"  {len(names)} run(s) ({shown}): {g['versions']}")
+        lines.append(f"  {len(names)} run(s) ({shown}): {describe_set(found)}")
     return lines
 
 
