@@ -50,6 +50,7 @@ class Row:
 
 
 ROWS = (
+    Row("wheel/report-qmix", ("c-qmix > qmix",), budgets=(960_000, 3_000_000)),
     Row("budget/report", ("c-mappo > mappo",), budgets=(960_000,)),
     Row("budget/report", ("c1h-mappo > mappo",), budgets=(960_000,)),
     Row("budget/report", ("c1h-mappo > c-mappo",), "discovery", (180_000, 480_000, 960_000)),

@@ -80,22 +80,26 @@ def test_a_copy_redrawn_from_any_folder_is_the_committed_report_byte_for_byte(
 
 @pytest.mark.heavy
 @pytest.mark.parametrize(
-    ("report", "summary"),
+    ("study", "report", "summary"),
     [
-        ("report", "summary.txt"),
-        ("report-wheel", "summary-wheel.txt"),
-        ("report-ippo-qmix", "summary-ippo-qmix.txt"),
+        ("budget", "report", "summary.txt"),
+        ("budget", "report-wheel", "summary-wheel.txt"),
+        ("budget", "report-ippo-qmix", "summary-ippo-qmix.txt"),
+        ("wheel", "report-qmix", "summary-qmix.txt"),
     ],
 )
 def test_the_budget_reports_redraw_byte_for_byte_from_their_recorded_arguments(
-    report, summary, tmp_path, capsys, monkeypatch
+    study, report, summary, tmp_path, capsys, monkeypatch
 ):
-    """The budget study's reports were drawn with --budget and fixed bounds: ``--redraw`` draws
-    each from what its metrics.json records alone, into a copy that holds only that file."""
-    folder = Path("results") / "budget"
+    """The budget and wheel studies' reports were drawn with --budget and the budget study's
+    fixed bounds: ``--redraw`` draws each from what its metrics.json records alone, into a copy
+    that holds only that file."""
+    folder = Path("results") / study
     (tmp_path / folder / report).mkdir(parents=True)
     (tmp_path / folder / "sweep").symlink_to(ROOT / folder / "sweep", target_is_directory=True)
-    (tmp_path / folder / "bounds.yaml").symlink_to(ROOT / folder / "bounds.yaml")
+    bounds = Path("results") / "budget" / "bounds.yaml"
+    (tmp_path / bounds).parent.mkdir(parents=True, exist_ok=True)
+    (tmp_path / bounds).symlink_to(ROOT / bounds)
     metrics = ROOT / folder / report / "metrics.json"
     (tmp_path / folder / report / "metrics.json").write_bytes(metrics.read_bytes())
     monkeypatch.chdir(tmp_path)
