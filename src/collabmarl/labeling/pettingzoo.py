@@ -148,6 +148,11 @@ class CoalitionLabels:
             self.n_coalitions[group] = self.config.n_coalitions or int(labels.max()) + 1
             start.update(zip(members, labels.tolist(), strict=True))
         self.base = {a: _checked_space(a, env.observation_space(a), aggregate) for a in self.agents}
+        self.bounded = {
+            a: bool(np.isfinite(b.low).any() or np.isfinite(b.high).any())
+            for a, b in self.base.items()
+        }
+        """Whether an agent's space has a finite bound, the only case where clipping can act."""
         self.width = {g: 1 if encoding == "scalar" else k for g, k in self.n_coalitions.items()}
         self.spaces = {a: self._space(a) for a in self.agents}
         state = getattr(env, "state_space", None)
@@ -205,29 +210,56 @@ class CoalitionLabels:
         return np.array([offset[self.group_of[a]] + self.labels[a] for a in self.agents])
 
     def label(
-        self, agent: str, obs: np.ndarray, observe: Callable[[str], Any], present: Any
+        self,
+        agent: str,
+        obs: np.ndarray,
+        observe: Callable[[str], Any],
+        present: Any,
+        means: dict[tuple[str, int], np.ndarray] | None = None,
     ) -> Any:
         """``obs`` of ``agent`` with its label features, then with ``aggregate`` the mean
         observation of its coalition, ``observe(m)`` over the coalition's agents m in
         ``present`` and the agent itself (:func:`~collabmarl.labeling.coalition_means`, over
         those agents). The mean is clipped to the space's bounds, which it lies within but
-        for rounding."""
+        for rounding. ``means`` caches each coalition's mean by (group, label), for callers
+        whose agents all see the same ``present``."""
         space = self.base[agent]
-        parts = [obs, self.rows[agent]]
-        if self.aggregate:
-            peers = [obs if m == agent else observe(m) for m in self.coalition[agent]
-                     if m == agent or m in present]  # fmt: skip
-            mean = np.mean(np.stack(peers), axis=0, dtype=np.float64)
-            parts.append(np.clip(mean, space.low, space.high))
-        return np.concatenate(parts, axis=-1).astype(space.dtype, copy=False)
+        if not self.aggregate:
+            return np.concatenate((obs, self.rows[agent]), axis=-1).astype(space.dtype, copy=False)
+        key = (self.group_of[agent], self.labels[agent])
+        mean = None if means is None else means.get(key)
+        if mean is None:
+            mean = self._coalition_mean(agent, obs, observe, present)
+            if means is not None:
+                means[key] = mean
+        return np.concatenate((obs, self.rows[agent], mean), axis=-1).astype(
+            space.dtype, copy=False
+        )
+
+    def _coalition_mean(
+        self, agent: str, obs: np.ndarray, observe: Callable[[str], Any], present: Any
+    ) -> np.ndarray:
+        peers = [obs if m == agent else observe(m) for m in self.coalition[agent]
+                 if m == agent or m in present]  # fmt: skip
+        space = self.base[agent]
+        if len(peers) == 1:  # the mean of one observation is itself, bit for bit
+            mean = np.asarray(obs)
+        else:
+            mean = np.add.reduce(np.stack(peers), axis=0, dtype=np.float64) / len(peers)
+        if self.bounded[agent]:
+            mean = np.clip(mean, space.low, space.high)
+        return mean
 
     def label_all(self, observations: dict[str, Any]) -> dict[str, Any]:
         """A parallel env's observations, each labeled (keys that are not agents pass as they
-        are)."""
+        are); with ``aggregate`` each coalition's mean is taken once."""
         out = dict(observations)
+        means: dict[tuple[str, int], np.ndarray] = {}
         for agent, obs in observations.items():
             if agent in self.rows:
-                out[agent] = self.label(agent, obs, observations.__getitem__, observations)
+                out[agent] = self.label(
+                    agent, obs, observations.__getitem__, observations, means
+                )
         return out
 
     def strip(self, agent: str, obs: np.ndarray) -> np.ndarray:
