@@ -14,7 +14,7 @@ import pytest
 import collabmarl
 
 LAYERS = [
-    {"errors", "conf"},
+    {"errors", "conf", "lazy"},
     {"atomic"},
     {"__init__", "runs", "video"},
     {"entropy", "stats", "versions"},

@@ -11,7 +11,6 @@ from __future__ import annotations
 from typing import Any, Literal
 
 import numpy as np
-from sklearn.metrics import adjusted_rand_score, normalized_mutual_info_score
 
 from collabmarl.entropy.exact import EXACT_MAX_AGENTS, optimal_tree
 from collabmarl.entropy.greedy import greedy_tree
@@ -79,6 +78,8 @@ def community_nmi(labels: Any, truth: Any) -> float:
     1.0
     """
     a, b = _pair(labels, truth)
+    from sklearn.metrics import normalized_mutual_info_score  # slow to import: on first use
+
     return float(normalized_mutual_info_score(b, a))
 
 
@@ -89,6 +90,8 @@ def community_ari(labels: Any, truth: Any) -> float:
     1.0
     """
     a, b = _pair(labels, truth)
+    from sklearn.metrics import adjusted_rand_score  # slow to import: on first use
+
     return float(adjusted_rand_score(b, a))
 
 

@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from collabmarl.entropy import GraphConfig
+from collabmarl.entropy.graph_config import GraphConfig
 from collabmarl.errors import CollabError
 from collabmarl.labeling.spec import (
     DYNAMIC_LAYOUTS,

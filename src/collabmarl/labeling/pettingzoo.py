@@ -257,9 +257,7 @@ class CoalitionLabels:
         means: dict[tuple[str, int], np.ndarray] = {}
         for agent, obs in observations.items():
             if agent in self.rows:
-                out[agent] = self.label(
-                    agent, obs, observations.__getitem__, observations, means
-                )
+                out[agent] = self.label(agent, obs, observations.__getitem__, observations, means)
         return out
 
     def strip(self, agent: str, obs: np.ndarray) -> np.ndarray:
