@@ -23,7 +23,6 @@ from typing import Any
 
 import numpy as np
 
-from collabmarl.entropy import community_nmi
 from collabmarl.errors import CollabError, brief
 from collabmarl.labeling.spec import MAX_AGENTS, MAX_LABEL
 from collabmarl.runs import COALITIONS_FILE, read_jsonl
@@ -157,6 +156,8 @@ def group_history(history: Sequence[LabelUpdate], group: str, default: Any = Non
     labels = np.array([e.labels for e in entries], dtype=np.int64)
     nmi_default = None
     if default is not None:
+        from collabmarl.entropy import community_nmi  # numba's kernels: import on first use
+
         reference = np.asarray(default).ravel()
         if reference.size != labels.shape[1]:
             raise CollabError(

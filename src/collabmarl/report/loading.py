@@ -849,25 +849,40 @@ def _coalition_flags(
     return coalition.enabled and coalition.label, coalition.enabled and coalition.aggregate
 
 
+ON_POLICY_ALGORITHMS = frozenset({"ippo", "mappo"})
+"""The algorithms of BenchMARL's registry that collect on-policy batches (``on_policy()``);
+``tests/report/test_loading.py`` checks the set against the registry."""
+
+
 def _expected_last_eval(config: dict[str, Any] | None, base: str) -> int | None:
     """Frames of the last evaluation the run's ``collab_config.yaml`` asks for (never read
-    from ``config.pkl``: a report runs no pickle); None when it has no usable one."""
-    from benchmarl.algorithms import algorithm_config_registry
-    from benchmarl.experiment import ExperimentConfig
+    from ``config.pkl``: a report runs no pickle); None when it has no usable one.
 
+    BenchMARL's schedule, without importing it (and torch): ``n_iters = ceil(F / b)`` for
+    ``F = get_max_n_frames`` (``min(max_n_frames, max_n_iters * b)`` of those set) and
+    ``b`` the on- or off-policy frames per batch; the last evaluation falls at the last
+    multiple of ``evaluation_interval`` within ``n_iters * b`` frames."""
     if config is None:
         return None
-    try:
-        experiment = ExperimentConfig(**config["experiment"])
-        algorithm = str((config.get("choices") or {}).get("algorithm", base))
-        on_policy = bool(algorithm_config_registry[algorithm].on_policy())
-        total = experiment.get_max_n_iters(on_policy) * experiment.collected_frames_per_batch(
-            on_policy
-        )
-        interval = int(experiment.evaluation_interval)
-        return int(total // interval * interval)
-    except Exception:  # noqa: BLE001 - any unreadable config only disables the partial check
+    experiment = config.get("experiment")
+    if not isinstance(experiment, dict):
         return None
+    algorithm = str((config.get("choices") or {}).get("algorithm", base))
+    policy = "on" if algorithm in ON_POLICY_ALGORITHMS else "off"
+    batch = experiment.get(f"{policy}_policy_collected_frames_per_batch")
+    interval = experiment.get("evaluation_interval")
+    frames, iters = experiment.get("max_n_frames"), experiment.get("max_n_iters")
+    if not (_positive(batch) and _positive(interval)) or (frames is None and iters is None):
+        return None
+    limits = [f for f in (frames, None if iters is None else iters * batch) if f is not None]
+    if not all(map(_positive, limits)):
+        return None
+    n_iters = -(-min(limits) // batch)
+    return int(n_iters * batch // interval * interval)
+
+
+def _positive(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value > 0
 
 
 def scores_at(

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from rliable import library as rly
 from rliable import metrics
 
 from collabmarl.errors import CollabError
@@ -190,6 +189,8 @@ def interval_estimates(
             _check_scores(key, array)
         with seeded_global_numpy(key_seed(seed, key)):
             if batched is None:
+                from rliable import library as rly  # arch, statsmodels: import on first use
+
                 points, intervals = rly.get_interval_estimates(
                     {key: scores}, func, reps=reps, confidence_interval_size=confidence
                 )
