@@ -2,9 +2,10 @@
 env, and the cooperation monitor per episode, next to the episode's own time.
 
 MPE ``simple_spread`` (parallel API, discrete actions, 25-step episodes) with 3 and 30 agents,
-side by side in one run. Each round times every variant on the same seeded actions, in turn
-(bare, label, ...), so that load from other processes hits them alike; the table gives the
-median seconds per step and the median of the per-round ratios to the bare env. The issue's
+side by side in one run. Each round steps every variant through the same seeded actions,
+interleaved step by step (the order rotating), so that load from other processes and the CPU's
+state hit them alike; the table gives the median seconds per step and the median of the
+per-round ratios to the bare env. The issue's
 goal: at most 1.03 for a scalar label and 1.10 with ``aggregate``.
 
 The monitor's row: one episode's positions (observation columns 2:4), fed step by step to a
@@ -48,17 +49,24 @@ def make(n_agents: int, variant: str) -> Any:
     return VARIANTS[variant](env)
 
 
-def seconds_per_step(env: Any, actions: list[dict[str, int]]) -> float:
-    """Step ``env`` through ``actions`` (resetting at each episode's end, untimed)."""
-    env.reset(seed=0)
-    total = 0.0
-    for step in actions:
-        if not env.agents:
-            env.reset(seed=0)
-        start = time.perf_counter()
-        env.step(step)
-        total += time.perf_counter() - start
-    return total / len(actions)
+def seconds_per_step(envs: dict[str, Any], actions: list[dict[str, int]]) -> dict[str, float]:
+    """Step every env of ``envs`` through ``actions``, interleaved: at each step each env in
+    turn, the order rotating from step to step, so that a moment's load or a cache's warmth
+    falls on all alike (every env resets at each episode's end, untimed; the same seed and
+    actions keep them in step). Seconds per step of each."""
+    for env in envs.values():
+        env.reset(seed=0)
+    names = list(envs)
+    total = dict.fromkeys(names, 0.0)
+    for i, step in enumerate(actions):
+        if not envs[names[0]].agents:
+            for env in envs.values():
+                env.reset(seed=0)
+        for name in names[i % len(names) :] + names[: i % len(names)]:
+            start = time.perf_counter()
+            envs[name].step(step)
+            total[name] += time.perf_counter() - start
+    return {name: seconds / len(actions) for name, seconds in total.items()}
 
 
 def monitor_episode(n_agents: int) -> tuple[float, float]:
@@ -95,11 +103,11 @@ def main() -> None:
         rng = np.random.default_rng(n)
         agents = envs["bare"].possible_agents
         actions = [{a: int(rng.integers(5)) for a in agents} for _ in range(steps)]
-        seconds_per_step(envs["bare"], actions[:MAX_CYCLES])  # warm-up, not timed
+        seconds_per_step(envs, actions[:MAX_CYCLES])  # warm-up, not timed
         times: dict[str, list[float]] = {v: [] for v in VARIANTS}
         for _ in range(rounds):
-            for variant, env in envs.items():
-                times[variant].append(seconds_per_step(env, actions))
+            for variant, seconds in seconds_per_step(envs, actions).items():
+                times[variant].append(seconds)
         for variant, seen in times.items():
             ratio = statistics.median(t / b for t, b in zip(seen, times["bare"], strict=True))
             print(f"| {n} | {variant} | {statistics.median(seen):.2e} | {ratio:.3f} |")

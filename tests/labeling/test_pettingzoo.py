@@ -345,3 +345,19 @@ def test_agent_groups_are_those_of_benchmarls_pettingzoo_tasks(module):
         warnings.simplefilter("ignore")
         torchrl_env = PettingZooWrapper(module.parallel_env(), use_mask=True)
     assert agent_groups(module.parallel_env().possible_agents) == torchrl_env.group_map
+
+
+def test_the_overhead_benchmark_steps_every_variant_through_the_same_episodes(benchmark_script):
+    bench = benchmark_script("wrapper_overhead")
+    envs = {v: bench.make(3, v) for v in bench.VARIANTS}
+    rng = np.random.default_rng(0)
+    actions = [{a: int(rng.integers(5)) for a in envs["bare"].possible_agents} for _ in range(60)]
+    seconds = bench.seconds_per_step(envs, actions)
+    assert seconds.keys() == bench.VARIANTS.keys()
+    assert all(s > 0 for s in seconds.values())
+    # 60 steps of 25-step episodes: every env is 10 steps into its third episode, in step
+    bare = envs["bare"].unwrapped
+    for env in envs.values():
+        assert env.unwrapped.steps == bare.steps == 10
+        for agent in bare.agents:
+            np.testing.assert_array_equal(env.unwrapped.observe(agent), bare.observe(agent))
