@@ -138,7 +138,7 @@ def _note_bytecode() -> None:
         _run_one(["import"])
     elif sys.dont_write_bytecode:
         print("note: PYTHONDONTWRITEBYTECODE is set, so every import compiles from source "
-              "(torch, tensordict, BenchMARL: most of 'importing'); --pycache DIR times it "
+              "(pandas, matplotlib, scipy: most of 'importing'); --pycache DIR times it "
               "with a bytecode cache")  # fmt: skip
 
 
@@ -282,8 +282,7 @@ def _measure(args: argparse.Namespace) -> dict[str, Any]:
     timer.install()
     with open(os.devnull, "w") as quiet, _stdout(quiet):
         if args.how == "import":
-            import benchmarl.algorithms  # noqa: F401 - loading imports them, as a report does
-            import benchmarl.experiment  # noqa: F401
+            pass  # the report's modules, imported above: what warms a bytecode cache
         elif args.how == "redraw":
             pipeline.redraw(args.target, progress=False)
         else:

@@ -23,6 +23,7 @@ import warnings
 from typing import Any
 
 import numpy as np
+import torch
 from stable_baselines3 import PPO
 
 from collabmarl.pettingzoo import coalition_labels_v0
@@ -71,8 +72,10 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--steps", type=int, default=200_000)
     parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--smoke", action="store_true", help="one seed, one rollout, 2 episodes")
     args = parser.parse_args()
+    torch.set_num_threads(args.threads)
     seeds, steps, episodes = ([0], 1, 2) if args.smoke else (args.seeds, args.steps, args.episodes)
 
     results: dict[str, list[float]] = {"bare": [], "one-hot label": []}
