@@ -22,12 +22,15 @@ UV_FLAGS := --python $(BIN)/python $(foreach f,$(FIND_LINKS),--find-links $(f))
 UV_PIN = awk '/^uv==/ {p = 1; print; next} p && /^    --hash/ {print; next} {p = 0}' $(LOCK)
 
 # .venv is exactly requirements.lock (every package, exact versions and hashes), plus this
-# package in editable mode. `uv pip sync` also removes what the lock no longer lists.
-$(STAMP): pyproject.toml $(LOCK)
+# package in editable mode. `uv pip sync` also removes what the lock no longer lists. Unlike
+# pip, uv writes no bytecode unless told: without it, and where PYTHONDONTWRITEBYTECODE is set
+# (as on the study machines), every process compiles torch and its stack from source again
+# (about 6 s of CPU each), so the install compiles it once.
+$(STAMP): pyproject.toml $(LOCK) Makefile
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(UV_PIN) > $(VENV)/uv-pin.txt
 	$(BIN)/pip install --quiet --no-deps --require-hashes -r $(VENV)/uv-pin.txt
-	$(BIN)/uv pip sync --quiet $(UV_FLAGS) --require-hashes $(LOCK)
+	$(BIN)/uv pip sync --quiet $(UV_FLAGS) --require-hashes --compile-bytecode $(LOCK)
 	$(BIN)/uv pip install --quiet $(UV_FLAGS) --no-deps -e .
 	touch $(STAMP)
 
@@ -69,7 +72,7 @@ LATEST := .venv-latest
 test-latest: browser
 	rm -rf $(LATEST) && $(PY) -m venv $(LATEST)
 	$(LATEST)/bin/pip install --quiet uv
-	$(LATEST)/bin/uv pip install --quiet --python $(LATEST)/bin/python \
+	$(LATEST)/bin/uv pip install --quiet --compile-bytecode --python $(LATEST)/bin/python \
 	  $(foreach f,$(FIND_LINKS),--find-links $(f)) -c constraints.txt -e ".[$(EXTRAS)]"
 	$(LATEST)/bin/python tests/lockfile.py drift $(LOCK)
 	$(LATEST)/bin/ruff check src tests benchmarks examples docs results
