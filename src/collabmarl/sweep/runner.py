@@ -2,7 +2,8 @@
 
 Rerunning :func:`run_sweep` on the same folder skips done runs and resumes the others from
 their newest checkpoints. The status file is rewritten at every change and every second while
-runs are running, so ``collab benchmark status`` shows the sweep from another terminal.
+runs are running (less often where that would take over a tenth of a core:
+:func:`refresh_wait`), so ``collab benchmark status`` shows the sweep from another terminal.
 """
 
 from __future__ import annotations
@@ -132,7 +133,9 @@ def _sitting(
     full: list[DiskFull] = []  # what stopped the sitting: a full disk, seen by either thread
 
     def refresh() -> None:
-        while not stop.wait(refresh_s):
+        wait = refresh_s
+        while not stop.wait(wait):
+            started = time.perf_counter()
             with lock:
                 status.sync([r.run_id for r in todo], sessions=live())
                 try:
@@ -142,6 +145,7 @@ def _sitting(
                     return
                 display.update()
             driver.beat()
+            wait = refresh_wait(refresh_s, time.perf_counter() - started)
 
     ticker = threading.Thread(target=refresh, name="sweep-status", daemon=True)
     ticker.start()
@@ -183,6 +187,26 @@ def _sitting(
             "files, and rerunning the sweep resumes each from its last whole checkpoint."
         )
     return status
+
+
+REFRESH_SHARE = 0.1
+"""The most of a core the driver's refresh of the status may take: after a refresh of ``t``
+seconds it waits ``t / REFRESH_SHARE - t`` at least (a sweep of 10,000 runs takes about a second
+to refresh)."""
+REFRESH_MAX_S = 20.0
+"""The longest wait between refreshes, well inside :data:`~collabmarl.sweep.status.
+HEARTBEAT_STALE_S`, as each refresh renews the driver's heartbeat."""
+
+
+def refresh_wait(refresh_s: float, took: float) -> float:
+    """Seconds until the next refresh of the status, after one that took ``took`` seconds:
+    ``refresh_s``, or longer when refreshing would otherwise take more than
+    :data:`REFRESH_SHARE` of a core, but never more than :data:`REFRESH_MAX_S`.
+
+    >>> refresh_wait(1.0, 0.01), refresh_wait(1.0, 0.5), refresh_wait(1.0, 5.0)
+    (1.0, 4.5, 20.0)
+    """
+    return min(REFRESH_MAX_S, max(refresh_s, took / REFRESH_SHARE - took))
 
 
 def _check_stored_configs(sweep_dir: Path, todo: Sequence[RunSpec], *, trust_run: bool) -> None:

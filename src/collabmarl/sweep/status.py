@@ -220,7 +220,8 @@ class SweepStatus:
     sweep_dir: Path
     runs: dict[str, RunStatus] = field(default_factory=dict)
     updated: float | None = None
-    """Unix time the file was last written; a live driver rewrites it every second."""
+    """Unix time the file was last written; a live driver rewrites it every second or so
+    (:func:`~collabmarl.sweep.runner.refresh_wait`)."""
 
     @property
     def path(self) -> Path:
@@ -315,7 +316,7 @@ class DriverRecord:
     pid: int
     started: float
     heartbeat: float
-    """Unix time of the holder's last rewrite of the record (every second while it runs)."""
+    """Unix time of the holder's last rewrite of the record (at each refresh while it runs)."""
     pid_start: int | None = None
     """Start time of the process (``/proc/PID/stat``), so that a reused pid is not taken as it."""
 
@@ -407,7 +408,7 @@ class DriverLock:
         return self
 
     def beat(self) -> None:
-        """Rewrite the record's heartbeat (the runner calls it every second)."""
+        """Rewrite the record's heartbeat (the runner calls it at each refresh of the status)."""
         if self._fd is not None and self._record is not None:
             self._record = replace(self._record, heartbeat=time.time())
             self._write(self._record, sync=False)
