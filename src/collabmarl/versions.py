@@ -244,10 +244,12 @@ def _same(a: dict[str, Any], b: dict[str, Any]) -> bool:
     return {k: v for k, v in a.items() if k != "from_iteration"} == b
 
 
-def _git() -> dict[str, Any] | None:
-    """The commit of the checkout collab-marl runs from, and whether its tracked files differ
-    from it; None outside a git checkout."""
-    root = Path(__file__).resolve().parents[2]
+def _git(root: Path | None = None) -> dict[str, Any] | None:
+    """The commit of the checkout collab-marl runs from (or of ``root``), and whether its
+    tracked files differ from it; None outside a git checkout. ``--no-optional-locks``: a plain
+    ``git status`` rewrites the index under ``.git/index.lock``, which a run killed at that
+    moment would leave behind, blocking the user's next git command."""
+    root = root or Path(__file__).resolve().parents[2]
     if not (root / ".git").exists():
         return None
     try:
@@ -256,7 +258,8 @@ def _git() -> dict[str, Any] | None:
             capture_output=True, text=True, timeout=10, check=True,
         ).stdout.strip()  # fmt: skip
         status = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            ["git", "--no-optional-locks", "-C", str(root), "status", "--porcelain",
+             "--untracked-files=no"],
             capture_output=True, text=True, timeout=10, check=True,
         ).stdout  # fmt: skip
     except (OSError, subprocess.SubprocessError):

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -16,6 +19,7 @@ from collabmarl.sweep.status import RunStatus, SweepStatus, format_table
 from collabmarl.versions import (
     NOT_RECORDED,
     PACKAGES,
+    _git,
     commits_of,
     describe,
     read_versions,
@@ -205,3 +209,24 @@ def test_a_run_restored_from_before_versions_were_recorded_says_so(run, tmp_path
     before, after = read_versions(copy)["segments"]
     assert before == {"from_iteration": 0, "not_recorded": True} and after["from_iteration"] == 1
     assert describe(read_versions(copy)).startswith(f"{NOT_RECORDED} then python ")
+
+
+def test_reading_the_commit_writes_nothing_in_the_checkout(tmp_path):
+    """A run reads its checkout's commit and state without taking .git/index.lock: a run
+    killed mid-read must not leave a lock that blocks the user's git."""
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "a.txt").write_text("a")
+    git("add", "a.txt")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "-m", "a")
+    index = tmp_path / ".git" / "index"
+    before = index.stat()
+    time.sleep(0.01)
+    os.utime(tmp_path / "a.txt")  # same bytes, a new mtime: a plain git status rewrites the index
+    found = _git(tmp_path)
+    assert found is not None and found["dirty"] is False
+    after = index.stat()
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)

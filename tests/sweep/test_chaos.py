@@ -1,5 +1,5 @@
-"""The chaos harness (``benchmarks/chaos_sweep.py``), short: two runs of two iterations on the
-local executor through a seeded schedule of three faults (driver SIGKILL, SIGTERM, a second
+"""The chaos harness (``benchmarks/chaos_sweep.py``), short: two runs of three iterations on the
+local executor through a schedule of three faults (driver SIGKILL, SIGTERM, a second
 driver), restarted as a user would; then every end check of the harness must hold, and the
 checks must see a row logged twice and a temporary file left behind."""
 
@@ -22,9 +22,12 @@ def chaos(benchmark_script):
 @pytest.mark.timeout(900)
 def test_a_short_storm_of_faults_loses_nothing_and_trains_nothing_twice(chaos, tmp_path):
     grid = tmp_path / "grid.yaml"
-    grid.write_text(json.dumps(chaos.grid_of(seeds=1, iters=2, variants=("none", "c"))))
-    plan = chaos.schedule(seed=3, faults=3, mean_gap=6.0, kinds=KINDS)
-    assert plan == chaos.schedule(seed=3, faults=3, mean_gap=6.0, kinds=KINDS)  # it replays
+    grid.write_text(json.dumps(chaos.grid_of(seeds=1, iters=3, variants=("none", "c"))))
+    assert chaos.schedule(3, 3, 6.0, KINDS) == chaos.schedule(3, 3, 6.0, KINDS)  # it replays
+    # One fault of each kind, early enough that the sweep cannot finish first, however fast the
+    # machine: each fault ends or hits a driver, which then starts again from its checkpoints.
+    plan = [chaos.Fault("driver SIGTERM", 5.0), chaos.Fault("driver SIGKILL", 5.0),
+            chaos.Fault("second driver", 2.0)]  # fmt: skip
     sweep = tmp_path / "sweep"
     storm = chaos.run_storm(grid, sweep, plan, tmp_path / "logs", disk=None, max_drivers=12)
     assert storm.problems == []
