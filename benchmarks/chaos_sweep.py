@@ -55,24 +55,44 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-KINDS = ("driver SIGKILL", "driver SIGTERM", "second driver", "disk full")
+DRIVER_KINDS = ("driver SIGKILL", "driver SIGTERM", "second driver")
+DISK_FULL = "disk full"
+KINDS = (*DRIVER_KINDS, DISK_FULL)
+"""The local executor's faults (its runs train in the driver)."""
+RAY_KINDS = ("worker SIGKILL", "worker SIGTERM", "node lost")
+"""Faults of the Ray executor beside the driver's: a signal to a ``ray::`` trainer process, and
+the second node's raylet SIGKILLed (a node is started again, so the cluster keeps two)."""
+SLURM_KINDS = ("step SIGKILL", "step SIGTERM", "requeue", "slurmd SIGKILL")
+"""Faults of the Slurm executor beside the driver's: a signal to a job step's process,
+``scontrol requeue`` of a running job, and ``slurmd`` SIGKILLed (started again after
+:attr:`Fault.hold` seconds)."""
+EXECUTORS = ("local", "ray", "slurm")
 TERM_GRACE_S = 300.0
 """How long a driver gets to checkpoint its iteration after SIGTERM (a loaded machine is slow)."""
 EXPECTED_EXITS = (0, 2, -signal.SIGKILL, 128 + signal.SIGTERM, -signal.SIGTERM)
 """Done; stopped (a full disk, or refused beside another driver); killed; SIGTERM in training
 (checkpointed, 143); SIGTERM outside training (start-up, evaluation: its default action, as
-nothing there is half-written)."""
+nothing there is half-written; the Slurm driver, whose jobs go on without it)."""
 TMPFS = "256m"
 BATCH = 200
 """Frames per iteration of the smoke preset, and the checkpoint and evaluation interval."""
 TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}$|\.partial$")
 """Names of files written atomically before their rename (:mod:`collabmarl.atomic`)."""
+MAX_RETRIES = 1000
+"""``--max-retries`` of the Ray and Slurm drivers: a storm kills one run's worker more often
+than any cluster would, and a run that used up its retries would be recorded failed."""
+VICTIM_WAIT_S = 120.0
+"""How long a fault to a worker, a job step or a running job waits for one to be there."""
+SAMPLE_S = 0.2
+"""Seconds between the watcher's looks at every run's attempts and progress."""
+CLI = (sys.executable, "-m", "collabmarl.cli")
 
 
 def grid_of(seeds: int, iters: int, variants: tuple[str, ...] = ("none", "c", "a")) -> dict:
@@ -115,12 +135,15 @@ class Fault:
     leave: int = 0
     """``disk full``: bytes left free."""
     hold: float = 0.0
-    """``disk full``: seconds the disk stays full."""
+    """``disk full``: seconds the disk stays full; ``slurmd SIGKILL``: seconds it stays down.
+    Its fraction also picks the victim of a fault to a worker or a job (:func:`_pick`)."""
 
     def describe(self) -> str:
-        if self.kind != "disk full":
-            return self.kind
-        return f"{self.kind}: {self.leave:,} B left for {self.hold:.1f} s"
+        if self.kind == DISK_FULL:
+            return f"{self.kind}: {self.leave:,} B left for {self.hold:.1f} s"
+        if self.kind == "slurmd SIGKILL":
+            return f"{self.kind}: down for {self.hold:.1f} s"
+        return self.kind
 
 
 @dataclass
@@ -139,20 +162,265 @@ class Driver:
 
 @dataclass
 class Storm:
-    """What happened: the drivers, the faults delivered and what each found."""
+    """What happened: the drivers, the faults delivered and what each found, and what the
+    watcher (:class:`Watcher`) saw of every run's attempts."""
 
+    executor: str = "local"
     drivers: list[Driver] = field(default_factory=list)
     delivered: Counter[str] = field(default_factory=Counter)
+    missed: Counter[str] = field(default_factory=Counter)
+    """Faults to a worker, a job step or a running job that found none for
+    :data:`VICTIM_WAIT_S` seconds."""
     exits: Counter[str] = field(default_factory=Counter)
     problems: list[str] = field(default_factory=list)
     """Faults that did not go as they should (a second driver let in, an odd exit)."""
-    reached: dict[tuple[str, int], int] = field(default_factory=dict)
-    """(run id, attempts then) -> frames the latest attempt had collected when its driver died."""
+    attempt_seen: dict[tuple[str, int], float] = field(default_factory=dict)
+    """(run id, attempt index) -> when the watcher first saw the attempt's line (after the
+    attempt took the run's lock and wrote it)."""
+    wrote: dict[tuple[str, int], tuple[float, int]] = field(default_factory=dict)
+    """(run id, pid) -> the latest time that process wrote the run's progress, and the most
+    frames it had collected then."""
     wall_s: float = 0.0
+
+
+class Watcher(threading.Thread):
+    """Every :data:`SAMPLE_S` seconds, each run's attempt lines (when each first appeared) and
+    its ``progress.json`` (which process wrote it, when, at how many frames): what the checks
+    of no run trained twice at once and of the frames collected again are made of, whichever
+    process (a driver, a Ray worker, a Slurm job) trains the run."""
+
+    def __init__(self, sweep: Path, storm: Storm):
+        super().__init__(name="chaos-watcher", daemon=True)
+        self.sweep = sweep
+        self.storm = storm
+        self.halt = threading.Event()
+
+    def run(self) -> None:
+        while not self.halt.wait(SAMPLE_S):
+            self.look()
+
+    def stop(self) -> None:
+        self.halt.set()
+        self.join()
+        self.look()
+
+    def look(self) -> None:
+        from collabmarl.errors import CollabError
+        from collabmarl.runs import read_jsonl
+        from collabmarl.sweep.status import read_json
+
+        runs = self.sweep / "runs"
+        for folder in sorted(runs.iterdir()) if runs.is_dir() else []:
+            try:
+                attempts = read_jsonl(folder / "attempts.jsonl")
+                progress = read_json(folder / "progress.json")
+            except (OSError, ValueError, CollabError):
+                continue
+            now = time.time()  # after the read: never before the line was written
+            for k in range(len(attempts)):
+                self.storm.attempt_seen.setdefault((folder.name, k), now)
+            if progress:
+                key = (folder.name, int(progress["pid"]))
+                t, frames = self.storm.wrote.get(key, (0.0, 0))
+                self.storm.wrote[key] = (max(t, progress["time"]), max(frames, progress["frames"]))
+
+
+class Target:
+    """Where the storm's drivers send the runs (here: the local executor), and the faults
+    only it has."""
+
+    name = "local"
+    kinds: tuple[str, ...] = DRIVER_KINDS
+
+    def command(self, grid: Path, sweep: Path) -> list[str]:
+        """The driver's command: the same every time."""
+        return [*CLI, "benchmark", "run", str(grid), "--out", str(sweep), "--executor",
+                self.name, "--no-progress", *self.options()]  # fmt: skip
+
+    def options(self) -> list[str]:
+        return []
+
+    def env(self) -> dict[str, str] | None:
+        return None
+
+    def deliver(self, fault: Fault, sweep: Path, later: list[tuple[float, Any]]) -> bool:
+        """Deliver a fault of this executor's own; False: nothing to hit yet (try again).
+        ``later`` takes ``(monotonic time, action)`` pairs to run then (a daemon's restart)."""
+        raise ValueError(f"the {self.name} executor has no fault {fault.kind!r}")
+
+    def tick(self, sweep: Path) -> None:
+        """Called on every turn of the storm's loop."""
+
+
+class RayTarget(Target):
+    """A head and a second node on 127.0.0.1 (:class:`~collabmarl.sweep.local_cluster.
+    LoopbackCluster`), each with one CPU; the drivers join it with ``--address``."""
+
+    name = "ray"
+    kinds = (*DRIVER_KINDS, *RAY_KINDS)
+
+    def __init__(self, cluster: Any):
+        self.cluster = cluster
+        self.second = cluster.add_node(num_cpus=1)
+
+    def options(self) -> list[str]:
+        return ["--address", self.cluster.address, "--max-retries", str(MAX_RETRIES)]
+
+    def env(self) -> dict[str, str] | None:
+        return dict(self.cluster.driver_env())
+
+    def deliver(self, fault: Fault, sweep: Path, later: list[tuple[float, Any]]) -> bool:
+        if fault.kind == "node lost":  # and a new one joins, so that the cluster keeps two
+            self.cluster.kill_node(self.second)
+            self.second = self.cluster.add_node(num_cpus=1)
+            return True
+        if fault.kind in ("worker SIGKILL", "worker SIGTERM"):
+            sig = signal.SIGKILL if fault.kind == "worker SIGKILL" else signal.SIGTERM
+            return _signal_trainer(sweep, fault, sig, _is_ray_trainer)
+        return super().deliver(fault, sweep, later)
+
+
+class SlurmTarget(Target):
+    """The single-node Slurm in its network namespace (:class:`~collabmarl.sweep.local_slurm.
+    NamespacedSlurm`, two CPUs); the drivers and every Slurm command run in that namespace.
+
+    Slurm holds a requeued job back for minutes (its begin time); :meth:`tick` lets each go at
+    once, as an administrator would, or the storm would mostly wait."""
+
+    name = "slurm"
+    kinds = (*DRIVER_KINDS, *SLURM_KINDS)
+
+    def __init__(self, cluster: Any):
+        self.cluster = cluster
+        self._looked = 0.0
+
+    def command(self, grid: Path, sweep: Path) -> list[str]:
+        return list(self.cluster.command(super().command(grid, sweep)))
+
+    def options(self) -> list[str]:
+        return ["--max-retries", str(MAX_RETRIES)]
+
+    def env(self) -> dict[str, str] | None:
+        return dict(self.cluster.env())
+
+    def deliver(self, fault: Fault, sweep: Path, later: list[tuple[float, Any]]) -> bool:
+        if fault.kind == "slurmd SIGKILL":
+            pid = self.cluster.daemon_pids().get("slurmd")
+            if pid is None:  # still down from the last one
+                return False
+            os.kill(pid, signal.SIGKILL)
+            while Path(f"/proc/{pid}").exists():
+                time.sleep(0.05)
+            later.append((time.monotonic() + fault.hold, self.start_slurmd))
+            return True
+        if fault.kind == "requeue":
+            running = [i for i, (state, name) in self._jobs(sweep).items() if state == "RUNNING"]
+            if not running:
+                return False
+            job_id = _pick(sorted(running), fault)
+            return self.cluster.run(["scontrol", "requeue", job_id]).returncode == 0
+        if fault.kind in ("step SIGKILL", "step SIGTERM"):
+            sig = signal.SIGKILL if fault.kind == "step SIGKILL" else signal.SIGTERM
+            return _signal_trainer(sweep, fault, sig, lambda cmd: "collabmarl.slurm_job" in cmd)
+        return super().deliver(fault, sweep, later)
+
+    def start_slurmd(self) -> None:
+        done = subprocess.run(self.cluster.command(["slurmd"]), env=self.cluster.env(),
+                              capture_output=True, text=True, timeout=60)  # fmt: skip
+        if done.returncode != 0:
+            raise RuntimeError(f"slurmd did not start again: {done.stderr.strip()}")
+
+    def tick(self, sweep: Path) -> None:
+        if time.monotonic() - self._looked < 2.0:
+            return
+        self._looked = time.monotonic()
+        for job_id, (state, reason) in self._jobs(sweep, "%r").items():
+            if state == "PENDING" and reason == "BeginTime":
+                self.cluster.run(["scontrol", "update", f"JobId={job_id}", "StartTime=now"])
+
+    def _jobs(self, sweep: Path, field: str = "%j") -> dict[str, tuple[str, str]]:
+        """This sweep's jobs that Slurm knows: id -> (state, ``field``)."""
+        from collabmarl.sweep.slurm import job_name
+
+        prefix = job_name(sweep, "")
+        out = self.cluster.run(["squeue", "-h", "-t", "all", "-o", f"%i|%T|%j|{field}"]).stdout
+        jobs = {}
+        for line in out.splitlines():
+            job_id, state, name, value = line.split("|", 3)
+            if name.startswith(prefix):
+                jobs[job_id] = (state, value)
+        return jobs
+
+
+@contextlib.contextmanager
+def target_of(executor: str, scratch: Path):  # type: ignore[no-untyped-def]
+    """The :class:`Target` of ``executor``, with its cluster started (``scratch``: where a
+    Slurm cluster keeps its files) and stopped after."""
+    if executor == "local":
+        yield Target()
+    elif executor == "ray":
+        from collabmarl.sweep.local_cluster import LoopbackCluster
+
+        with LoopbackCluster(head_cpus=1) as cluster:
+            yield RayTarget(cluster)
+    elif executor == "slurm":
+        from collabmarl.sweep.local_slurm import NamespacedSlurm
+
+        with NamespacedSlurm(scratch / "slurm", cpus=2) as cluster:
+            yield SlurmTarget(cluster)
+    else:
+        raise ValueError(f"executor {executor!r} is not one of {', '.join(EXECUTORS)}")
+
+
+def _is_ray_trainer(cmdline: str) -> bool:
+    """A Ray worker process running a task (an idle one's title is ``ray::IDLE``)."""
+    return cmdline.startswith("ray::") and not cmdline.startswith("ray::IDLE")
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return ""
+    return "" if state == "Z" else raw.replace(b"\0", b" ").decode(errors="replace")
+
+
+def _pick(items: list[Any], fault: Fault) -> Any:
+    """One of ``items``, chosen by the fault's own draw (so that a replay picks alike)."""
+    return items[int(fault.hold * 1_000_003) % len(items)]
+
+
+def _signal_trainer(sweep: Path, fault: Fault, sig: int, is_trainer: Any) -> bool:
+    """Send ``sig`` to the process of a run's latest attempt that has not ended, when it still
+    runs and its command line passes ``is_trainer``; False when there is none."""
+    from collabmarl.errors import CollabError
+    from collabmarl.sweep.status import RunFiles
+
+    found = []
+    runs = sweep / "runs"
+    for folder in sorted(runs.iterdir()) if runs.is_dir() else []:
+        files = RunFiles(folder)
+        try:
+            attempts = files.read_attempts()
+            if not attempts or files.current_result(attempts) is not None:
+                continue
+        except (OSError, ValueError, CollabError):
+            continue
+        pid = int(attempts[-1]["pid"])
+        if is_trainer(_cmdline(pid)):
+            found.append(pid)
+    if not found:
+        return False
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(_pick(found, fault), sig)
+    return True
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--executor", nargs="+", choices=(*EXECUTORS, "all"), default=["local"],
+                        help="the executors to storm, one after another (local)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="the schedule's seed (0)")
     parser.add_argument("--faults", type=int, default=50, help="faults to inject (50)")
     parser.add_argument("--mean-gap", type=float, default=20.0, help="mean s between faults")
@@ -161,56 +429,78 @@ def main() -> int:
     parser.add_argument("--no-baseline", action="store_true", help="skip the fault-free sweep")
     parser.add_argument("--keep", type=Path, help="work in this folder and keep it")
     args = parser.parse_args()
-    # Stopped by SIGTERM itself: unwind, so that the driver is killed and the tmpfs unmounted.
+    executors = EXECUTORS if "all" in args.executor else tuple(dict.fromkeys(args.executor))
+    # Stopped by SIGTERM itself: unwind, so that drivers and clusters stop and the tmpfs goes.
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(128 + signal.SIGTERM))
+    failed = False
+    tables = []
     with contextlib.ExitStack() as stack:
         scratch = args.keep or Path(stack.enter_context(tempfile.TemporaryDirectory()))
         scratch.mkdir(parents=True, exist_ok=True)
         disk = stack.enter_context(_tmpfs(scratch / "disk"))
-        kinds = KINDS if disk is not None else KINDS[:-1]
-        plan = schedule(args.seed, args.faults, args.mean_gap, kinds)
-        print(f"chaos sweep: seed {args.seed}, {len(plan)} faults of {', '.join(kinds)}"
-              + ("" if disk else " (no disk full: needs root and a tmpfs)"))  # fmt: skip
-        for i, fault in enumerate(plan):
-            print(f"  {i:3d}  +{fault.gap:6.1f} s  {fault.describe()}")
+        extra = (DISK_FULL,) if disk is not None else ()
+        plans = {}
+        for executor in executors:
+            kinds = (*TARGETS[executor].kinds, *extra)
+            plans[executor] = schedule(args.seed, args.faults, args.mean_gap, kinds)
+            print(f"chaos sweep, {executor} executor: seed {args.seed}, {args.faults} faults of "
+                  f"{', '.join(kinds)}" + ("" if disk else " (no disk full: needs root and a "
+                  "tmpfs)"))  # fmt: skip
+            for i, fault in enumerate(plans[executor]):
+                print(f"  {i:3d}  +{fault.gap:6.1f} s  {fault.describe()}")
+        sys.stdout.flush()
         grid = scratch / "grid.yaml"
         grid.write_text(json.dumps(grid_of(args.seeds, args.iters)))
         root = disk or scratch
-        baseline = None
-        if not args.no_baseline:
-            begin = time.perf_counter()
-            clean = run_storm(grid, root / "baseline", [], scratch / "logs-baseline", disk=None)
-            baseline = time.perf_counter() - begin
-            if clean.problems:
-                print("the fault-free sweep did not run cleanly:", *clean.problems, sep="\n  ")
-                return 1
-            shutil.rmtree(root / "baseline")
-        storm = run_storm(grid, root / "sweep", plan, scratch / "logs", disk=disk)
-        checks = check_sweep(root / "sweep", storm, scratch / "report")
-        again = frames_again(root / "sweep", storm)
-        if args.keep and disk is not None:  # the tmpfs goes with the sitting
-            shutil.copytree(root / "sweep", scratch / "sweep")
-    print_table("local", storm, checks, baseline, again)
-    return 0 if all(ok for _, ok, _ in checks) and not storm.problems else 1
+        for executor in executors:
+            with target_of(executor, scratch / executor) as target:
+                baseline = None
+                if not args.no_baseline:
+                    logs = scratch / executor / "logs-baseline"
+                    clean = run_storm(grid, root / f"{executor}-baseline", [], logs, target=target)
+                    if clean.problems:
+                        print(f"the fault-free {executor} sweep did not run cleanly:",
+                              *clean.problems, sep="\n  ")  # fmt: skip
+                        failed = True
+                        continue
+                    baseline = clean.wall_s
+                    shutil.rmtree(root / f"{executor}-baseline")
+                sweep = root / f"{executor}-sweep"
+                storm = run_storm(grid, sweep, plans[executor], scratch / executor / "logs",
+                                  disk=disk, target=target)  # fmt: skip
+            checks = check_sweep(sweep, storm, scratch / executor / "report")
+            again = frames_again(sweep, storm)
+            if args.keep and disk is not None:  # the tmpfs goes with the sitting
+                shutil.copytree(sweep, scratch / executor / "sweep")
+            tables.append((storm, checks, baseline, again))
+            failed |= not all(ok for _, ok, _ in checks) or bool(storm.problems)
+            shutil.rmtree(sweep, ignore_errors=True)  # the next executor's room on the tmpfs
+    for storm, checks, baseline, again in tables:
+        print_table(storm.executor, storm, checks, baseline, again)
+    return 1 if failed else 0
+
+
+TARGETS: dict[str, type[Target]] = {"local": Target, "ray": RayTarget, "slurm": SlurmTarget}
 
 
 def run_storm(
-    grid: Path, sweep: Path, plan: list[Fault], logs: Path, *, disk: Path | None,
-    max_drivers: int = 500,
+    grid: Path, sweep: Path, plan: list[Fault], logs: Path, *, disk: Path | None = None,
+    target: Target | None = None, max_drivers: int = 500,
 ) -> Storm:  # fmt: skip
-    """Run the sweep of ``grid`` into ``sweep`` through the faults of ``plan``, restarting the
-    driver whenever it is gone, until a driver ends with every run done."""
+    """Run the sweep of ``grid`` into ``sweep`` on ``target`` (None: the local executor)
+    through the faults of ``plan``, restarting the driver whenever it is gone, until a driver
+    ends with every run done."""
+    target = target or Target()
     logs.mkdir(parents=True, exist_ok=True)
-    command = [sys.executable, "-m", "collabmarl.cli", "benchmark", "run", str(grid), "--out",
-               str(sweep), "--executor", "local", "--no-progress"]  # fmt: skip
-    storm = Storm()
+    command = target.command(grid, sweep)
+    storm = Storm(executor=target.name)
     begin = time.perf_counter()
 
     def start() -> Driver:
         err = logs / f"driver-{len(storm.drivers):03d}.err"
         with open(err, "w") as f:
             proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=f,
-                                    start_new_session=True)  # fmt: skip
+                                    start_new_session=True, env=target.env())  # fmt: skip
         storm.drivers.append(Driver(proc, time.time(), err))
         return storm.drivers[-1]
 
@@ -220,34 +510,43 @@ def run_storm(
         if driver.proc.poll() is None:
             return False
         driver.ended = time.time()
-        _note_reached(sweep, storm)
         return True
 
+    watcher = Watcher(sweep, storm)
+    watcher.start()
     driver = start()
     try:
-        _storm(storm, driver, start, ended, plan, sweep, disk, max_drivers)
+        _storm(storm, target, driver, start, ended, plan, sweep, disk, max_drivers)
     finally:
         for left in storm.drivers:  # the harness stopped early: no driver outlives it
             if left.proc.poll() is None:
                 os.killpg(left.pid, signal.SIGKILL)
                 left.proc.wait()
+        watcher.stop()
     storm.wall_s = time.perf_counter() - begin
     return storm
 
 
 def _storm(
-    storm: Storm, driver: Driver, start: Any, ended: Any, plan: list[Fault], sweep: Path,
-    disk: Path | None, max_drivers: int,
+    storm: Storm, target: Target, driver: Driver, start: Any, ended: Any, plan: list[Fault],
+    sweep: Path, disk: Path | None, max_drivers: int,
 ) -> None:  # fmt: skip
     """The loop of :func:`run_storm`: deliver the faults, restart the driver when it is gone."""
     pending = list(plan)
     next_at = time.monotonic() + (pending[0].gap if pending else 0)
+    armed: tuple[Fault, float] | None = None  # a fault waiting for something to hit
     filler: tuple[Path, float] | None = None
+    later: list[tuple[float, Any]] = []  # (when, action): a daemon's restart
     odd = 0
     while True:
-        if filler is not None and time.monotonic() >= filler[1]:
+        now = time.monotonic()
+        if filler is not None and now >= filler[1]:
             filler[0].unlink()
             filler = None
+        for due in [d for d in later if now >= d[0]]:
+            later.remove(due)
+            due[1]()
+        target.tick(sweep)
         if ended(driver):
             code = driver.proc.returncode
             storm.exits[_exit_name(code)] += 1
@@ -271,8 +570,22 @@ def _storm(
                 filler[0].unlink()
                 filler = None
             driver = start()
-        elif pending and time.monotonic() >= next_at:
+        elif armed is not None:
+            fault, since = armed
+            if target.deliver(fault, sweep, later):
+                storm.delivered[fault.kind] += 1
+            elif now - since < VICTIM_WAIT_S:
+                time.sleep(SAMPLE_S)
+                continue
+            else:
+                storm.missed[fault.kind] += 1
+            armed = None
+            next_at = time.monotonic() + (pending[0].gap if pending else 0)
+        elif pending and now >= next_at:
             fault = pending.pop(0)
+            if fault.kind not in (*DRIVER_KINDS, DISK_FULL):
+                armed = (fault, now)
+                continue
             storm.delivered[fault.kind] += 1
             if fault.kind == "driver SIGKILL":
                 with contextlib.suppress(ProcessLookupError):
@@ -290,13 +603,15 @@ def _storm(
                     driver.proc.wait()
             elif fault.kind == "second driver":
                 driver = _second_driver(start, driver, ended, storm)
-            elif fault.kind == "disk full":
+            elif fault.kind == DISK_FULL:
                 assert disk is not None
                 filler = (_fill(disk, fault.leave), time.monotonic() + fault.hold)
             next_at = time.monotonic() + (pending[0].gap if pending else 0)
-        time.sleep(0.2)
+        time.sleep(SAMPLE_S)
     if filler is not None:
         filler[0].unlink()
+    for _, action in later:
+        action()
 
 
 def _second_driver(start: Any, first: Driver, ended: Any, storm: Storm) -> Driver:
@@ -317,22 +632,6 @@ def _second_driver(start: Any, first: Driver, ended: Any, storm: Storm) -> Drive
         )
     storm.exits["second driver refused" if second.proc.returncode == 2 else "second driver"] += 1
     return first
-
-
-def _note_reached(sweep: Path, storm: Storm) -> None:
-    """After a driver died: the frames each unfinished run's latest attempt had collected."""
-    from collabmarl.sweep.status import RunFiles, read_json
-
-    if not (sweep / "runs").is_dir():
-        return
-    for folder in (sweep / "runs").iterdir():
-        files = RunFiles.of(sweep, folder.name)
-        attempts = files.read_attempts()
-        if not attempts or files.current_result(attempts) is not None:
-            continue
-        progress = read_json(files.progress) or {}
-        key = (folder.name, len(attempts))
-        storm.reached[key] = max(storm.reached.get(key, 0), int(progress.get("frames", 0)))
 
 
 def _all_done(sweep: Path) -> bool:
@@ -370,7 +669,10 @@ def check_sweep(sweep: Path, storm: Storm, report: Path | None) -> list[tuple[st
         )
     )
 
-    rows_bad, evals_bad, ckpt_bad, csvs = [], [], [], 0
+    rows_bad: list[str] = []
+    evals_bad: list[str] = []
+    ckpt_bad: list[str] = []
+    csvs = 0
     for r in rows:
         files = RunFiles.of(sweep, r.run_id)
         found = find_runs(files.folder)
@@ -426,21 +728,7 @@ def check_sweep(sweep: Path, storm: Storm, report: Path | None) -> list[tuple[st
         )
     )
 
-    ends = {d.pid: d.ended for d in storm.drivers}
-    twice = []
-    attempts = 0
-    for r in rows:
-        tries = RunFiles.of(sweep, r.run_id).read_attempts()
-        attempts += len(tries)
-        for before, after in zip(tries, tries[1:], strict=False):
-            end = ends.get(before["pid"])
-            if end is None:
-                twice.append(f"{r.run_id}: attempt of pid {before['pid']}, no driver of ours")
-            elif end > after["start"]:
-                twice.append(
-                    f"{r.run_id}: pid {before['pid']} ran until {end:.1f}, "
-                    f"after pid {after['pid']} started at {after['start']:.1f}"
-                )
+    twice, attempts = trained_twice(sweep, [r.run_id for r in rows], storm)
     checks.append(("no run trained twice at once", not twice,
                    f"{attempts} attempts" + _first(twice)))  # fmt: skip
 
@@ -453,16 +741,54 @@ def check_sweep(sweep: Path, storm: Storm, report: Path | None) -> list[tuple[st
     return checks
 
 
+def trained_twice(sweep: Path, run_ids: list[str], storm: Storm) -> tuple[list[str], int]:
+    """Runs that two processes trained at once, as what went wrong in each, and the attempts
+    looked at.
+
+    An attempt's process must not write the run's progress once the next attempt's line is
+    there (:class:`Watcher`: the line is written once the attempt holds the run's lock, and
+    first seen after that). With the local executor an attempt's process is a driver of this
+    harness, whose end it saw: that driver must be gone before the next attempt starts.
+    """
+    from collabmarl.sweep.status import RunFiles
+
+    ends = {d.pid: d.ended for d in storm.drivers}
+    twice = []
+    attempts = 0
+    for run_id in run_ids:
+        tries = RunFiles.of(sweep, run_id).read_attempts()
+        attempts += len(tries)
+        for k, (before, after) in enumerate(zip(tries, tries[1:], strict=False)):
+            if storm.executor == "local":
+                end = ends.get(before["pid"])
+                if end is None:
+                    twice.append(f"{run_id}: attempt of pid {before['pid']}, no driver of ours")
+                elif end > after["start"]:
+                    twice.append(
+                        f"{run_id}: pid {before['pid']} ran until {end:.1f}, "
+                        f"after pid {after['pid']} started at {after['start']:.1f}"
+                    )
+            seen = storm.attempt_seen.get((run_id, k + 1))
+            wrote = storm.wrote.get((run_id, before["pid"]), (0.0, 0))[0]
+            if seen is not None and before["pid"] != after["pid"] and wrote > seen:
+                twice.append(
+                    f"{run_id}: pid {before['pid']} still trained at {wrote:.1f}, after pid "
+                    f"{after['pid']}'s attempt was there at {seen:.1f}"
+                )
+    return twice, attempts
+
+
 def frames_again(sweep: Path, storm: Storm) -> int:
     """Frames collected again: for each attempt after the first, what the attempt before had
-    collected past the checkpoint this one resumed from."""
+    collected (its process's progress, as :class:`Watcher` saw it) past the checkpoint this
+    one resumed from."""
     from collabmarl.sweep.status import RunFiles
 
     total = 0
     for folder in (sweep / "runs").iterdir():
         tries = RunFiles.of(sweep, folder.name).read_attempts()
-        for k, attempt in enumerate(tries[1:], start=1):
-            reached = storm.reached.get((folder.name, k), 0)
+        for before, attempt in zip(tries, tries[1:], strict=False):
+            reached = storm.wrote.get((folder.name, before["pid"]), (0.0, 0))[1]
             total += max(reached - (attempt.get("resumed_from") or 0), 0)
     return total
 
@@ -479,6 +805,9 @@ def print_table(
         print(f"  {name:<{width}}  {'ok  ' if ok else 'FAIL'}  {detail}")
     kinds = ", ".join(f"{k} {n}" for k, n in sorted(storm.delivered.items())) or "none"
     print(f"  faults injected: {kinds}")
+    if storm.missed:
+        missed = ", ".join(f"{k} {n}" for k, n in sorted(storm.missed.items()))
+        print(f"  faults that found nothing to hit in {VICTIM_WAIT_S:.0f} s: {missed}")
     exits = ", ".join(f"{k} {n}" for k, n in sorted(storm.exits.items()))
     print(f"  drivers started: {len(storm.drivers)} (exits: {exits})")
     print(f"  frames collected again: {again:,}")
@@ -516,8 +845,7 @@ def _tail(path: Path, n: int = 800) -> str:
 
 
 def _collab(argv: list[str]) -> tuple[int, str]:
-    done = subprocess.run([sys.executable, "-m", "collabmarl.cli", *argv], capture_output=True,
-                          text=True)  # fmt: skip
+    done = subprocess.run([*CLI, *argv], capture_output=True, text=True)
     return done.returncode, done.stderr[-1500:]
 
 

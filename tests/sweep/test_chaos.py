@@ -1,15 +1,22 @@
 """The chaos harness (``benchmarks/chaos_sweep.py``), short: two runs of two iterations on the
 local executor through a seeded schedule of three faults (driver SIGKILL, SIGTERM, a second
 driver), restarted as a user would; then every end check of the harness must hold, and the
-checks must see a row logged twice and a temporary file left behind."""
+checks must see a row logged twice and a temporary file left behind.
+
+Heavy: the same on a two-node Ray cluster on 127.0.0.1 (a worker SIGKILLed, the second node
+lost, a worker SIGTERMed) and on the single-node Slurm in its network namespace (a job step
+SIGKILLed, a running job requeued, slurmd SIGKILLed, a job step SIGTERMed)."""
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
 
 import pytest
 
 from collabmarl.runs import find_runs
+from collabmarl.sweep.local_slurm import PROGRAMS
 
 KINDS = ("driver SIGKILL", "driver SIGTERM", "second driver")
 
@@ -42,3 +49,45 @@ def test_a_short_storm_of_faults_loses_nothing_and_trains_nothing_twice(chaos, t
     again = {name: ok for name, ok, _ in chaos.check_sweep(sweep, storm, None)}
     assert not again["iteration rows once"] and not again["no temporary/partial file"]
     assert again["every run done"] and again["no run trained twice at once"]
+
+
+def _short_storm(chaos, tmp_path, executor, kinds):
+    """Two runs of two iterations on ``executor`` through one fault of each of ``kinds``; every
+    fault must hit something and every end check must hold."""
+    grid = tmp_path / "grid.yaml"
+    grid.write_text(json.dumps(chaos.grid_of(seeds=1, iters=2, variants=("none", "c"))))
+    plan = [chaos.Fault(kind, gap=4.0 + 3 * i, hold=1.0 + 0.7 * i) for i, kind in enumerate(kinds)]
+    sweep = tmp_path / "sweep"
+    with chaos.target_of(executor, tmp_path / "cluster") as target:
+        storm = chaos.run_storm(grid, sweep, plan, tmp_path / "logs", target=target,
+                                max_drivers=12)  # fmt: skip
+    assert storm.problems == []
+    assert storm.missed == {} and storm.delivered == {kind: 1 for kind in kinds}
+    checks = chaos.check_sweep(sweep, storm, tmp_path / "report")
+    failed = [(name, detail) for name, ok, detail in checks if not ok]
+    assert failed == [], failed
+    return storm
+
+
+@pytest.mark.heavy
+@pytest.mark.timeout(1500)
+def test_a_short_storm_on_a_two_node_ray_cluster_loses_nothing(chaos, tmp_path, monkeypatch):
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.setenv("HOME", str(home))
+    for key in ("RAY_ADDRESS", "RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_AUTH_MODE"):
+        monkeypatch.delenv(key, raising=False)
+    storm = _short_storm(chaos, tmp_path, "ray", chaos.RAY_KINDS)
+    assert not (home / ".ray").exists(), "Ray wrote under $HOME"
+    print(f"ray: {len(storm.drivers)} drivers, {storm.wall_s:.0f} s")
+
+
+@pytest.mark.heavy
+@pytest.mark.skipif(
+    any(shutil.which(p) is None for p in PROGRAMS) or os.geteuid() != 0,
+    reason="needs root and Debian's slurm-wlm and munge (.ci/run installs them)",
+)
+@pytest.mark.timeout(1500)
+def test_a_short_storm_on_slurm_loses_nothing(chaos, tmp_path):
+    storm = _short_storm(chaos, tmp_path, "slurm", chaos.SLURM_KINDS)
+    print(f"slurm: {len(storm.drivers)} drivers, {storm.wall_s:.0f} s")
