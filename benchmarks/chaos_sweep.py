@@ -2,8 +2,9 @@
 
 A grid of short runs (by default 12: MAPPO on balance, variants none, c and a, seeds 0-3;
 three iterations each, a checkpoint every iteration, BenchMARL's evaluation every iteration
-and one ``collab evaluate`` of the final policy) is run by ``collab benchmark run`` with the
-local executor, while a seeded schedule of faults hits it at random moments:
+and one ``collab evaluate`` of the final policy) is run by ``collab benchmark run`` on an
+executor (``--executor``: local, ray, slurm, or all three one after another), while a seeded
+schedule of faults hits it at random moments. On every executor:
 
 - ``driver SIGKILL``: the driver's process group is killed, however far it got;
 - ``driver SIGTERM``: the driver checkpoints its iteration and exits (143); it gets
@@ -15,7 +16,26 @@ local executor, while a seeded schedule of faults hits it at random moments:
   and the harness restarts it once the space is back, as a user would.
 
 With the local executor the runs train in the driver's own process, so a fault to the driver
-is a fault to the worker too. Whenever the driver is gone the harness starts it again with the
+is a fault to the worker too. On Ray (a head and a second node on 127.0.0.1, one CPU each,
+:class:`RayTarget`; the drivers join it with ``--address``) the runs train in ``ray::`` worker
+processes, and the storm adds:
+
+- ``worker SIGKILL`` / ``worker SIGTERM``: to the worker that trains a run (Ray retries a dead
+  one; one stopped by SIGTERM checkpoints and is pending for the next driver);
+- ``node lost``: the second node's raylet is SIGKILLed, its workers die with it, and a new node
+  joins, so that the cluster keeps two.
+
+On Slurm (the single-node cluster in its network namespace, :class:`SlurmTarget`; drivers and
+Slurm commands run in that namespace) each run is a batch job, and the storm adds:
+
+- ``step SIGKILL`` / ``step SIGTERM``: to a job step's process (``collabmarl.slurm_job``);
+- ``requeue``: ``scontrol requeue`` of a running job (SIGTERM, then it runs again); the harness
+  lets a requeued job start at once, where Slurm would hold it back for minutes;
+- ``slurmd SIGKILL``: ``slurmd`` is killed and started again :attr:`Fault.hold` seconds later.
+
+A fault to a worker, a job step or a running job waits up to :data:`VICTIM_WAIT_S` for one to
+be there (else it is counted as missed). The Ray and Slurm drivers get ``--max-retries``
+:data:`MAX_RETRIES`. Whenever the driver is gone the harness starts it again with the
 same command. The seed and the whole schedule are printed first, so that a failure replays
 (the moments are seconds after the previous fault, so a replay on a slower machine hits other
 points of the runs; the kinds and their order are the same).
@@ -30,16 +50,21 @@ At the end it checks, and prints as a table:
 - checkpoint frames increasing with no gap, ending at the budget, each passing its record;
 - no temporary or partial file left (``.name.XXXXXXXX``, ``*.partial``), none set aside
   (``*.damaged``: nothing here damages a file, so one would be a torn write);
-- no run trained twice at once: each attempt's process (a driver this harness started, and
-  recorded the exit of) is gone before the run's next attempt starts;
+- no run trained twice at once: no attempt's process wrote the run's progress once the next
+  attempt's line was there (:class:`Watcher`); with the local executor, moreover, each
+  attempt's process (a driver this harness started, and recorded the exit of) is gone before
+  the run's next attempt starts;
 - ``collab report`` over the sweep succeeds;
 
 and, beside it, the faults injected per kind, the frames collected again because of them (what
 each killed attempt had collected past the checkpoint its successor resumed from), and the wall
 time against a fault-free sweep of the same grid in the same sitting.
 
-Usage: .venv/bin/python benchmarks/chaos_sweep.py [--seed 0] [--faults 50] [--mean-gap 20]
-       [--seeds 4] [--iters 3] [--no-baseline] [--keep DIR]
+Usage: .venv/bin/python benchmarks/chaos_sweep.py [--executor local|ray|slurm|all ...]
+       [--seed 0] [--faults 50] [--mean-gap 20] [--seeds 4] [--iters 3] [--no-baseline]
+       [--keep DIR]
+
+(Slurm and the full disk need root.)
 """
 
 from __future__ import annotations
