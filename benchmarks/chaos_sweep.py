@@ -115,6 +115,8 @@ MAX_RETRIES = 1000
 than any cluster would, and a run that used up its retries would be recorded failed."""
 VICTIM_WAIT_S = 120.0
 """How long a fault to a worker, a job step or a running job waits for one to be there."""
+RAY_START_TRIES = 3
+"""Starts of a Ray node before the storm gives up (:meth:`RayTarget._add_node`)."""
 SAMPLE_S = 0.2
 """Seconds between the watcher's looks at every run's attempts and progress."""
 CLI = (sys.executable, "-m", "collabmarl.cli")
@@ -286,7 +288,7 @@ class RayTarget(Target):
 
     def __init__(self, cluster: Any):
         self.cluster = cluster
-        self.second = cluster.add_node(num_cpus=1)
+        self.second = self._add_node()
 
     def options(self) -> list[str]:
         return ["--address", self.cluster.address, "--max-retries", str(MAX_RETRIES)]
@@ -297,12 +299,29 @@ class RayTarget(Target):
     def deliver(self, fault: Fault, sweep: Path, later: list[tuple[float, Any]]) -> bool:
         if fault.kind == "node lost":  # and a new one joins, so that the cluster keeps two
             self.cluster.kill_node(self.second)
-            self.second = self.cluster.add_node(num_cpus=1)
+            self.second = self._add_node()
             return True
         if fault.kind in ("worker SIGKILL", "worker SIGTERM"):
             sig = signal.SIGKILL if fault.kind == "worker SIGKILL" else signal.SIGTERM
             return _signal_trainer(sweep, fault, sig, _is_ray_trainer)
         return super().deliver(fault, sweep, later)
+
+    def _add_node(self) -> Any:
+        """A second node of one CPU, joined; tried :data:`RAY_START_TRIES` times (on a loaded
+        machine a raylet may miss Ray's 30 s to register)."""
+        return _tries(lambda: self.cluster.add_node(num_cpus=1), "a Ray node")
+
+
+def _tries(start: Any, what: str) -> Any:
+    """``start()``, again after an error, :data:`RAY_START_TRIES` times in all."""
+    for attempt in range(1, RAY_START_TRIES + 1):
+        try:
+            return start()
+        except Exception as err:  # noqa: BLE001 - Ray's timeout is a bare Exception
+            if attempt == RAY_START_TRIES:
+                raise
+            print(f"note: {what} did not start ({err}); trying again", file=sys.stderr)
+    raise AssertionError("unreachable")
 
 
 class SlurmTarget(Target):
@@ -386,8 +405,11 @@ def target_of(executor: str, scratch: Path):  # type: ignore[no-untyped-def]
     elif executor == "ray":
         from collabmarl.sweep.local_cluster import LoopbackCluster
 
-        with LoopbackCluster(head_cpus=1) as cluster:
+        cluster = _tries(LoopbackCluster(head_cpus=1).start, "the Ray head")
+        try:
             yield RayTarget(cluster)
+        finally:
+            cluster.shutdown()
     elif executor == "slurm":
         from collabmarl.sweep.local_slurm import NamespacedSlurm
 

@@ -13,6 +13,10 @@ Three kinds of write, each safe on a full disk (and against a writer killed part
 
 A write that fails for lack of space raises :class:`DiskFull`, which names the file, what was
 being written and the folder's free space (:func:`disk_full`).
+
+A writer killed between creating its temporary sibling and renaming it (SIGKILL, a crash of the
+machine) leaves that sibling behind; the next writer of the file, holding the lock its writers
+take, removes it (:func:`remove_dead_temporaries`).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import contextlib
 import errno
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator
@@ -39,6 +44,7 @@ __all__ = [
     "disk_full",
     "find_disk_full",
     "move_into",
+    "remove_dead_temporaries",
     "whole_lines",
 ]
 
@@ -47,6 +53,9 @@ LOW_SPACE_BYTES = 1 << 20
 full disk."""
 
 _FULL = (errno.ENOSPC, errno.EDQUOT)
+_TEMPORARY = re.compile(r"\.(?P<name>.+)\.[a-z0-9_]{8}")
+"""A temporary sibling of :func:`atomic_write_bytes`: ``.NAME.`` and :func:`tempfile.mkstemp`'s
+eight characters (lower-case letters, digits, underscore)."""
 
 
 class DiskFull(CollabError):
@@ -153,6 +162,45 @@ def atomic_write_bytes(path: str | Path, data: bytes, what: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def remove_dead_temporaries(
+    folder: str | Path,
+    *,
+    only: tuple[str, ...] | None = None,
+    skip: tuple[str, ...] = (),
+    suffixes: tuple[str, ...] = (),
+    recursive: bool = False,
+) -> list[Path]:
+    """Remove, in ``folder`` (and below it, with ``recursive``), the temporary siblings that
+    writers killed part way through :func:`atomic_write_bytes` left (``.NAME.XXXXXXXX``): those
+    of the files named in ``only`` (None: of any file) but not in ``skip``, and the hidden
+    files whose names end in one of ``suffixes`` (another writer's temporary, such as a
+    checkpoint's ``.partial``). Returns what it removed.
+
+    Only the one writer of those files may call it, holding the lock that every writer of them
+    takes (a sweep's driver lock, a run's lock): a live writer's temporary file would vanish
+    under it.
+
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     for name in (".status.json.k2_9xq0a", ".status.json.keep", "status.json"):
+    ...         _ = (Path(d) / name).write_text("{}")
+    ...     [p.name for p in remove_dead_temporaries(d, only=("status.json",))]
+    ...     sorted(p.name for p in Path(d).iterdir())
+    ['.status.json.k2_9xq0a']
+    ['.status.json.keep', 'status.json']
+    """
+    removed = []
+    found = Path(folder).rglob(".*") if recursive else Path(folder).glob(".*")
+    for path in sorted(found):
+        match = _TEMPORARY.fullmatch(path.name)
+        name = None if match is None else match["name"]
+        dead = name is not None and name not in skip and (only is None or name in only)
+        if (dead or path.name.endswith(suffixes)) and path.is_file():
+            path.unlink(missing_ok=True)
+            removed.append(path)
+    return removed
 
 
 def atomic_write_text(path: str | Path, text: str, what: str) -> None:

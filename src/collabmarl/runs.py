@@ -25,6 +25,7 @@ __all__ = [
     "COALITIONS_FILE",
     "DAMAGED_SUFFIX",
     "EVAL_FILE",
+    "PARTIAL_SUFFIX",
     "RUN_CONFIG",
     "TRUST_ALIASES",
     "TRUST_FLAG",
@@ -70,6 +71,10 @@ VERSIONS_FILE = "collab_versions.json"
 """What a run ran on, written when it starts (:mod:`collabmarl.versions`)."""
 
 
+PARTIAL_SUFFIX = ".partial"
+"""A checkpoint being written is ``.checkpoint_<frames>.pt.partial`` beside its final name,
+renamed into place once whole and recorded (:meth:`~collabmarl.experiment.collab.
+CollabExperiment._save_experiment`)."""
 EVAL_FILE = "collab_eval.json"
 """The final evaluation that ``collab evaluate`` writes beside a run's config: every episode's
 return of the newest checkpoint, with that checkpoint's sha256."""

@@ -12,11 +12,17 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import time
 
 import pytest
 
 from collabmarl.runs import find_runs
+from collabmarl.sweep import worker
+from collabmarl.sweep.executors import Executor
+from collabmarl.sweep.grid import GridSpec, expand
 from collabmarl.sweep.local_slurm import PROGRAMS
+from collabmarl.sweep.runner import run_sweep
+from collabmarl.sweep.status import RunFiles
 
 KINDS = ("driver SIGKILL", "driver SIGTERM", "second driver")
 
@@ -49,6 +55,58 @@ def test_a_short_storm_of_faults_loses_nothing_and_trains_nothing_twice(chaos, t
     again = {name: ok for name, ok, _ in chaos.check_sweep(sweep, storm, None)}
     assert not again["iteration rows once"] and not again["no temporary/partial file"]
     assert again["every run done"] and again["no run trained twice at once"]
+
+
+# What the storm found: a writer SIGKILLed between creating its temporary file and renaming it
+# (a driver writes the status every second, an attempt its progress every batch) left the
+# temporary file for good. The next writer, holding the same lock, removes it.
+
+
+def test_an_attempt_removes_what_a_killed_attempt_left_half_written(tmp_path, monkeypatch):
+    (run,) = expand(GridSpec(tasks=["vmas/balance"], algorithms=["mappo"], variants=["c"],
+                             seeds=[0], experiment="smoke"))  # fmt: skip
+    folder = RunFiles.of(tmp_path, run.run_id).folder
+    dead = [
+        ".progress.json.ab12cd34",
+        ".result.json.zz_99yy0",
+        "bm/.bm.json.q1w2e3r4",
+        "bm/bm/scalars/.eval_reward.csv.0a1b2c3d",
+        "bm/checkpoints/.checkpoint_400.pt.partial",
+    ]
+    kept = [".slurm.json.aaaabbbb", ".slurm.sh.ccccdddd", "bm/checkpoints/checkpoint_200.pt",
+            ".progress.json.short", "bm/.hydra/config.yaml"]  # fmt: skip
+    for name in dead + kept:
+        (folder / name).parent.mkdir(parents=True, exist_ok=True)
+        (folder / name).write_text("x")
+
+    def train(*args, **kwargs):
+        raise RuntimeError("stopped here: the test is about what came before")
+
+    monkeypatch.setattr(worker, "_train", train)
+    record = worker.execute_run(run, worker.Job(sweep_dir=str(tmp_path), session="s"))
+    assert record["state"] == "failed" and "stopped here" in record["error"]
+    assert [n for n in dead if (folder / n).exists()] == []
+    assert [n for n in kept if not (folder / n).exists()] == []
+    log = (folder / "log.txt").read_text()
+    assert f"removed runs/{run.run_id}/.progress.json.ab12cd34, left by a write" in log
+
+
+class _Failing(Executor):
+    def run(self, runs, job):
+        for run in runs:
+            yield run, {"state": "failed", "start": time.time(), "error": "x"}
+
+
+def test_a_driver_removes_what_a_killed_driver_left_half_written(tmp_path):
+    grid = GridSpec(tasks=["vmas/balance"], algorithms=["mappo"], variants=["none"], seeds=[0],
+                    experiment="smoke")  # fmt: skip
+    tmp_path.mkdir(exist_ok=True)
+    left = [tmp_path / ".status.json.ab12cd34", tmp_path / ".grid.yaml.x_y_z_12"]
+    other = tmp_path / ".notes.txt.abcdefgh"  # not a driver's file: not the driver's to remove
+    for path in [*left, other]:
+        path.write_text("{")
+    run_sweep(grid, tmp_path, _Failing(), progress=False)
+    assert [p.name for p in left if p.exists()] == [] and other.exists()
 
 
 def _short_storm(chaos, tmp_path, executor, kinds):

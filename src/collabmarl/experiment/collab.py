@@ -25,7 +25,13 @@ from collabmarl.experiment.preemption import Preempted
 from collabmarl.experiment.relabel import Relabel
 from collabmarl.experiment.resume import load_checkpoint
 from collabmarl.experiment.task import CollabTask
-from collabmarl.runs import checkpoint_frames, checkpoints, record_checkpoint, remove_checkpoint
+from collabmarl.runs import (
+    PARTIAL_SUFFIX,
+    checkpoint_frames,
+    checkpoints,
+    record_checkpoint,
+    remove_checkpoint,
+)
 from collabmarl.scenarios.registry import extras_for
 from collabmarl.video import gif_bytes, write_mp4
 
@@ -257,7 +263,7 @@ class CollabExperiment(Experiment):
         folder = Path(self.folder_name) / "checkpoints"
         folder.mkdir(parents=False, exist_ok=True)
         path = folder / f"checkpoint_{self.total_frames}.pt"
-        partial = folder / f".{path.name}.partial"  # not matched by checkpoint_*.pt
+        partial = folder / f".{path.name}{PARTIAL_SUFFIX}"  # not matched by checkpoint_*.pt
         try:
             torch.save(self.state_dict(), partial)
             record_checkpoint(partial, path)

@@ -18,12 +18,12 @@ from typing import IO, Any
 
 import yaml
 
-from collabmarl.atomic import DiskFull, atomic_write_text
+from collabmarl.atomic import DiskFull, atomic_write_text, remove_dead_temporaries
 from collabmarl.errors import CollabError
 from collabmarl.sweep.executors import Executor
 from collabmarl.sweep.grid import GridSpec, RunSpec, expand
 from collabmarl.sweep.space import space_warning
-from collabmarl.sweep.status import DriverLock, RunFiles, SweepStatus
+from collabmarl.sweep.status import GRID_FILE, STATUS_FILE, DriverLock, RunFiles, SweepStatus
 from collabmarl.sweep.worker import Job, scored_without_checkpoint
 
 __all__ = ["run_sweep", "frame_budgets", "select_runs"]
@@ -107,6 +107,8 @@ def _sitting(
 ) -> SweepStatus:
     """One sitting of the sweep, by the driver that holds the folder's lock."""
     session = uuid.uuid4().hex[:12]
+    # What a driver killed while it wrote the status or the grid left: only drivers write them.
+    remove_dead_temporaries(sweep_dir, only=(STATUS_FILE, GRID_FILE))
     status = SweepStatus.load(sweep_dir)
     status.add(runs)
     ids = [r.run_id for r in runs]
@@ -119,7 +121,7 @@ def _sitting(
     if warning is not None:
         print(f"warning: {warning}", file=stream or sys.stderr)
     grid_text = yaml.safe_dump(grid.to_dict(), sort_keys=False)
-    atomic_write_text(sweep_dir / "grid.yaml", grid_text, "the grid")
+    atomic_write_text(sweep_dir / GRID_FILE, grid_text, "the grid")
     status.save()
 
     def live() -> set[str]:

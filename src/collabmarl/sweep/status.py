@@ -43,6 +43,8 @@ from collabmarl.sweep.grid import RunSpec
 
 __all__ = [
     "STATES",
+    "STATUS_FILE",
+    "GRID_FILE",
     "RunStatus",
     "SweepStatus",
     "RunFiles",
@@ -56,6 +58,8 @@ __all__ = [
 
 STATES = ("pending", "running", "done", "failed")
 DRIVER_LOCK = "driver.lock"
+STATUS_FILE = "status.json"
+GRID_FILE = "grid.yaml"
 HEARTBEAT_STALE_S = 60.0
 """A driver record of another host whose heartbeat is older than this is taken as dead."""
 
@@ -224,13 +228,13 @@ class SweepStatus:
 
     @property
     def path(self) -> Path:
-        return self.sweep_dir / "status.json"
+        return self.sweep_dir / STATUS_FILE
 
     @classmethod
     def load(cls, sweep_dir: str | Path) -> SweepStatus:
         """The status of ``sweep_dir``; empty when the sweep has not started."""
         sweep_dir = Path(sweep_dir).resolve()
-        data = read_json(sweep_dir / "status.json")
+        data = read_json(sweep_dir / STATUS_FILE)
         status = cls(sweep_dir, updated=(data or {}).get("updated"))
         for item in (data or {}).get("runs", []):
             run = RunStatus(

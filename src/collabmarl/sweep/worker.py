@@ -29,7 +29,12 @@ from typing import Any, NamedTuple
 
 from benchmarl.experiment.callback import Callback
 
-from collabmarl.atomic import DiskFull, atomic_write_json, find_disk_full
+from collabmarl.atomic import (
+    DiskFull,
+    atomic_write_json,
+    find_disk_full,
+    remove_dead_temporaries,
+)
 from collabmarl.errors import CollabError
 from collabmarl.experiment.build import build_experiment, compose_config
 from collabmarl.experiment.collab import Diverged
@@ -38,6 +43,7 @@ from collabmarl.experiment.preemption import Preempted, preemptible
 from collabmarl.experiment.resume import checkpoint_counters
 from collabmarl.runs import (
     EVAL_FILE,
+    PARTIAL_SUFFIX,
     DamagedCheckpoint,
     checkpoint_frames,
     checkpoints,
@@ -107,6 +113,7 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
     record: dict[str, Any] = {"start": start, "run_folder": None}
     with _exclusive(files.lock, job.lock_timeout_s), _output_to(files.log):
         try:
+            _remove_dead_writes(files)
             trained, folder = _train(run, job, files, record)
             record.update(trained)
             record.update(_evaluate_and_prune(folder, job))
@@ -140,6 +147,21 @@ def execute_run(run: RunSpec, job: Job) -> dict[str, Any]:
             message = record.get("disk_full") or str(full)
             record.update(state="pending", error=message, disk_full=message)
     return record
+
+
+def _remove_dead_writes(files: RunFiles) -> None:
+    """Remove what an earlier attempt killed part way through a write left in the run's folder
+    (SIGKILL, a lost node, a crash): the temporary siblings of atomic writes (progress, result,
+    csvs, marl-eval json, evaluation, checkpoint records) and a checkpoint's ``.partial``.
+    The attempt holds the run's lock, so no other attempt writes there; the driver's own files
+    in it (a Slurm job's script and record) are left alone, as the driver may be writing them."""
+    from collabmarl.sweep.slurm import RECORD, SCRIPT
+
+    removed = remove_dead_temporaries(
+        files.folder, skip=(RECORD, SCRIPT), suffixes=(PARTIAL_SUFFIX,), recursive=True
+    )
+    for path in removed:
+        print(f"removed {files.record_path(path)}, left by a write that was cut off")
 
 
 def _preempted(stop: Preempted, files: RunFiles) -> dict[str, Any]:
