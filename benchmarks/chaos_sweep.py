@@ -521,7 +521,8 @@ def main() -> int:
                 shutil.copytree(sweep, scratch / executor / "sweep")
             tables.append((storm, checks, baseline, again))
             failed |= not all(ok for _, ok, _ in checks) or bool(storm.problems)
-            shutil.rmtree(sweep, ignore_errors=True)  # the next executor's room on the tmpfs
+            if disk is not None:  # the next executor's room on the tmpfs
+                shutil.rmtree(sweep, ignore_errors=True)
     for storm, checks, baseline, again in tables:
         print_table(storm.executor, storm, checks, baseline, again)
     return 1 if failed else 0

@@ -109,6 +109,27 @@ def test_a_driver_removes_what_a_killed_driver_left_half_written(tmp_path):
     assert [p.name for p in left if p.exists()] == [] and other.exists()
 
 
+def test_a_slurm_driver_removes_what_a_killed_driver_left_of_a_jobs_files(tmp_path, monkeypatch):
+    import collabmarl.sweep.slurm_executor as slurm_executor
+
+    (run,) = expand(GridSpec(tasks=["vmas/balance"], algorithms=["mappo"], variants=["c"],
+                             seeds=[0], experiment="smoke"))  # fmt: skip
+    folder = RunFiles.of(tmp_path, run.run_id).folder
+    folder.mkdir(parents=True)
+    left = [folder / ".slurm.json.ab12cd34", folder / ".slurm.sh.zz_99yy0"]
+    other = folder / ".progress.json.ab12cd34"  # an attempt's: the next attempt's to remove
+    for path in [*left, other]:
+        path.write_text("{")
+    monkeypatch.setattr(slurm_executor, "queue", dict)  # no job of the sweep's is queued
+    submitted = []
+    monkeypatch.setattr(slurm_executor.SlurmExecutor, "_submit",
+                        lambda self, run, job, tries: submitted.append(run.run_id))  # fmt: skip
+    executor = slurm_executor.SlurmExecutor(detach=True)
+    assert list(executor.run([run], worker.Job(sweep_dir=str(tmp_path), session="s"))) == []
+    assert submitted == [run.run_id]
+    assert [p.name for p in left if p.exists()] == [] and other.exists()
+
+
 def _short_storm(chaos, tmp_path, executor, kinds):
     """Two runs of two iterations on ``executor`` through one fault of each of ``kinds``; every
     fault must hit something and every end check must hold."""

@@ -17,7 +17,7 @@ from pathlib import Path
 from types import FrameType
 from typing import IO, Any
 
-from collabmarl.atomic import atomic_write_text
+from collabmarl.atomic import atomic_write_text, remove_dead_temporaries
 from collabmarl.errors import CollabError, brief
 from collabmarl.sweep.executors import Executor, crash_result
 from collabmarl.sweep.grid import RunSpec
@@ -136,6 +136,10 @@ class SlurmExecutor(Executor):
         live = queue()
         watched: dict[str, SlurmRecord] = {}  # run id -> its job
         for run in runs:
+            # What a driver killed while it wrote a job's record or script left: only drivers
+            # write them, and this one holds the sweep's lock.
+            folder = RunFiles.of(sweep_dir, run.run_id).folder
+            remove_dead_temporaries(folder, only=(RECORD, SCRIPT))
             record = self._adopt(run, sweep_dir, live)
             if record is None:
                 record = self._submit(run, job, tries=1)
