@@ -113,8 +113,10 @@ TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}$|\.partial$")
 MAX_RETRIES = 1000
 """``--max-retries`` of the Ray and Slurm drivers: a storm kills one run's worker more often
 than any cluster would, and a run that used up its retries would be recorded failed."""
-VICTIM_WAIT_S = 120.0
-"""How long a fault to a worker, a job step or a running job waits for one to be there."""
+VICTIM_WAIT_S = 600.0
+"""How long a fault to a worker, a job step or a running job waits for one to be there (a
+run's process writes its attempt only once it has imported torch and BenchMARL: minutes on
+a loaded machine)."""
 RAY_START_TRIES = 3
 """Starts of a Ray node before the storm gives up (:meth:`RayTarget._add_node`)."""
 SAMPLE_S = 0.2
@@ -197,7 +199,9 @@ class Storm:
     delivered: Counter[str] = field(default_factory=Counter)
     missed: Counter[str] = field(default_factory=Counter)
     """Faults to a worker, a job step or a running job that found none for
-    :data:`VICTIM_WAIT_S` seconds."""
+    :data:`VICTIM_WAIT_S` seconds, or before the sweep ended."""
+    undelivered: int = 0
+    """Faults of the schedule still to come when the sweep ended."""
     exits: Counter[str] = field(default_factory=Counter)
     problems: list[str] = field(default_factory=list)
     """Faults that did not go as they should (a second driver let in, an odd exit)."""
@@ -660,6 +664,9 @@ def _storm(
         filler[0].unlink()
     for _, action in later:
         action()
+    for fault in [armed[0]] if armed is not None else []:
+        storm.missed[fault.kind] += 1  # the sweep ended before it found anything to hit
+    storm.undelivered = len(pending)
 
 
 def _second_driver(start: Any, first: Driver, ended: Any, storm: Storm) -> Driver:
@@ -853,9 +860,11 @@ def print_table(
         print(f"  {name:<{width}}  {'ok  ' if ok else 'FAIL'}  {detail}")
     kinds = ", ".join(f"{k} {n}" for k, n in sorted(storm.delivered.items())) or "none"
     print(f"  faults injected: {kinds}")
+    if storm.undelivered:
+        print(f"  faults not delivered (the sweep was done first): {storm.undelivered}")
     if storm.missed:
         missed = ", ".join(f"{k} {n}" for k, n in sorted(storm.missed.items()))
-        print(f"  faults that found nothing to hit in {VICTIM_WAIT_S:.0f} s: {missed}")
+        print(f"  faults that found nothing to hit: {missed}")
     exits = ", ".join(f"{k} {n}" for k, n in sorted(storm.exits.items()))
     print(f"  drivers started: {len(storm.drivers)} (exits: {exits})")
     print(f"  frames collected again: {again:,}")
