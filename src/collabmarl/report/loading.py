@@ -851,7 +851,7 @@ def _coalition_flags(
 
 ON_POLICY_ALGORITHMS = frozenset({"ippo", "mappo"})
 """The algorithms of BenchMARL's registry that collect on-policy batches (``on_policy()``);
-``tests/report/test_loading.py`` checks the set against the registry."""
+``tests/report/test_schedule.py`` checks the set against the registry."""
 
 
 def _expected_last_eval(config: dict[str, Any] | None, base: str) -> int | None:
