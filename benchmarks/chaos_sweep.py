@@ -4,7 +4,7 @@ A grid of short runs (by default 12: MAPPO on balance, variants none, c and a, s
 three iterations each, a checkpoint every iteration, BenchMARL's evaluation every iteration
 and one ``collab evaluate`` of the final policy) is run by ``collab benchmark run`` on an
 executor (``--executor``: local, ray, slurm, or all three one after another), while a seeded
-schedule of faults hits it at random moments. On every executor:
+schedule of faults hits it at random points of its progress. On every executor:
 
 - ``driver SIGKILL``: the driver's process group is killed, however far it got;
 - ``driver SIGTERM``: the driver checkpoints its iteration and exits (143); it gets
@@ -36,9 +36,15 @@ Slurm commands run in that namespace) each run is a batch job, and the storm add
 A fault to a worker, a job step or a running job waits up to :data:`VICTIM_WAIT_S` for one to
 be there (else it is counted as missed). The Ray and Slurm drivers get ``--max-retries``
 :data:`MAX_RETRIES`. Whenever the driver is gone the harness starts it again with the
-same command. The seed and the whole schedule are printed first, so that a failure replays
-(the moments are seconds after the previous fault, so a replay on a slower machine hits other
-points of the runs; the kinds and their order are the same).
+same command. The seed and the whole schedule are printed first, so that a failure replays.
+
+Each fault is due once the sweep's progress (the frames its runs have collected at least once,
+over all the frames of the grid: :meth:`Storm.progress`) has reached the fault's
+:attr:`Fault.at`, and no sooner than :attr:`Fault.gap` seconds after the fault before it. As
+every ``at`` is below 1, a fault cannot come after the sweep is done however fast the machine,
+and a replay on a slower machine hits the same points of the runs; only where the progress
+stays put (a driver killed again and again before its run gets past its checkpoint) do the
+seconds decide.
 
 At the end it checks, and prints as a table:
 
@@ -61,7 +67,7 @@ each killed attempt had collected past the checkpoint its successor resumed from
 time against a fault-free sweep of the same grid in the same sitting.
 
 Usage: .venv/bin/python benchmarks/chaos_sweep.py [--executor local|ray|slurm|all ...]
-       [--seed 0] [--faults 50] [--mean-gap 20] [--seeds 4] [--iters 3] [--no-baseline]
+       [--seed 0] [--faults 50] [--mean-gap 5] [--seeds 4] [--iters 3] [--no-baseline]
        [--keep DIR]
 
 (Slurm and the full disk need root.)
@@ -110,6 +116,8 @@ BATCH = 200
 """Frames per iteration of the smoke preset, and the checkpoint and evaluation interval."""
 TEMPORARY = re.compile(r"^\..+\.[A-Za-z0-9_]{8}$|\.partial$")
 """Names of files written atomically before their rename (:mod:`collabmarl.atomic`)."""
+LAST_AT = 0.9
+"""The latest progress point a seeded schedule draws (:func:`schedule`)."""
 MAX_RETRIES = 1000
 """``--max-retries`` of the Ray and Slurm drivers: a storm kills one run's worker more often
 than any cluster would, and a run that used up its retries would be recorded failed."""
@@ -140,32 +148,37 @@ def grid_of(seeds: int, iters: int, variants: tuple[str, ...] = ("none", "c", "a
 
 
 def schedule(seed: int, faults: int, mean_gap: float, kinds: tuple[str, ...]) -> list[Fault]:
-    """``faults`` faults of ``kinds``, each ``uniform(0, 2 * mean_gap)`` seconds after the one
-    before, from ``seed`` alone.
+    """``faults`` faults of ``kinds`` from ``seed`` alone: each at least ``uniform(0, 2 *
+    mean_gap)`` seconds after the one before, at progress points drawn ``uniform(0,``
+    :data:`LAST_AT` ``)`` and sorted.
 
-    >>> [(f.kind, round(f.gap, 1)) for f in schedule(0, 2, 10.0, ("driver SIGKILL",))]
-    [('driver SIGKILL', 16.9), ('driver SIGKILL', 10.2)]
+    >>> [(f.kind, round(f.at, 2), round(f.gap, 1))
+    ...  for f in schedule(0, 2, 10.0, ("driver SIGKILL",))]
+    [('driver SIGKILL', 0.32, 16.9), ('driver SIGKILL', 0.8, 10.2)]
     """
     rng = random.Random(seed)
-    out = []
+    drawn = []
     for _ in range(faults):
         gap = rng.uniform(0, 2 * mean_gap)
         kind = rng.choice(kinds)
-        out.append(Fault(kind, gap, leave=rng.choice((0, 4096, 65536, 524288)),
-                         hold=rng.uniform(1, 5)))  # fmt: skip
-    return out
+        drawn.append((kind, gap, rng.choice((0, 4096, 65536, 524288)), rng.uniform(1, 5)))
+    ats = sorted(rng.uniform(0, LAST_AT) for _ in range(faults))
+    return [Fault(kind, gap, leave=leave, hold=hold, at=at)
+            for (kind, gap, leave, hold), at in zip(drawn, ats, strict=True)]  # fmt: skip
 
 
 @dataclass(frozen=True)
 class Fault:
     kind: str
     gap: float
-    """Seconds after the previous fault (or the first start)."""
+    """Seconds after the previous fault (or the first start), at least."""
     leave: int = 0
     """``disk full``: bytes left free."""
     hold: float = 0.0
     """``disk full``: seconds the disk stays full; ``slurmd SIGKILL``: seconds it stays down.
     Its fraction also picks the victim of a fault to a worker or a job (:func:`_pick`)."""
+    at: float = 0.0
+    """The sweep's progress (:meth:`Storm.progress`, in [0, 1)) at or after which it comes."""
 
     def describe(self) -> str:
         if self.kind == DISK_FULL:
@@ -173,6 +186,11 @@ class Fault:
         if self.kind == "slurmd SIGKILL":
             return f"{self.kind}: down for {self.hold:.1f} s"
         return self.kind
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.at < 1:
+            raise ValueError(f"a fault's progress point must be in [0, 1), not {self.at}: at 1 "
+                             "the sweep is done")  # fmt: skip
 
 
 @dataclass
@@ -211,7 +229,21 @@ class Storm:
     wrote: dict[tuple[str, int], tuple[float, int]] = field(default_factory=dict)
     """(run id, pid) -> the latest time that process wrote the run's progress, and the most
     frames it had collected then."""
+    runs: int = 0
+    """Runs in the grid."""
+    budget: int = 0
+    """Frames of each run (from the first progress seen)."""
     wall_s: float = 0.0
+
+    def progress(self) -> float:
+        """The frames the runs have collected at least once (the most any attempt of each
+        reached), over all the frames of the grid; 0 before any run has written progress."""
+        if not self.runs or not self.budget:
+            return 0.0
+        reached: dict[str, int] = {}
+        for (run_id, _), (_, frames) in list(self.wrote.items()):
+            reached[run_id] = max(reached.get(run_id, 0), frames)
+        return sum(reached.values()) / (self.runs * self.budget)
 
 
 class Watcher(threading.Thread):
@@ -251,6 +283,7 @@ class Watcher(threading.Thread):
             for k in range(len(attempts)):
                 self.storm.attempt_seen.setdefault((folder.name, k), now)
             if progress:
+                self.storm.budget = self.storm.budget or int(progress["max_frames"])
                 key = (folder.name, int(progress["pid"]))
                 t, frames = self.storm.wrote.get(key, (0.0, 0))
                 self.storm.wrote[key] = (max(t, progress["time"]), max(frames, progress["frames"]))
@@ -474,7 +507,8 @@ def main() -> int:
                         help="the executors to storm, one after another (local)")  # fmt: skip
     parser.add_argument("--seed", type=int, default=0, help="the schedule's seed (0)")
     parser.add_argument("--faults", type=int, default=50, help="faults to inject (50)")
-    parser.add_argument("--mean-gap", type=float, default=20.0, help="mean s between faults")
+    parser.add_argument("--mean-gap", type=float, default=5.0,
+                        help="mean of the least seconds between faults (5)")  # fmt: skip
     parser.add_argument("--seeds", type=int, default=4, help="seeds: 3 runs each (4)")
     parser.add_argument("--iters", type=int, default=3, help="iterations a run (3)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the fault-free sweep")
@@ -498,7 +532,7 @@ def main() -> int:
                   f"{', '.join(kinds)}" + ("" if disk else " (no disk full: needs root and a "
                   "tmpfs)"))  # fmt: skip
             for i, fault in enumerate(plans[executor]):
-                print(f"  {i:3d}  +{fault.gap:6.1f} s  {fault.describe()}")
+                print(f"  {i:3d}  at {fault.at:4.0%}, +{fault.gap:5.1f} s  {fault.describe()}")
         sys.stdout.flush()
         grid = scratch / "grid.yaml"
         grid.write_text(json.dumps(grid_of(args.seeds, args.iters)))
@@ -542,10 +576,12 @@ def run_storm(
     """Run the sweep of ``grid`` into ``sweep`` on ``target`` (None: the local executor)
     through the faults of ``plan``, restarting the driver whenever it is gone, until a driver
     ends with every run done."""
+    from collabmarl.sweep.grid import expand, load_grid
+
     target = target or Target()
     logs.mkdir(parents=True, exist_ok=True)
     command = target.command(grid, sweep)
-    storm = Storm(executor=target.name)
+    storm = Storm(executor=target.name, runs=len(expand(load_grid(grid))))
     begin = time.perf_counter()
 
     def start() -> Driver:
@@ -633,7 +669,7 @@ def _storm(
                 storm.missed[fault.kind] += 1
             armed = None
             next_at = time.monotonic() + (pending[0].gap if pending else 0)
-        elif pending and now >= next_at:
+        elif pending and now >= next_at and storm.progress() >= pending[0].at:
             fault = pending.pop(0)
             if fault.kind not in (*DRIVER_KINDS, DISK_FULL):
                 armed = (fault, now)

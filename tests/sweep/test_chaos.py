@@ -60,6 +60,21 @@ def test_a_short_storm_of_faults_loses_nothing_and_trains_nothing_twice(chaos, t
     assert again["every run done"] and again["no run trained twice at once"]
 
 
+def test_the_progress_that_times_the_faults_counts_each_runs_frames_once(chaos):
+    storm = chaos.Storm(runs=3)
+    assert storm.progress() == 0.0  # no run has written progress yet
+    storm.budget = 400
+    # Run a: one attempt reached 400, the next resumed at 200 and is at 300; run b at 200;
+    # run c not started. What counts is the most each run reached: (400 + 200 + 0) / 1200.
+    storm.wrote = {("a", 1): (1.0, 400), ("a", 2): (2.0, 300), ("b", 3): (1.5, 200)}
+    assert storm.progress() == 0.5
+    with pytest.raises(ValueError, match="in \\[0, 1\\), not 1.0"):
+        chaos.Fault("driver SIGKILL", 1.0, at=1.0)
+    plan = chaos.schedule(7, 40, 3.0, KINDS)
+    ats = [f.at for f in plan]
+    assert ats == sorted(ats) and ats[0] >= 0 and ats[-1] < chaos.LAST_AT
+
+
 # What the storm found: a writer SIGKILLed between creating its temporary file and renaming it
 # (a driver writes the status every second, an attempt its progress every batch) left the
 # temporary file for good. The next writer, holding the same lock, removes it.
@@ -135,16 +150,23 @@ def test_a_slurm_driver_removes_what_a_killed_driver_left_of_a_jobs_files(tmp_pa
 
 def _short_storm(chaos, tmp_path, executor, kinds):
     """Two runs of two iterations on ``executor`` through one fault of each of ``kinds``; every
-    fault must hit something and every end check must hold."""
+    fault must hit something and every end check must hold.
+
+    The faults come at progress points below one half (the last once both runs are past their
+    first iteration, or one run is through both), so that the sweep cannot end first, however
+    fast the machine: a schedule in seconds let the sweep on an idle machine end before its
+    last fault."""
     grid = tmp_path / "grid.yaml"
     grid.write_text(json.dumps(chaos.grid_of(seeds=1, iters=2, variants=("none", "c"))))
-    plan = [chaos.Fault(kind, gap=4.0 + 3 * i, hold=1.0 + 0.7 * i) for i, kind in enumerate(kinds)]
+    plan = [chaos.Fault(kind, gap=2.0, hold=1.0 + 0.7 * i, at=i / (2 * len(kinds)))
+            for i, kind in enumerate(kinds)]  # fmt: skip
     sweep = tmp_path / "sweep"
     with chaos.target_of(executor, tmp_path / "cluster") as target:
         storm = chaos.run_storm(grid, sweep, plan, tmp_path / "logs", target=target,
                                 max_drivers=12)  # fmt: skip
     assert storm.problems == []
-    assert storm.missed == {} and storm.delivered == {kind: 1 for kind in kinds}
+    assert storm.undelivered == 0 and storm.missed == {}
+    assert storm.delivered == {kind: 1 for kind in kinds}
     checks = chaos.check_sweep(sweep, storm, tmp_path / "report")
     failed = [(name, detail) for name, ok, detail in checks if not ok]
     assert failed == [], failed
@@ -170,12 +192,6 @@ def test_a_short_storm_on_a_two_node_ray_cluster_loses_nothing(chaos, tmp_path, 
     reason="needs root and Debian's slurm-wlm and munge (.ci/run installs them)",
 )
 @pytest.mark.timeout(1500)
-@pytest.mark.xfail(
-    reason="on the idle study machine the two-run sweep ended before its last fault (slurmd "
-    "SIGKILL) came, so that fault was counted as missed (issue 38: schedule the faults "
-    "against the sweep's progress)",
-    strict=False,
-)
 def test_a_short_storm_on_slurm_loses_nothing(chaos, tmp_path):
     storm = _short_storm(chaos, tmp_path, "slurm", chaos.SLURM_KINDS)
     print(f"slurm: {len(storm.drivers)} drivers, {storm.wall_s:.0f} s")
