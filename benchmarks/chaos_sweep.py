@@ -40,11 +40,11 @@ same command. The seed and the whole schedule are printed first, so that a failu
 
 Each fault is due once the sweep's progress (the frames its runs have collected at least once,
 over all the frames of the grid: :meth:`Storm.progress`) has reached the fault's
-:attr:`Fault.at`, and no sooner than :attr:`Fault.gap` seconds after the fault before it. As
-every ``at`` is below 1, a fault cannot come after the sweep is done however fast the machine,
-and a replay on a slower machine hits the same points of the runs; only where the progress
-stays put (a driver killed again and again before its run gets past its checkpoint) do the
-seconds decide.
+:attr:`Fault.at`, at once if the progress has moved on since the fault before, else once the
+sweep has stood still for :attr:`Fault.gap` seconds (several points within one iteration, or a
+driver killed again before its run got past its checkpoint). As every ``at`` is below 1 and a
+gap never holds a fault back while the sweep moves, no fault can be left when the sweep is done,
+however fast the machine, and a replay on a slower machine hits the same points of the runs.
 
 At the end it checks, and prints as a table:
 
@@ -148,9 +148,10 @@ def grid_of(seeds: int, iters: int, variants: tuple[str, ...] = ("none", "c", "a
 
 
 def schedule(seed: int, faults: int, mean_gap: float, kinds: tuple[str, ...]) -> list[Fault]:
-    """``faults`` faults of ``kinds`` from ``seed`` alone: each at least ``uniform(0, 2 *
-    mean_gap)`` seconds after the one before, at progress points drawn ``uniform(0,``
-    :data:`LAST_AT` ``)`` and sorted.
+    """``faults`` faults of ``kinds`` from ``seed`` alone, at progress points drawn
+    ``uniform(0,`` :data:`LAST_AT` ``)`` and sorted, each with a gap of ``uniform(0, 2 *
+    mean_gap)`` seconds (how long the sweep must stand still for it to follow the fault
+    before at the same progress: :func:`_due`).
 
     >>> [(f.kind, round(f.at, 2), round(f.gap, 1))
     ...  for f in schedule(0, 2, 10.0, ("driver SIGKILL",))]
@@ -171,7 +172,8 @@ def schedule(seed: int, faults: int, mean_gap: float, kinds: tuple[str, ...]) ->
 class Fault:
     kind: str
     gap: float
-    """Seconds after the previous fault (or the first start), at least."""
+    """Seconds after the previous fault (or the first start) while the sweep's progress stands
+    still (:func:`_due`)."""
     leave: int = 0
     """``disk full``: bytes left free."""
     hold: float = 0.0
@@ -508,7 +510,7 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="the schedule's seed (0)")
     parser.add_argument("--faults", type=int, default=50, help="faults to inject (50)")
     parser.add_argument("--mean-gap", type=float, default=5.0,
-                        help="mean of the least seconds between faults (5)")  # fmt: skip
+                        help="mean s between faults at one progress point (5)")  # fmt: skip
     parser.add_argument("--seeds", type=int, default=4, help="seeds: 3 runs each (4)")
     parser.add_argument("--iters", type=int, default=3, help="iterations a run (3)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the fault-free sweep")
@@ -622,6 +624,7 @@ def _storm(
     """The loop of :func:`run_storm`: deliver the faults, restart the driver when it is gone."""
     pending = list(plan)
     next_at = time.monotonic() + (pending[0].gap if pending else 0)
+    since = 0.0  # the progress when the previous fault came
     armed: tuple[Fault, float] | None = None  # a fault waiting for something to hit
     filler: tuple[Path, float] | None = None
     later: list[tuple[float, Any]] = []  # (when, action): a daemon's restart
@@ -669,8 +672,9 @@ def _storm(
                 storm.missed[fault.kind] += 1
             armed = None
             next_at = time.monotonic() + (pending[0].gap if pending else 0)
-        elif pending and now >= next_at and storm.progress() >= pending[0].at:
+        elif pending and _due(pending[0], storm.progress(), since, now >= next_at):
             fault = pending.pop(0)
+            since = storm.progress()
             if fault.kind not in (*DRIVER_KINDS, DISK_FULL):
                 armed = (fault, now)
                 continue
@@ -703,6 +707,19 @@ def _storm(
     for fault in [armed[0]] if armed is not None else []:
         storm.missed[fault.kind] += 1  # the sweep ended before it found anything to hit
     storm.undelivered = len(pending)
+
+
+def _due(fault: Fault, progress: float, since: float, waited: bool) -> bool:
+    """Whether ``fault`` comes now: the sweep's progress has reached its point, and either the
+    progress has moved on since the fault before (at ``since``) or the sweep has stood still
+    for the fault's gap (``waited``). A gap never holds a fault back while the sweep moves, so
+    none can be left when it is done, however fast the machine.
+
+    >>> f = Fault("driver SIGKILL", 5.0, at=0.25)
+    >>> _due(f, 0.2, 0.0, True), _due(f, 0.3, 0.3, False), _due(f, 0.3, 0.2, False)
+    (False, False, True)
+    """
+    return progress >= fault.at and (waited or progress > since)
 
 
 def _second_driver(start: Any, first: Driver, ended: Any, storm: Storm) -> Driver:
