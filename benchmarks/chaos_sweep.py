@@ -40,11 +40,12 @@ same command. The seed and the whole schedule are printed first, so that a failu
 
 Each fault is due once the sweep's progress (the frames its runs have collected at least once,
 over all the frames of the grid: :meth:`Storm.progress`) has reached the fault's
-:attr:`Fault.at`, at once if the progress has moved on since the fault before, else once the
-sweep has stood still for :attr:`Fault.gap` seconds (several points within one iteration, or a
-driver killed again before its run got past its checkpoint). As every ``at`` is below 1 and a
-gap never holds a fault back while the sweep moves, no fault can be left when the sweep is done,
-however fast the machine, and a replay on a slower machine hits the same points of the runs.
+:attr:`Fault.at` and :attr:`Fault.gap` seconds have passed since the fault before, or at once
+when the fault is late (the sweep had passed its point before the step it is at now). So the
+faults that fall on one step of the progress (several in one iteration, or a driver killed again
+before its run got past its checkpoint) are a gap apart, and as every ``at`` is below 1, none is
+left when the sweep is done, however fast the machine; a replay on a slower machine hits the
+same points of the runs.
 
 At the end it checks, and prints as a table:
 
@@ -150,8 +151,7 @@ def grid_of(seeds: int, iters: int, variants: tuple[str, ...] = ("none", "c", "a
 def schedule(seed: int, faults: int, mean_gap: float, kinds: tuple[str, ...]) -> list[Fault]:
     """``faults`` faults of ``kinds`` from ``seed`` alone, at progress points drawn
     ``uniform(0,`` :data:`LAST_AT` ``)`` and sorted, each with a gap of ``uniform(0, 2 *
-    mean_gap)`` seconds (how long the sweep must stand still for it to follow the fault
-    before at the same progress: :func:`_due`).
+    mean_gap)`` seconds after the fault before (unless it is late: :func:`_due`).
 
     >>> [(f.kind, round(f.at, 2), round(f.gap, 1))
     ...  for f in schedule(0, 2, 10.0, ("driver SIGKILL",))]
@@ -172,8 +172,8 @@ def schedule(seed: int, faults: int, mean_gap: float, kinds: tuple[str, ...]) ->
 class Fault:
     kind: str
     gap: float
-    """Seconds after the previous fault (or the first start) while the sweep's progress stands
-    still (:func:`_due`)."""
+    """Seconds after the previous fault (or the first start), unless the fault is late
+    (:func:`_due`)."""
     leave: int = 0
     """``disk full``: bytes left free."""
     hold: float = 0.0
@@ -510,7 +510,7 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="the schedule's seed (0)")
     parser.add_argument("--faults", type=int, default=50, help="faults to inject (50)")
     parser.add_argument("--mean-gap", type=float, default=5.0,
-                        help="mean s between faults at one progress point (5)")  # fmt: skip
+                        help="mean s between faults at one progress step (5)")  # fmt: skip
     parser.add_argument("--seeds", type=int, default=4, help="seeds: 3 runs each (4)")
     parser.add_argument("--iters", type=int, default=3, help="iterations a run (3)")
     parser.add_argument("--no-baseline", action="store_true", help="skip the fault-free sweep")
@@ -624,7 +624,7 @@ def _storm(
     """The loop of :func:`run_storm`: deliver the faults, restart the driver when it is gone."""
     pending = list(plan)
     next_at = time.monotonic() + (pending[0].gap if pending else 0)
-    since = 0.0  # the progress when the previous fault came
+    level, before = 0.0, -1.0  # the sweep's progress now, and the progress it had before
     armed: tuple[Fault, float] | None = None  # a fault waiting for something to hit
     filler: tuple[Path, float] | None = None
     later: list[tuple[float, Any]] = []  # (when, action): a daemon's restart
@@ -638,6 +638,8 @@ def _storm(
             later.remove(due)
             due[1]()
         target.tick(sweep)
+        if storm.progress() > level:
+            level, before = storm.progress(), level
         if ended(driver):
             code = driver.proc.returncode
             storm.exits[_exit_name(code)] += 1
@@ -672,9 +674,8 @@ def _storm(
                 storm.missed[fault.kind] += 1
             armed = None
             next_at = time.monotonic() + (pending[0].gap if pending else 0)
-        elif pending and _due(pending[0], storm.progress(), since, now >= next_at):
+        elif pending and _due(pending[0], level, before, now >= next_at):
             fault = pending.pop(0)
-            since = storm.progress()
             if fault.kind not in (*DRIVER_KINDS, DISK_FULL):
                 armed = (fault, now)
                 continue
@@ -709,17 +710,20 @@ def _storm(
     storm.undelivered = len(pending)
 
 
-def _due(fault: Fault, progress: float, since: float, waited: bool) -> bool:
-    """Whether ``fault`` comes now: the sweep's progress has reached its point, and either the
-    progress has moved on since the fault before (at ``since``) or the sweep has stood still
-    for the fault's gap (``waited``). A gap never holds a fault back while the sweep moves, so
-    none can be left when it is done, however fast the machine.
+def _due(fault: Fault, progress: float, before: float, waited: bool) -> bool:
+    """Whether ``fault`` comes now: the sweep's progress has reached its point, and either its
+    gap since the fault before has passed (``waited``) or the fault is late: the sweep had
+    passed its point already before it came to the progress it has now (``before``). So faults
+    at one progress step are a gap apart, and those the sweep left behind come one after the
+    other; none is left when the sweep is done, however fast the machine.
 
     >>> f = Fault("driver SIGKILL", 5.0, at=0.25)
-    >>> _due(f, 0.2, 0.0, True), _due(f, 0.3, 0.3, False), _due(f, 0.3, 0.2, False)
+    >>> _due(f, 0.2, 0.1, True), _due(f, 0.3, 0.2, False), _due(f, 0.3, 0.2, True)
     (False, False, True)
+    >>> _due(f, 0.5, 0.3, False)  # late
+    True
     """
-    return progress >= fault.at and (waited or progress > since)
+    return progress >= fault.at and (waited or fault.at <= before)
 
 
 def _second_driver(start: Any, first: Driver, ended: Any, storm: Storm) -> Driver:
