@@ -8,7 +8,8 @@ schedule of faults hits it at random points of its progress. On every executor:
 
 - ``driver SIGKILL``: the driver's process group is killed, however far it got;
 - ``driver SIGTERM``: the driver checkpoints its iteration and exits (143); it gets
-  :data:`TERM_GRACE_S` seconds, then SIGKILL;
+  :data:`TERM_GRACE_S` seconds, then SIGKILL (one that goes on and ends the sweep, exit 0,
+  swallowed the signal: a problem);
 - ``second driver``: the same command again while the driver runs: it must be refused
   (exit 2, naming the driver), or, if the first died meanwhile, it takes over;
 - ``disk full`` (as root only, where the sweep folder is a tmpfs of its own): a filler leaves
@@ -694,11 +695,18 @@ def _storm(
                                           f"{TERM_GRACE_S:.0f} s")  # fmt: skip
                     os.killpg(driver.pid, signal.SIGKILL)
                     driver.proc.wait()
+                if driver.proc.returncode == 0:  # it went on with the sweep: SIGTERM swallowed
+                    storm.problems.append(f"driver {driver.pid} went on after SIGTERM and "
+                                          "ended the sweep (exit 0)")  # fmt: skip
             elif fault.kind == "second driver":
                 driver = _second_driver(start, driver, ended, storm)
             elif fault.kind == DISK_FULL:
                 assert disk is not None
-                filler = (_fill(disk, fault.leave), time.monotonic() + fault.hold)
+                try:
+                    filler = (_fill(disk, fault.leave), time.monotonic() + fault.hold)
+                except OSError as err:  # full before the fault: the sweep filled it itself
+                    storm.problems.append(f"the disk was full before the fault ({err}); "
+                                          f"largest files: {_largest(disk)}")  # fmt: skip
             next_at = time.monotonic() + (pending[0].gap if pending else 0)
         time.sleep(SAMPLE_S)
     if filler is not None:
@@ -961,6 +969,12 @@ def _tail(path: Path, n: int = 800) -> str:
 def _collab(argv: list[str]) -> tuple[int, str]:
     done = subprocess.run([*CLI, *argv], capture_output=True, text=True)
     return done.returncode, done.stderr[-1500:]
+
+
+def _largest(folder: Path, n: int = 3) -> str:
+    sizes = sorted(((p.stat().st_size, p) for p in folder.rglob("*") if p.is_file()),
+                   reverse=True)  # fmt: skip
+    return ", ".join(f"{p.relative_to(folder)} {size:,} B" for size, p in sizes[:n])
 
 
 def _fill(disk: Path, leave: int) -> Path:

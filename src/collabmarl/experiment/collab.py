@@ -242,6 +242,19 @@ class CollabExperiment(Experiment):
         # BenchMARL checkpoints when total_frames is a multiple of the interval: every batch is.
         self.config.checkpoint_interval = self.config.collected_frames_per_batch(self.on_policy)
 
+    def late_stop(self) -> Preempted | None:
+        """After :meth:`run` ended normally: the :class:`~collabmarl.experiment.preemption.
+        Preempted` that a stop asked for during the last iteration (or while the run closed)
+        still owes, naming the newest checkpoint; None when no stop was asked for, or no
+        checkpoint was written (the caller then acts on the signal as if no one had caught it).
+
+        Training could not be cut short any more, but the process was asked to stop: a sweep
+        driver that trains its runs itself must not go on to the next run."""
+        if not self._stop_requested or not self._checkpointed_files:
+            return None
+        newest = self._checkpointed_files[-1]
+        return Preempted(newest, checkpoint_frames(newest))
+
     def _save_experiment(self) -> None:
         """BenchMARL's checkpoint, but written to a temporary file, recorded, and renamed into
         place.

@@ -25,6 +25,7 @@ comes from wherever Ray looks for it (``~/.ray/auth_token``, ``RAY_AUTH_TOKEN(_P
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import secrets
@@ -129,7 +130,11 @@ class RaySession:
             return self
         self._env.set("RAY_USAGE_STATS_ENABLED", "0")
         if self.address is not None:
-            ray.init(address=self.address, log_to_driver=False, logging_level=logging.WARNING)
+            try:
+                ray.init(address=self.address, log_to_driver=False, logging_level=logging.WARNING)
+            except BaseException:
+                self._stop_half_started()
+                raise
             self.owned = True
             return self
         if self.num_cpus is not None and self.num_cpus < 1:
@@ -154,7 +159,7 @@ class RaySession:
                 _node_ip_address=LOOPBACK,
             )
         except BaseException:
-            self._cleanup()
+            self._stop_half_started()
             raise
         finally:
             constants.ENABLE_RAY_CLUSTER = switch
@@ -168,6 +173,15 @@ class RaySession:
         if self.owned:
             ray.shutdown()
             self.owned = False
+        self._cleanup()
+
+    def _stop_half_started(self) -> None:
+        """After ``ray.init`` raised (a SIGTERM met Ray's own handler, a node that did not
+        come up): stop what it had started, whatever that was."""
+        import ray
+
+        with contextlib.suppress(Exception):
+            ray.shutdown()
         self._cleanup()
 
     def _cleanup(self) -> None:
@@ -220,12 +234,23 @@ class RayExecutor(Executor):
 
     def __enter__(self) -> RayExecutor:
         before = signal.getsignal(signal.SIGTERM)
-        self.session.start()  # ray.init installs a SIGTERM handler of its own that just exits
-        if before is signal.SIG_DFL:
-            try:
-                self._previous_sigterm = signal.signal(signal.SIGTERM, self._on_sigterm)
-            except ValueError:  # not the main thread: leave signals alone
-                self._previous_sigterm = None
+        try:
+            self.session.start()  # ray.init installs a SIGTERM handler that exits with 15
+            if before is signal.SIG_DFL:
+                try:
+                    self._previous_sigterm = signal.signal(signal.SIGTERM, self._on_sigterm)
+                except ValueError:  # not the main thread: leave signals alone
+                    self._previous_sigterm = None
+        except SystemExit as stop:
+            if stop.code != signal.SIGTERM or before is not signal.SIG_DFL:
+                raise
+            # A SIGTERM while Ray started met Ray's handler, which exits without a word: stop
+            # as after any SIGTERM (exit 143, rerun to resume), with no run started yet.
+            self.session.shutdown()
+            with contextlib.suppress(ValueError):
+                signal.signal(signal.SIGTERM, before)
+            self.terminated = True
+            raise KeyboardInterrupt(f"signal {signal.SIGTERM}") from None
         return self
 
     def check(self, runs: Sequence[RunSpec], sweep_dir: Path) -> None:
