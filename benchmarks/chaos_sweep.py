@@ -745,12 +745,17 @@ def _second_driver(start: Any, first: Driver, ended: Any, storm: Storm) -> Drive
         time.sleep(0.2)
     text = second.err.read_text()
     refused = second.proc.returncode == 2 and "in use by another driver" in text
-    if not refused and not ended(first):
+    # Or the full disk had stopped the first, which let go of the lock and was still exiting:
+    # the second took over and met the full disk too.
+    stopped = second.proc.returncode == 2 and "the disk is full" in text
+    if not refused and not stopped and not ended(first):
         storm.problems.append(
             f"a second driver beside {first.pid} exited "
             f"{second.proc.returncode}, not refused: {_tail(second.err)}"
         )
-    storm.exits["second driver refused" if second.proc.returncode == 2 else "second driver"] += 1
+    storm.exits["second driver refused" if refused else
+                "second driver stopped by the full disk" if stopped else
+                "second driver"] += 1  # fmt: skip
     return first
 
 
