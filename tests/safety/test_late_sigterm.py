@@ -44,12 +44,13 @@ def _smoke(tmp_path, *extra, callback=None):
 
 def test_a_sigterm_in_the_last_iteration_stops_the_process_once_the_run_ends(tmp_path):
     experiment = _smoke(tmp_path, callback=_SigtermInIteration(at=1))
+    before = signal.getsignal(signal.SIGTERM)  # not always the default: ray.init leaves its own
     with pytest.raises(Preempted) as stop, preemptible(experiment):
         experiment.run()
     assert experiment.n_iters_performed == 2  # the run ended: nothing was left to cut short
     (saved,) = checkpoints(experiment.folder_name)
     assert stop.value.checkpoint == saved and stop.value.frames == 400 == checkpoint_frames(saved)
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    assert signal.getsignal(signal.SIGTERM) is before
 
 
 def test_a_late_sigterm_with_no_checkpoint_goes_to_the_handler_there_was(tmp_path):

@@ -15,7 +15,7 @@ pytestmark = pytest.mark.timeout(240)
 
 
 def test_a_sigterm_while_ray_starts_stops_the_driver_as_a_sigterm_does(
-    tmp_path, monkeypatch, procs
+    tmp_path, monkeypatch, procs, request
 ):
     import ray
 
@@ -36,6 +36,9 @@ def test_a_sigterm_while_ray_starts_stops_the_driver_as_a_sigterm_does(
         os.kill(os.getpid(), signal.SIGTERM)  # lands in Ray's handler, as soon as this returns
 
     monkeypatch.setattr(ray, "init", init_then_sigterm)
+    # As in a fresh driver (an earlier ray.init in this process leaves Ray's handler behind).
+    default = signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    request.addfinalizer(lambda: signal.signal(signal.SIGTERM, default))
     executor = RayExecutor(RaySession(num_cpus=1))
     with pytest.raises(KeyboardInterrupt), executor:
         pytest.fail("the executor started in spite of the SIGTERM")
