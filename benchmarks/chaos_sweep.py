@@ -704,7 +704,8 @@ def _storm(
                 assert disk is not None
                 try:
                     filler = (_fill(disk, fault.leave), time.monotonic() + fault.hold)
-                except OSError as err:  # full before the fault: the sweep filled it itself
+                except OSError as err:  # full already: something else filled it
+                    storm.delivered[fault.kind] -= 1
                     storm.problems.append(f"the disk was full before the fault ({err}); "
                                           f"largest files: {_largest(disk)}")  # fmt: skip
             next_at = time.monotonic() + (pending[0].gap if pending else 0)
@@ -977,8 +978,13 @@ def _collab(argv: list[str]) -> tuple[int, str]:
 
 
 def _largest(folder: Path, n: int = 3) -> str:
-    sizes = sorted(((p.stat().st_size, p) for p in folder.rglob("*") if p.is_file()),
-                   reverse=True)  # fmt: skip
+    """The ``n`` largest files under ``folder`` (one that goes meanwhile is left out)."""
+    sizes = []
+    for path in folder.rglob("*"):
+        with contextlib.suppress(OSError):
+            if path.is_file():
+                sizes.append((path.stat().st_size, path))
+    sizes.sort(reverse=True)
     return ", ".join(f"{p.relative_to(folder)} {size:,} B" for size, p in sizes[:n])
 
 
