@@ -639,8 +639,8 @@ def _storm(
             later.remove(due)
             due[1]()
         target.tick(sweep)
-        if storm.progress() > level:
-            level, before = storm.progress(), level
+        if (progress := storm.progress()) > level:
+            level, before = progress, level
         if ended(driver):
             code = driver.proc.returncode
             storm.exits[_exit_name(code)] += 1
