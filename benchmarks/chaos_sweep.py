@@ -37,7 +37,10 @@ Slurm commands run in that namespace) each run is a batch job, and the storm add
 A fault to a worker, a job step or a running job waits up to :data:`VICTIM_WAIT_S` for one to
 be there (else it is counted as missed). The Ray and Slurm drivers get ``--max-retries``
 :data:`MAX_RETRIES`. Whenever the driver is gone the harness starts it again with the
-same command. The seed and the whole schedule are printed first, so that a failure replays.
+same command. A sweep that collects no new frame for :data:`STALL_S` is given up, a problem that
+quotes what the target knows of its jobs (on Slurm, their states, reasons and slurmd's log: so
+it was found that every job of a cluster in a deep folder failed to launch). The seed and the
+whole schedule are printed first, so that a failure replays.
 
 Each fault is due once the sweep's progress (the frames its runs have collected at least once,
 over all the frames of the grid: :meth:`Storm.progress`) has reached the fault's
@@ -127,6 +130,10 @@ VICTIM_WAIT_S = 600.0
 """How long a fault to a worker, a job step or a running job waits for one to be there (a
 run's process writes its attempt only once it has imported torch and BenchMARL: minutes on
 a loaded machine)."""
+STALL_S = 900.0
+"""How long the sweep may go without collecting a frame for the first time before the storm
+gives up on it (a problem, with what the target can tell of its jobs): longer than a victim is
+waited for, far shorter than a test's timeout, which would say nothing of why."""
 RAY_START_TRIES = 3
 """Starts of a Ray node before the storm gives up (:meth:`RayTarget._add_node`)."""
 SAMPLE_S = 0.2
@@ -318,6 +325,10 @@ class Target:
     def tick(self, sweep: Path) -> None:
         """Called on every turn of the storm's loop."""
 
+    def describe(self, sweep: Path) -> str:
+        """What the target can tell of the sweep's runs when it has stalled."""
+        return ""
+
 
 class RayTarget(Target):
     """A head and a second node on 127.0.0.1 (:class:`~collabmarl.sweep.local_cluster.
@@ -421,6 +432,13 @@ class SlurmTarget(Target):
         for job_id, (state, reason) in self._jobs(sweep, "%r").items():
             if state == "PENDING" and reason == "BeginTime":
                 self.cluster.run(["scontrol", "update", f"JobId={job_id}", "StartTime=now"])
+
+    def describe(self, sweep: Path) -> str:
+        jobs = self._jobs(sweep, "%r")
+        log = self.cluster.folder / "log" / "slurmd.log"
+        tail = log.read_text().splitlines()[-5:] if log.is_file() else []
+        shown = ", ".join(f"job {i} {state} ({reason})" for i, (state, reason) in jobs.items())
+        return f"jobs: {shown or 'none'}; {log}: " + " | ".join(tail)
 
     def _jobs(self, sweep: Path, field: str = "%j") -> dict[str, tuple[str, str]]:
         """This sweep's jobs that Slurm knows: id -> (state, ``field``)."""
@@ -630,6 +648,7 @@ def _storm(
     filler: tuple[Path, float] | None = None
     later: list[tuple[float, Any]] = []  # (when, action): a daemon's restart
     odd = 0
+    moved = time.monotonic()  # when the sweep last collected a frame for the first time
     while True:
         now = time.monotonic()
         if filler is not None and now >= filler[1]:
@@ -640,7 +659,11 @@ def _storm(
             due[1]()
         target.tick(sweep)
         if (progress := storm.progress()) > level:
-            level, before = progress, level
+            level, before, moved = progress, level, now
+        elif now - moved > STALL_S:
+            storm.problems.append(f"the sweep collected no new frame for {STALL_S:.0f} s, at "
+                                  f"{level:.0%}; {target.describe(sweep)}")  # fmt: skip
+            break
         if ended(driver):
             code = driver.proc.returncode
             storm.exits[_exit_name(code)] += 1

@@ -9,6 +9,7 @@ any Slurm command, and a controller that does not answer.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -16,7 +17,7 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import pytest
@@ -29,6 +30,7 @@ from collabmarl.sweep.grid import RunSpec, expand, load_grid
 from collabmarl.sweep.local_cluster import wait_for
 from collabmarl.sweep.local_slurm import PROGRAMS, NamespacedSlurm
 from collabmarl.sweep.slurm import (
+    QueuedJob,
     SlurmOptions,
     SlurmRecord,
     job_name,
@@ -42,6 +44,8 @@ from collabmarl.sweep.status import RunFiles, SweepStatus, read_json
 from collabmarl.sweep.worker import Job
 
 COLLAB = str(Path(sys.executable).with_name("collab"))
+HELD = "launch failed requeued held"
+"""``squeue %r`` of a job its node could not start, as slurm-wlm 22.05 prints it."""
 needs_slurm = pytest.mark.skipif(
     any(shutil.which(p) is None for p in PROGRAMS) or os.geteuid() != 0,
     reason="needs root and Debian's slurm-wlm and munge (.ci/run installs them)",
@@ -186,10 +190,45 @@ def test_status_marks_a_job_that_squeue_no_longer_lists_as_last_seen(tmp_path, m
     folder.mkdir(parents=True)
     SlurmRecord("42", 1.0, "s", {}, {}, state="RUNNING").write(folder)
     monkeypatch.setattr(slurm_module.shutil, "which", lambda name: f"/usr/bin/{name}")
-    monkeypatch.setattr(slurm_module, "queue", lambda: {"42": ("COMPLETING", "x")})
+    monkeypatch.setattr(slurm_module, "queue", lambda: {"42": QueuedJob("COMPLETING", "x")})
     assert job_states(tmp_path, [run.run_id]) == {run.run_id: "42 COMPLETING"}
-    monkeypatch.setattr(slurm_module, "queue", lambda: {"7": ("RUNNING", "x")})  # 42 forgotten
+    monkeypatch.setattr(slurm_module, "queue", lambda: {"42": QueuedJob("PENDING", "x", HELD)})
+    assert job_states(tmp_path, [run.run_id]) == {run.run_id: f"42 PENDING ({HELD})"}
+    monkeypatch.setattr(slurm_module, "queue", lambda: {"7": QueuedJob("RUNNING", "x")})
     assert job_states(tmp_path, [run.run_id]) == {run.run_id: "42 RUNNING (last seen)"}
+
+
+def test_a_job_that_failed_to_launch_is_cancelled_and_resubmitted_then_fails(tmp_path, monkeypatch):
+    """Slurm holds a job its node could not start, PENDING for ever: the driver cancels it and
+    tries again, and after its retries the run fails, naming the reason."""
+    import collabmarl.sweep.slurm_executor as slurm_executor
+
+    (run,) = expand(load_grid("smoke"))[:1]
+    jobs: dict[str, QueuedJob] = {}
+    cancelled = []
+
+    def submit(self, run, job, *, tries):
+        job_id = str(len(jobs) + 1)
+        jobs[job_id] = QueuedJob("PENDING", job_name(job.sweep_dir, run.run_id), HELD)
+        return SlurmRecord(job_id, time.time(), job.session, asdict(run), {}, tries=tries)
+
+    def scancel(command, check=True):
+        assert command[0] == "scancel" and not check
+        cancelled.append(command[1])
+        jobs[command[1]] = jobs[command[1]]._replace(state="CANCELLED", reason="None")
+
+    monkeypatch.setattr(slurm_executor, "queue", lambda: dict(jobs))
+    monkeypatch.setattr(slurm_executor, "slurm", scancel)
+    monkeypatch.setattr(slurm_executor.SlurmExecutor, "_submit", submit)
+    notes = io.StringIO()
+    executor = slurm_executor.SlurmExecutor(max_retries=2, poll_s=0.0, stream=notes)
+    ((ran, result),) = executor.run([run], Job(sweep_dir=str(tmp_path), session="s"))
+    assert ran == run and cancelled == ["1", "2", "3"]  # none left held
+    assert result["state"] == "failed"
+    assert f"Slurm job 3 failed to launch ({HELD}) without a record, 3 times" in result["error"]
+    assert "the slurmd log of its node says why" in result["error"]
+    assert notes.getvalue().count(f"failed to launch ({HELD}) before the run ended; "
+                                  "resubmitting it") == 2  # fmt: skip
 
 
 # -- a real cluster -----------------------------------------------------------------------------
@@ -429,3 +468,43 @@ def test_an_unknown_partition_or_a_time_limit_below_one_iteration_submits_nothin
     assert "measured at 30 s" in short.stderr
     assert _our_jobs(slurm, sweep) == []
     assert not any(f.name == "slurm.json" for f in sweep.rglob("*"))
+
+
+@pytest.mark.heavy
+@needs_slurm
+@pytest.mark.timeout(600)
+def test_a_cluster_in_a_deep_folder_still_launches_jobs(tmp_path):
+    # slurmd's spool once lay in the cluster's folder: in a test's deep tmp folder the socket
+    # of a job step (<spool>/<node>_<job>.<step>) was longer than a Unix socket may be, and
+    # every job failed to launch.
+    folder = tmp_path / ("d" * 80)
+    with NamespacedSlurm(folder) as cluster:
+        assert len(str(cluster.runtime)) < 40 and folder not in cluster.runtime.parents
+        job_id = cluster.run(["sbatch", "--parsable", "--wrap", "true"]).stdout.strip()
+        wait_for(lambda: cluster.run(["squeue", "-h", "-t", "all", "-j", job_id, "-o", "%T"])
+                 .stdout.strip() == "COMPLETED", 120, "the job to complete")  # fmt: skip
+    assert not cluster.runtime.exists()
+    assert (folder / "log" / "slurmd.log").is_file()  # the logs stay
+
+
+@pytest.mark.heavy
+@needs_slurm
+@pytest.mark.timeout(600)
+def test_a_run_whose_jobs_never_launch_fails_naming_slurms_reason(tmp_path):
+    # A node whose spool is broken (a file where its folder should be) cannot start a job, and
+    # Slurm holds each, as it did the jobs of a spool too deep for its sockets. The driver must
+    # not wait for ever.
+    grid, sweep = _grid(tmp_path / "grid.yaml", iters=1, variants=("none",)), tmp_path / "sweep"
+    with NamespacedSlurm(tmp_path / "cluster") as cluster:
+        spool = cluster.runtime / "spool"
+        shutil.rmtree(spool)
+        spool.write_text("not a folder")
+        driver = _driver(cluster, str(grid), "--out", str(sweep), "--max-retries", "1")
+        out, _ = driver.communicate(timeout=300)
+        jobs = _our_jobs(cluster, sweep)
+    assert driver.returncode == 1, out[-3000:]
+    assert out.count(f"failed to launch ({HELD}) before the run ended; resubmitting it") == 1
+    (run,) = expand(load_grid(str(grid)))
+    result = read_json(RunFiles.of(sweep, run.run_id).result)
+    assert result["state"] == "failed" and f"failed to launch ({HELD})" in result["error"]
+    assert sorted(state for _, state, _ in jobs) == ["CANCELLED", "CANCELLED"]  # none held

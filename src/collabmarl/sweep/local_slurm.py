@@ -2,7 +2,12 @@
 benchmarks' real cluster for ``collab benchmark run --executor slurm``.
 
 It runs Debian's ``slurm-wlm`` and ``munge`` as they come: munged, slurmctld and slurmd, with
-every file (config, key, state, spool, logs, pid files) in one folder. As root, with
+their config, key, state, logs and pid files in one folder. Their sockets and slurmd's spool
+(where each job step makes its socket, ``<spool>/<node>_<job>.<step>``) go under a short folder
+of :data:`RUNTIME`, :attr:`NamespacedSlurm.runtime`, removed at stop: a Unix socket's path has at
+most 107 bytes, and a job cannot launch when its step's socket does not fit (slurmd logs "Unix
+socket path ... is too long" and Slurm holds the job, "launch failed requeued held"). Under a
+deep folder, such as a test's, the spool's sockets did not fit. As root, with
 ``proctrack/linuxproc``, ``task/none``, ``select/cons_tres`` and accounting off, a job runs end
 to end; ``KillWait`` is long enough for a run to checkpoint its iteration after a SIGTERM.
 
@@ -40,14 +45,16 @@ NAMESPACE_ADDRESS = "198.51.100.1/32"
 PROGRAMS = ("munged", "slurmctld", "slurmd", "sbatch", "squeue", "scontrol", "ip", "nsenter")
 DAEMONS = ("slurmd", "slurmctld", "munged")
 """In the order they are stopped."""
+RUNTIME = Path("/run")
+"""Where each cluster's folder for sockets and spool goes (root's, as the cluster is)."""
 
 
 class NamespacedSlurm:
     """munged, slurmctld and slurmd in a fresh network namespace, configured under ``folder``.
 
     Args:
-        folder: where its config, key, state, spool and logs go (created; kept after stop,
-            for the logs).
+        folder: where its config, key, state and logs go (created; kept after stop, for the
+            logs).
         cpus: CPUs of its one node.
         memory_mb: memory of the node; each CPU a job asks for comes with
             ``memory_mb / cpus`` of it.
@@ -70,6 +77,8 @@ class NamespacedSlurm:
         self.kill_wait_s = kill_wait_s
         self.partition = partition
         self.namespace = f"collab-slurm-{secrets.token_hex(4)}"
+        self.runtime = RUNTIME / self.namespace
+        """Its sockets and slurmd's spool: a short path, whatever ``folder`` is."""
         self.started = False
 
     @property
@@ -99,7 +108,7 @@ class NamespacedSlurm:
             )
         if os.geteuid() != 0:
             raise CollabError("a local Slurm in its own network namespace needs root.")
-        for sub in ("state", "spool", "log"):
+        for sub in ("state", "log"):
             (self.folder / sub).mkdir(parents=True, exist_ok=True)
         key = self.folder / "munge.key"
         key.write_bytes(secrets.token_bytes(1024))
@@ -108,12 +117,13 @@ class NamespacedSlurm:
         _check(["ip", "netns", "add", self.namespace])
         self.started = True
         try:
+            (self.runtime / "spool").mkdir(mode=0o700, parents=True)
             _check(["ip", "netns", "exec", self.namespace, "ip", "link", "set", "lo", "up"])
             _check(["ip", "netns", "exec", self.namespace, "ip", "addr", "add",
                     NAMESPACE_ADDRESS, "dev", "lo"])  # fmt: skip
             f = self.folder
             _check(self.command([
-                "munged", f"--key-file={key}", f"--socket={f / 'munge.sock'}",
+                "munged", f"--key-file={key}", f"--socket={self.runtime / 'munge.sock'}",
                 f"--pid-file={f / 'munged.pid'}", f"--log-file={f / 'log' / 'munged.log'}",
                 f"--seed-file={f / 'munge.seed'}", "--force",
             ]), env=self.env())  # fmt: skip
@@ -152,13 +162,15 @@ class NamespacedSlurm:
             os.kill(pid, signal.SIGKILL)
 
     def stop(self) -> None:
-        """Cancel what is queued, stop the daemons, and delete the namespace."""
+        """Cancel what is queued, stop the daemons, delete the namespace and the folder of
+        sockets and spool."""
         if not self.started:
             return
         self.run(["scancel", "--full", "--state=PENDING,RUNNING", "--user=root"], timeout=30)
         for name in DAEMONS:
             self.stop_daemon(name)
         subprocess.run(["ip", "netns", "del", self.namespace], capture_output=True)
+        shutil.rmtree(self.runtime, ignore_errors=True)
         self.started = False
 
     def _wait(self, predicate: Callable[[], bool], timeout_s: float, what: str, log: str) -> None:
@@ -183,14 +195,14 @@ SlurmctldHost={host}(127.0.0.1)
 SlurmUser=root
 SlurmdUser=root
 AuthType=auth/munge
-AuthInfo=socket={f / "munge.sock"}
+AuthInfo=socket={self.runtime / "munge.sock"}
 CredType=cred/munge
 SlurmctldPort=6817
 SlurmdPort=6818
 SlurmctldAddr=127.0.0.1
 CommunicationParameters=NoInAddrAny
 StateSaveLocation={f / "state"}
-SlurmdSpoolDir={f / "spool"}
+SlurmdSpoolDir={self.runtime / "spool"}
 SlurmctldPidFile={f / "slurmctld.pid"}
 SlurmdPidFile={f / "slurmd.pid"}
 SlurmctldLogFile={f / "log" / "slurmctld.log"}

@@ -35,7 +35,10 @@ A job's life:
   the run's own ``result.json``. A cancelled job is reported as such and left for the next
   driver. A job that ended without a record (killed, out of memory, a node failure) is
   resubmitted, at most ``max_retries`` times (a driver that adopts the job goes on counting
-  from its record's ``tries``); the new job resumes from the checkpoint.
+  from its record's ``tries``); the new job resumes from the checkpoint. So is a job its node
+  could not start, which Slurm holds, pending, for an administrator (:data:`LAUNCH_FAILED`):
+  the driver cancels it first, and a run whose every try failed to launch fails, naming the
+  reason, instead of waiting for ever.
 - a **new driver** adopts the jobs that are still queued or running (from ``slurm.json``), and
   submits only the runs that have none. A job found only by its name (a driver was killed
   between ``sbatch`` and writing ``slurm.json``) is cancelled and its run submitted again. With
@@ -53,7 +56,7 @@ import subprocess
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from collabmarl.atomic import atomic_write_json
 from collabmarl.errors import CollabError, brief
@@ -66,6 +69,8 @@ if TYPE_CHECKING:
 __all__ = [
     "SlurmOptions",
     "SlurmRecord",
+    "QueuedJob",
+    "LAUNCH_FAILED",
     "ACTIVE_STATES",
     "parse_time",
     "job_name",
@@ -88,6 +93,10 @@ ACTIVE_STATES = frozenset(
 """Job states (``squeue %T``) of a job that is queued, running or about to run again; every
 other state (COMPLETED, FAILED, CANCELLED, TIMEOUT, NODE_FAIL, OUT_OF_MEMORY, PREEMPTED, ...)
 is an end."""
+LAUNCH_FAILED = "launch failed requeued held"
+"""The reason ``squeue %r`` gives for a job whose node could not start it (its slurmd log says
+why, e.g. a socket path too long for its spool folder): Slurm requeues it held, PENDING with
+priority 0, and it never runs unless someone releases it."""
 SCRIPT = "slurm.sh"
 RECORD = "slurm.json"
 COMMAND_TIMEOUT_S = 60.0
@@ -260,15 +269,26 @@ def slurm(
     return done
 
 
-def queue() -> dict[str, tuple[str, str]]:
-    """The user's jobs that the controller knows, queued, running or recently ended:
-    id -> (state, name). ``--me``: on a shared cluster the whole queue is other people's too,
-    and a job of theirs must never be taken for one of this sweep's."""
-    out = slurm(["squeue", "--me", "-h", "-t", "all", "-o", "%i|%T|%j"]).stdout
+class QueuedJob(NamedTuple):
+    """A job as ``squeue`` lists it."""
+
+    state: str
+    """``%T``: PENDING, RUNNING, COMPLETED, ..."""
+    name: str
+    """``%j``."""
+    reason: str = ""
+    """``%r``: why it waits or how it ended (``None`` when nothing holds it)."""
+
+
+def queue() -> dict[str, QueuedJob]:
+    """The user's jobs that the controller knows, queued, running or recently ended, by id.
+    ``--me``: on a shared cluster the whole queue is other people's too, and a job of theirs
+    must never be taken for one of this sweep's."""
+    out = slurm(["squeue", "--me", "-h", "-t", "all", "-o", "%i|%T|%r|%j"]).stdout
     jobs = {}
     for line in out.splitlines():
-        job_id, state, name = line.split("|", 2)
-        jobs[job_id.strip()] = (state.strip(), name.strip())
+        job_id, state, reason, name = line.split("|", 3)
+        jobs[job_id.strip()] = QueuedJob(state.strip(), name.strip(), reason.strip())
     return jobs
 
 
@@ -299,9 +319,9 @@ def measured_iteration_s(sweep_dir: str | Path, runs: Sequence[RunSpec]) -> dict
 
 def job_states(sweep_dir: str | Path, run_ids: Sequence[str]) -> dict[str, str]:
     """Each run's Slurm job as ``collab benchmark status`` shows it: ``JOBID STATE``, live from
-    ``squeue`` when it answers and still lists the job, else the state the driver saw last,
-    marked ``(last seen)`` (Slurm forgets an ended job after its ``MinJobAge``). Runs never
-    submitted to Slurm are left out."""
+    ``squeue`` when it answers and still lists the job (with Slurm's reason when its launch
+    failed), else the state the driver saw last, marked ``(last seen)`` (Slurm forgets an ended
+    job after its ``MinJobAge``). Runs never submitted to Slurm are left out."""
     records = {
         run_id: record
         for run_id in run_ids
@@ -318,5 +338,7 @@ def job_states(sweep_dir: str | Path, run_ids: Sequence[str]) -> dict[str, str]:
         if live is None or record.job_id not in live:
             shown[run_id] = f"{record.job_id} {record.state} (last seen)"
         else:
-            shown[run_id] = f"{record.job_id} {live[record.job_id][0]}"
+            job = live[record.job_id]
+            held = f" ({job.reason})" if job.reason == LAUNCH_FAILED else ""
+            shown[run_id] = f"{record.job_id} {job.state}{held}"
     return shown

@@ -23,8 +23,10 @@ from collabmarl.sweep.executors import Executor, crash_result
 from collabmarl.sweep.grid import RunSpec
 from collabmarl.sweep.slurm import (
     ACTIVE_STATES,
+    LAUNCH_FAILED,
     RECORD,
     SCRIPT,
+    QueuedJob,
     SlurmOptions,
     SlurmRecord,
     job_name,
@@ -155,35 +157,39 @@ class SlurmExecutor(Executor):
                 self._note(f"{err}; polling again in {self.poll_s:g} s")
                 continue
             for run_id, record in list(watched.items()):
-                state = live.get(record.job_id, (None, None))[0]
+                queued = live.get(record.job_id)
                 files = RunFiles.of(sweep_dir, run_id)
-                if state in ACTIVE_STATES:
-                    if state != record.state:
-                        watched[run_id] = seen(record, files, state)
+                held = queued is not None and queued.reason == LAUNCH_FAILED
+                if queued is not None and queued.state in ACTIVE_STATES and not held:
+                    if queued.state != record.state:
+                        watched[run_id] = seen(record, files, queued.state)
                     continue
-                ended = seen(record, files, state or record.state)
+                ended = seen(record, files, queued.state if queued else record.state)
+                how = f"failed to launch ({LAUNCH_FAILED})" if held else f"ended {ended.state}"
                 result = job_result(ended, files)
                 if ended.state == "CANCELLED":  # left for the next driver, as scancel meant
                     result = result or {"state": "pending", "start": ended.submitted}
                 elif result is None or (
                     result["state"] == "pending" and not result.get("disk_full")
                 ):
-                    # Died without a record, or stopped by a signal that was not a cancel and
-                    # did not requeue it (a time limit, a preemption): again, from its checkpoint.
-                    # A full disk is not retried: it stops the sitting (run_sweep).
+                    # Died without a record, never started, or stopped by a signal that was
+                    # not a cancel and did not requeue it (a time limit, a preemption): again,
+                    # from its checkpoint. A full disk is not retried: it stops the sitting
+                    # (run_sweep). In case Slurm still holds the job (a requeue in flight, a
+                    # launch failure): cancelled first, never two jobs.
+                    slurm(["scancel", ended.job_id], check=False)
                     if ended.tries <= self.max_retries:
-                        # In case Slurm still holds it (a requeue in flight): never two jobs.
-                        slurm(["scancel", ended.job_id], check=False)
                         self._note(
-                            f"job {ended.job_id} of run {run_id} ended {ended.state} before the "
-                            "run did; resubmitting it"
+                            f"job {ended.job_id} of run {run_id} {how} before the run ended; "
+                            "resubmitting it"
                         )
                         watched[run_id] = self._submit(by_id[run_id], job, tries=ended.tries + 1)
                         continue
                     out = files.folder / f"slurm-{ended.job_id}.out"
                     result = result or crash_result(
-                        f"Slurm job {ended.job_id} ended {ended.state} without a record, "
-                        f"{ended.tries} times; Slurm's output: {out}"
+                        f"Slurm job {ended.job_id} {how} without a record, {ended.tries} "
+                        f"times; Slurm's output: {out}"
+                        + ("; the slurmd log of its node says why" if held else "")
                     )
                 del watched[run_id]
                 yield by_id[run_id], result
@@ -192,17 +198,18 @@ class SlurmExecutor(Executor):
         return set(self.adopted.values())
 
     def _adopt(
-        self, run: RunSpec, sweep_dir: Path, live: dict[str, tuple[str, str]]
+        self, run: RunSpec, sweep_dir: Path, live: dict[str, QueuedJob]
     ) -> SlurmRecord | None:
         """The run's job that is still queued or running, if any: from its record, or by its
         job name (a driver killed between ``sbatch`` and writing the record)."""
         files = RunFiles.of(sweep_dir, run.run_id)
         record = SlurmRecord.read(files.folder)
-        if record is not None and live.get(record.job_id, ("",))[0] in ACTIVE_STATES:
+        queued = live.get(record.job_id) if record is not None else None
+        if record is not None and queued is not None and queued.state in ACTIVE_STATES:
             self.adopted[record.job_id] = record.session
-            return seen(record, files, live[record.job_id][0])
+            return seen(record, files, queued.state)
         name = job_name(sweep_dir, run.run_id)
-        orphans = [i for i, (state, n) in live.items() if n == name and state in ACTIVE_STATES]
+        orphans = [i for i, q in live.items() if q.name == name and q.state in ACTIVE_STATES]
         if not orphans:
             return None
         # Without its record the job's settings are unknown: cancel it and start afresh.
