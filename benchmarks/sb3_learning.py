@@ -4,7 +4,8 @@ without a coalition label, over a few seeds.
 
 Each run trains ``--steps`` agent steps (rows of the vector env: 3 a step of each env copy) and
 is then scored on ``--episodes`` fresh episodes (seeds 10_000 + i, the same for every run) with
-the deterministic policy: the mean over episodes of the agents' summed return. The label is
+the deterministic policy: the mean over episodes of the agents' summed return; so is the same
+policy before training, from which the learning is measured. The label is
 ``roundrobin:3`` one-hot, one coalition per agent, so on this task it is an agent id: what it can
 show is whether telling a shared policy which agent it drives helps at this budget. The table
 gives each run, then each variant's mean and its spread over seeds; a difference smaller than
@@ -59,12 +60,15 @@ def score(model: PPO, labeled: bool, episodes: int) -> float:
     return float(np.mean(returns))
 
 
-def run(labeled: bool, seed: int, steps: int, episodes: int) -> float:
+def run(labeled: bool, seed: int, steps: int, episodes: int) -> tuple[float, float]:
+    """The scores of one run's policy before training (its seeded initial weights) and after:
+    the first says what the budget's learning is measured from."""
     vec = sb3_vec_env(make(labeled), COPIES)
     model = PPO("MlpPolicy", vec, n_steps=MAX_CYCLES * 4, batch_size=600, seed=seed, device="cpu")
+    untrained = score(model, labeled, episodes)
     model.learn(total_timesteps=steps)
     vec.close()
-    return score(model, labeled, episodes)
+    return untrained, score(model, labeled, episodes)
 
 
 def main() -> None:
@@ -78,17 +82,19 @@ def main() -> None:
     torch.set_num_threads(args.threads)
     seeds, steps, episodes = ([0], 1, 2) if args.smoke else (args.seeds, args.steps, args.episodes)
 
-    results: dict[str, list[float]] = {"bare": [], "one-hot label": []}
+    results: dict[str, list[tuple[float, float]]] = {"bare": [], "one-hot label": []}
     print(f"PPO on simple_spread (3 agents), {steps} agent steps a run, {episodes} episodes scored")
-    print(f"{'variant':<14} {'seed':>4} {'return':>9}")
+    print(f"{'variant':<14} {'seed':>4} {'untrained':>9} {'trained':>9}")
     for seed in seeds:
         for variant in results:
-            value = run(variant != "bare", seed, steps, episodes)
-            results[variant].append(value)
-            print(f"{variant:<14} {seed:>4} {value:>9.2f}", flush=True)
-    for variant, values in results.items():
-        spread = statistics.stdev(values) if len(values) > 1 else float("nan")
-        print(f"{variant:<14} mean {statistics.mean(values):9.2f}  sd over seeds {spread:.2f}")
+            untrained, trained = run(variant != "bare", seed, steps, episodes)
+            results[variant].append((untrained, trained))
+            print(f"{variant:<14} {seed:>4} {untrained:>9.2f} {trained:>9.2f}", flush=True)
+    for variant, pairs in results.items():
+        before, after = ([p[i] for p in pairs] for i in (0, 1))
+        spread = statistics.stdev(after) if len(after) > 1 else float("nan")
+        print(f"{variant:<14} mean {statistics.mean(before):9.2f} {statistics.mean(after):9.2f}"
+              f"  sd of trained over seeds {spread:.2f}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ until it is called."""
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import warnings
@@ -163,3 +164,18 @@ def test_importing_collabmarl_needs_no_trainer():
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert done.stdout.strip() == "[]"
+
+
+def test_the_learning_check_runs_and_prints_a_score_before_and_after_training(
+    benchmark_script, monkeypatch, capsys
+):
+    """``benchmarks/sb3_learning.py --smoke``: one seed, one rollout, a score per variant before
+    and after training, and a summary row per variant."""
+    bench = benchmark_script("sb3_learning")
+    monkeypatch.setattr(sys, "argv", ["sb3_learning.py", "--smoke"])
+    bench.main()
+    out = capsys.readouterr().out
+    runs = re.findall(r"^(bare|one-hot label) +0 +(\S+) +(\S+)$", out, re.M)
+    assert [r[0] for r in runs] == ["bare", "one-hot label"], out
+    assert all(np.isfinite(float(v)) for r in runs for v in r[1:])
+    assert len(re.findall(r"^(bare|one-hot label) +mean ", out, re.M)) == 2

@@ -23,8 +23,9 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)
     from pettingzoo.mpe import simple_spread_v3
 
-MPE = {"positions": slice(2, 4), "velocities": slice(0, 2), "dt": 0.1}
-"""Where an MPE agent's own observation holds its position and velocity."""
+MPE = {"positions": [2, 3], "velocities": slice(0, 2), "dt": 0.1}
+"""Where an MPE agent's own observation holds its position and velocity: the two forms the
+callback takes, a list of columns (NumPy's mixed indexing once put those first) and a slice."""
 LABELS = [2, 0, 1]
 
 

@@ -402,12 +402,13 @@ def _rllib_class() -> type:
             if self.monitor is None:
                 self.monitor = CooperationMonitor(len(agents), graph=s["graph"], dt=s["dt"])
             self.monitor.set_labels(wrapper.coalitions())
+            # frames[..., cols], never frames[t, :, cols]: with a list of columns, NumPy's
+            # mixed indexing would put the columns first ([2, n], not [n, 2]).
+            positions = frames[..., s["positions"]]
             velocities = None if s["velocities"] is None else frames[..., s["velocities"]]
             for t in range(len(frames)):
                 vel = None if velocities is None else velocities[t]
-                for reading in self.monitor.step(
-                    frames[t, :, s["positions"]], vel, done=t == len(frames) - 1
-                ):
+                for reading in self.monitor.step(positions[t], vel, done=t == len(frames) - 1):
                     self.readings.append(reading)
                     for key, value in reading.scalars().items():
                         if np.isfinite(value) and metrics_logger is not None:

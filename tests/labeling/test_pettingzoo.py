@@ -252,6 +252,8 @@ def test_set_labels_is_refused_past_the_coalitions_the_space_holds():
         static.set_labels([0, 1])
     with pytest.raises(CollabError, match=r"\['agent_9'\], which are not agents of this env"):
         static.set_labels({"agent_9": 0})
+    with pytest.raises(CollabError, match=r"labels \[-1, 0, 0\] .* a label is its coalition's"):
+        static.set_labels([-1, 0, 0])
     with pytest.raises(CollabError, match=r"label 0.5, which is not an integer"):
         static.set_labels([0, 0.5, 1])
     assert static.labels == {"agent_0": 0, "agent_1": 0, "agent_2": 1}
@@ -296,11 +298,25 @@ def test_a_static_layout_refuses_dynamic_settings_and_se_starts_from_them():
         coalition_labels_v0(simple_spread_v3.parallel_env(), "single", "binary")
 
 
-def test_spaces_that_cannot_take_a_label_are_refused_by_agent():
-    with pytest.raises(CollabError, match=r"agent 'player_0' observes Discrete\(4\); .*flatten"):
+def test_spaces_that_cannot_take_a_label_are_refused_by_agent_and_the_fix_works():
+    with pytest.raises(
+        CollabError, match=r"agent 'player_0' observes Discrete\(4\); .*flatten"
+    ) as err:
         coalition_labels_v0(rps_v2.parallel_env(), "single")
     with pytest.raises(CollabError, match=r"agent 'player_1' observes Dict\("):
         coalition_labels_v0(tictactoe_v3.env(), "individual")
+    # the error's fix, as it spells it (SuperSuit's flatten_v0 fails on a Discrete space)
+    assert "observation_lambda_v0(env, lambda obs, space: gymnasium.spaces.flatten(space, obs), " \
+        "gymnasium.spaces.flatten_space)" in str(err.value)  # fmt: skip
+    flat = observation_lambda_v0(rps_v2.parallel_env(),
+                                 lambda obs, space: gymnasium.spaces.flatten(space, obs),
+                                 gymnasium.spaces.flatten_space)  # fmt: skip
+    env = coalition_labels_v0(flat, "individual")
+    parallel_api_test(env, num_cycles=20)
+    obs, _ = env.reset(seed=0)
+    for label, agent in enumerate(env.possible_agents):
+        assert obs[agent] in env.observation_space(agent)
+        assert obs[agent][:4].sum() == 1 and obs[agent][-1] == label  # one-hot move, then label
 
 
 def test_aggregate_is_refused_for_a_coalition_whose_spaces_differ():

@@ -45,7 +45,8 @@ __all__ = [
 
 _SPACES = (
     "coalition_labels_v0 labels a flat Box [d] or an image Box [H, W, C] (channels last); "
-    "flatten other spaces first (supersuit.flatten_v0)"
+    "flatten other spaces first: supersuit.observation_lambda_v0(env, lambda obs, space: "
+    "gymnasium.spaces.flatten(space, obs), gymnasium.spaces.flatten_space)"
 )
 
 
@@ -174,11 +175,12 @@ class CoalitionLabels:
             values = [new[a] for a in members]
             k = self.n_coalitions[group]
             if min(values) < 0 or max(values) >= k:
-                fix = (
-                    f"wrap with dynamic={{'max_coalitions': {max(values) + 1}}} or more"
-                    if self.config.is_dynamic
-                    else "wrap with layout='se' and dynamic={'max_coalitions': K} for K coalitions"
-                )
+                if min(values) < 0:
+                    fix = "a label is its coalition's index, counted from 0"
+                elif self.config.is_dynamic:
+                    fix = f"wrap with dynamic={{'max_coalitions': {max(values) + 1}}} or more"
+                else:
+                    fix = "wrap with layout='se' and dynamic={'max_coalitions': K} for K coalitions"
                 raise CollabError(
                     f"labels {values} of group '{group}' must lie in 0..{k - 1}: the "
                     f"observation space holds {k} coalitions, fixed when the env was wrapped; "
