@@ -11,7 +11,7 @@ install: $(STAMP)
 
 # EXTRAS are what the tests use: the environment families they train on, the loggers they log
 # to (tensorboard, mlflow-skinny, wandb), the docs tools they build with, the trainers outside
-# BenchMARL they wrap envs for (Stable-Baselines3, SuperSuit) and the dev tools.
+# BenchMARL they wrap envs for (Stable-Baselines3 with SuperSuit, RLlib, skrl) and the dev tools.
 EXTRAS := dev,pettingzoo,magent2,loggers,docs,trainers
 comma := ,
 # pip's own configuration here names a local folder of wheels (the CPU torch lies there); uv
