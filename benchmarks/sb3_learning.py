@@ -12,7 +12,7 @@ gives each run, then each variant's mean and its spread over seeds; a difference
 that spread shows nothing.
 
 Usage: .venv/bin/python benchmarks/sb3_learning.py [--seeds 0 1 2] [--steps 200000]
-       [--episodes 20]; at the defaults, a few minutes a run on one free core.
+       [--episodes 20] [--discrete]; at the defaults, a few minutes a run on one free core.
        ``--smoke`` checks that it runs, in seconds, with no meaningful scores.
 """
 
@@ -38,8 +38,12 @@ MAX_CYCLES = 25
 COPIES = 8
 
 
+CONTINUOUS = True
+"""simple_spread's actions: continuous (the default), or its five moves (``--discrete``)."""
+
+
 def make(labeled: bool) -> Any:
-    env = simple_spread_v3.parallel_env(N=3, max_cycles=MAX_CYCLES, continuous_actions=True)
+    env = simple_spread_v3.parallel_env(N=3, max_cycles=MAX_CYCLES, continuous_actions=CONTINUOUS)
     return coalition_labels_v0(env, "roundrobin:3", "onehot") if labeled else env
 
 
@@ -77,8 +81,11 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=200_000)
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--discrete", action="store_true", help="discrete actions")
     parser.add_argument("--smoke", action="store_true", help="one seed, one rollout, 2 episodes")
     args = parser.parse_args()
+    global CONTINUOUS
+    CONTINUOUS = not args.discrete
     torch.set_num_threads(args.threads)
     seeds, steps, episodes = ([0], 1, 2) if args.smoke else (args.seeds, args.steps, args.episodes)
 
