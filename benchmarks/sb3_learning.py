@@ -98,7 +98,7 @@ def main() -> None:
             results[variant].append((untrained, trained))
             print(f"{variant:<14} {seed:>4} {untrained:>9.2f} {trained:>9.2f}", flush=True)
     for variant, pairs in results.items():
-        before, after = ([p[i] for p in pairs] for i in (0, 1))
+        before, after = zip(*pairs, strict=True)
         spread = statistics.stdev(after) if len(after) > 1 else float("nan")
         print(f"{variant:<14} mean {statistics.mean(before):9.2f} {statistics.mean(after):9.2f}"
               f"  sd of trained over seeds {spread:.2f}")  # fmt: skip
