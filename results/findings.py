@@ -49,8 +49,14 @@ class Row:
     """Count the tasks' (task, pair) cells whose interval lies above 0.5 and below it, instead."""
 
 
+WHEEL = (960_000, 3_000_000)
+"""The wheel study's budgets shown: the budget study's longest, and the paper's."""
+
 ROWS = (
-    Row("wheel/report-qmix", ("c-qmix > qmix",), budgets=(960_000, 3_000_000)),
+    Row("wheel/report-mappo", ("c-mappo > mappo",), budgets=WHEEL),
+    Row("wheel/report-mappo", ("c1h-mappo > mappo",), budgets=WHEEL),
+    Row("wheel/report-mappo", ("c1h-mappo > c-mappo",), budgets=WHEEL),
+    Row("wheel/report-qmix", ("c-qmix > qmix",), budgets=WHEEL),
     Row("budget/report", ("c-mappo > mappo",), budgets=(960_000,)),
     Row("budget/report", ("c1h-mappo > mappo",), budgets=(960_000,)),
     Row("budget/report", ("c1h-mappo > c-mappo",), "discovery", (180_000, 480_000, 960_000)),

@@ -120,3 +120,11 @@ def test_the_wheel_tuning_table_is_what_its_script_prints_and_the_readme_quotes_
                              capture_output=True, text=True, check=True).stdout  # fmt: skip
     assert printed == (WHEEL / "tuning_runs.md").read_text()
     assert _unquoted(WHEEL / "tuning_runs.md", WHEEL / "README.md") == []
+
+
+def test_the_wheel_verdicts_are_what_their_script_prints_and_the_readme_quotes_them():
+    printed = subprocess.run([sys.executable, str(WHEEL / "verdicts.py")],
+                             capture_output=True, text=True, check=True).stdout  # fmt: skip
+    assert printed == (WHEEL / "verdicts.md").read_text()
+    assert len(_tables(printed)) == 2
+    assert _unquoted(WHEEL / "verdicts.md", WHEEL / "README.md") == []

@@ -86,6 +86,7 @@ def test_a_copy_redrawn_from_any_folder_is_the_committed_report_byte_for_byte(
         ("budget", "report-wheel", "summary-wheel.txt"),
         ("budget", "report-ippo-qmix", "summary-ippo-qmix.txt"),
         ("wheel", "report-qmix", "summary-qmix.txt"),
+        ("wheel", "report-mappo", "summary-mappo.txt"),
     ],
 )
 def test_the_budget_reports_redraw_byte_for_byte_from_their_recorded_arguments(
