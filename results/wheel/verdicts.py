@@ -19,6 +19,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from collabmarl.report.figures import frames_label
 from collabmarl.report.loading import COMBINED
 
 HERE = Path(__file__).parent
@@ -38,10 +39,6 @@ def _interval(est: dict[str, float], signed: bool = False) -> str:
 
 def _bold_unless(text: str, est: dict[str, float], null: float) -> str:
     return text if est["ci_low"] <= null <= est["ci_high"] else f"**{text}**"
-
-
-def _frames(frames: int) -> str:
-    return f"{frames / 1e6:.3g}M" if frames >= 1_000_000 else f"{frames // 1000}k"
 
 
 def _paper() -> dict[str, str]:
@@ -67,7 +64,7 @@ def table(metrics: dict[str, Any], paper: dict[str, str]) -> list[str]:
             better, worse = pair.split(" > ")
             difference = budget["iqm_difference"][COMBINED][pair]
             lines.append(
-                f"| {_frames(int(frames))} | {pair} | "
+                f"| {frames_label(int(frames))} | {pair} | "
                 f"{_side(cells, better, int(frames), paper)} | "
                 f"{_side(cells, worse, int(frames), paper)} | "
                 f"{_bold_unless(_interval(difference, signed=True), difference, 0.0)} | "
