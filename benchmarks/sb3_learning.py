@@ -21,6 +21,8 @@ from __future__ import annotations
 import argparse
 import statistics
 import warnings
+from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -38,21 +40,18 @@ MAX_CYCLES = 25
 COPIES = 8
 
 
-CONTINUOUS = True
-"""simple_spread's actions: continuous (the default), or its five moves (``--discrete``)."""
-
-
-def make(labeled: bool) -> Any:
-    env = simple_spread_v3.parallel_env(N=3, max_cycles=MAX_CYCLES, continuous_actions=CONTINUOUS)
+def make(labeled: bool, continuous: bool) -> Any:
+    """simple_spread with 3 agents, bare or labeled; continuous actions, or its five moves."""
+    env = simple_spread_v3.parallel_env(N=3, max_cycles=MAX_CYCLES, continuous_actions=continuous)
     return coalition_labels_v0(env, "roundrobin:3", "onehot") if labeled else env
 
 
-def score(model: PPO, labeled: bool, episodes: int) -> float:
+def score(model: PPO, new_env: Callable[[], Any], episodes: int) -> float:
     """Mean over ``episodes`` fresh episodes of the agents' summed return, deterministic
     policy."""
     returns = []
     for i in range(episodes):
-        env = make(labeled)
+        env = new_env()
         obs, _ = env.reset(seed=10_000 + i)
         total = 0.0
         while env.agents:
@@ -64,15 +63,15 @@ def score(model: PPO, labeled: bool, episodes: int) -> float:
     return float(np.mean(returns))
 
 
-def run(labeled: bool, seed: int, steps: int, episodes: int) -> tuple[float, float]:
-    """The scores of one run's policy before training (its seeded initial weights) and after:
-    the first says what the budget's learning is measured from."""
-    vec = sb3_vec_env(make(labeled), COPIES)
+def run(new_env: Callable[[], Any], seed: int, steps: int, episodes: int) -> tuple[float, float]:
+    """The scores of one run's policy before training (its seeded initial weights) and after,
+    on the envs ``new_env`` makes: the first says what the budget's learning is measured from."""
+    vec = sb3_vec_env(new_env(), COPIES)
     model = PPO("MlpPolicy", vec, n_steps=MAX_CYCLES * 4, batch_size=600, seed=seed, device="cpu")
-    untrained = score(model, labeled, episodes)
+    untrained = score(model, new_env, episodes)
     model.learn(total_timesteps=steps)
     vec.close()
-    return untrained, score(model, labeled, episodes)
+    return untrained, score(model, new_env, episodes)
 
 
 def main() -> None:
@@ -84,8 +83,6 @@ def main() -> None:
     parser.add_argument("--discrete", action="store_true", help="discrete actions")
     parser.add_argument("--smoke", action="store_true", help="one seed, one rollout, 2 episodes")
     args = parser.parse_args()
-    global CONTINUOUS
-    CONTINUOUS = not args.discrete
     torch.set_num_threads(args.threads)
     seeds, steps, episodes = ([0], 1, 2) if args.smoke else (args.seeds, args.steps, args.episodes)
 
@@ -94,7 +91,8 @@ def main() -> None:
     print(f"{'variant':<14} {'seed':>4} {'untrained':>9} {'trained':>9}")
     for seed in seeds:
         for variant in results:
-            untrained, trained = run(variant != "bare", seed, steps, episodes)
+            new_env = partial(make, variant != "bare", not args.discrete)
+            untrained, trained = run(new_env, seed, steps, episodes)
             results[variant].append((untrained, trained))
             print(f"{variant:<14} {seed:>4} {untrained:>9.2f} {trained:>9.2f}", flush=True)
     for variant, pairs in results.items():

@@ -32,7 +32,7 @@ PAPER_FRAMES = 3_000_000
 def _interval(est: dict[str, float], signed: bool = False) -> str:
     def number(value: float) -> str:
         # a difference that rounds to zero reads +0.00, not -0.00
-        return f"{value + 0.0:+.2f}".replace("-0.00", "+0.00") if signed else f"{value:.2f}"
+        return f"{value:+.2f}".replace("-0.00", "+0.00") if signed else f"{value:.2f}"
 
     return f"{number(est['point'])} [{number(est['ci_low'])}, {number(est['ci_high'])}]"
 
